@@ -1,0 +1,291 @@
+//! CartPole-v1, bit for bit with gymnasium 1.4's `CartPoleEnv`.
+//!
+//! A pole is attached by an un-actuated joint to a cart moving on a
+//! frictionless track; the agent pushes the cart left or right.
+//!
+//! - **Action space**: `Discrete(2)`: 0 pushes the cart left, 1 right
+//!   (a force of 10 N).
+//! - **Observation space**: `Box([-4.8, -inf, -0.41887903, -inf],
+//!   [4.8, inf, 0.41887903, inf], float32)`: cart position, cart velocity,
+//!   pole angle, pole angular velocity.
+//! - **Reward**: +1 for every step, including the terminating one; with
+//!   `sutton_barto_reward`, 0 per step and -1 on termination. Steps taken
+//!   after termination give 0 (-1 with `sutton_barto_reward`) and warn once.
+//! - **Start state**: four uniform draws in (-0.05, 0.05) from the
+//!   environment's generator; reset options `low`/`high` change the bounds.
+//! - **Episode end**: terminated when |x| > 2.4 or |theta| > 12 degrees;
+//!   truncated after 500 steps by the time limit (a wrapper concern).
+//! - **Arguments**: [`CartPoleConfig::sutton_barto_reward`].
+//!
+//! The dynamics are evaluated in f64 in exactly gymnasium's order (explicit
+//! Euler with the old velocities, no fused multiply-add), so trajectories
+//! match gymnasium's to the last bit. Observations are the state cast to f32.
+//!
+//! Version history: v1 raised the time limit to 500 (gymnasium); this port
+//! follows gymnasium 1.4.0, including `sutton_barto_reward` (gymnasium 1.0).
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Action, Dynamics, Info, ResetOptions, Transition};
+use crate::error::EnvError;
+use crate::render::{RgbImage, render_cartpole};
+use crate::seeding::Pcg64;
+use crate::spaces::{BoxSpace, Discrete, Space};
+
+/// Gravity (m/s^2).
+pub const GRAVITY: f64 = 9.8;
+/// Mass of the cart (kg).
+pub const MASS_CART: f64 = 1.0;
+/// Mass of the pole (kg).
+pub const MASS_POLE: f64 = 0.1;
+/// Half the pole's length (m).
+pub const HALF_LENGTH: f64 = 0.5;
+/// Magnitude of the push (N).
+pub const FORCE_MAG: f64 = 10.0;
+/// Seconds between state updates.
+pub const TAU: f64 = 0.02;
+/// Cart position beyond which the episode terminates (m).
+pub const X_THRESHOLD: f64 = 2.4;
+/// Default time limit of CartPole-v1.
+pub const MAX_EPISODE_STEPS: u32 = 500;
+/// Reward threshold of CartPole-v1 in gymnasium's registry.
+pub const REWARD_THRESHOLD: f64 = 475.0;
+
+// Derived exactly as gymnasium computes them (same operation order).
+const TOTAL_MASS: f64 = MASS_POLE + MASS_CART;
+const POLEMASS_LENGTH: f64 = MASS_POLE * HALF_LENGTH;
+/// Pole angle beyond which the episode terminates: `12 * 2 * pi / 360` rad.
+pub const THETA_THRESHOLD: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
+
+const WARN_AFTER_TERMINATED: &str = "You are calling 'step()' even though this environment has already returned terminated = True. You should always call 'reset()' once you receive 'terminated = True' -- any further steps are undefined behavior.";
+
+/// CartPole's arguments (gymnasium `make` kwargs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CartPoleConfig {
+    /// Reward 0 per step and -1 on termination (Sutton and Barto's original).
+    pub sutton_barto_reward: bool,
+}
+
+/// CartPole's state and dynamics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CartPole {
+    config: CartPoleConfig,
+    state: Option<[f64; 4]>,
+    steps_beyond_terminated: Option<u32>,
+}
+
+impl CartPole {
+    /// A CartPole with the given arguments; it has no state until reset.
+    pub fn new(config: CartPoleConfig) -> Self {
+        Self { config, state: None, steps_beyond_terminated: None }
+    }
+
+    /// The arguments.
+    pub fn config(&self) -> &CartPoleConfig {
+        &self.config
+    }
+
+    /// The f64 state `[x, x_dot, theta, theta_dot]`, if reset.
+    pub fn state(&self) -> Option<[f64; 4]> {
+        self.state
+    }
+
+    /// Sets the state (as assigning `env.unwrapped.state` does in gymnasium)
+    /// and clears the termination bookkeeping.
+    pub fn set_state(&mut self, state: [f64; 4]) {
+        self.state = Some(state);
+        self.steps_beyond_terminated = None;
+    }
+
+    /// One Euler step of the physics, gymnasium's exact arithmetic.
+    #[inline(always)]
+    pub fn physics(s: [f64; 4], push_right: bool) -> [f64; 4] {
+        let [x, x_dot, theta, theta_dot] = s;
+        let force = if push_right { FORCE_MAG } else { -FORCE_MAG };
+        let costheta = theta.cos();
+        let sintheta = theta.sin();
+        let temp = (force + POLEMASS_LENGTH * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS;
+        let thetaacc = (GRAVITY * sintheta - costheta * temp)
+            / (HALF_LENGTH * (4.0 / 3.0 - MASS_POLE * (costheta * costheta) / TOTAL_MASS));
+        let xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS;
+        [
+            x + TAU * x_dot,
+            x_dot + TAU * xacc,
+            theta + TAU * theta_dot,
+            theta_dot + TAU * thetaacc,
+        ]
+    }
+
+    /// gymnasium's termination test on a state.
+    #[inline(always)]
+    pub fn is_terminal(s: &[f64; 4]) -> bool {
+        s[0] < -X_THRESHOLD || s[0] > X_THRESHOLD || s[2] < -THETA_THRESHOLD || s[2] > THETA_THRESHOLD
+    }
+
+    /// The observation space (shared with the vector env).
+    pub fn space() -> BoxSpace {
+        let high = [(X_THRESHOLD * 2.0) as f32, f32::INFINITY, (THETA_THRESHOLD * 2.0) as f32, f32::INFINITY];
+        BoxSpace::new(high.iter().map(|h| -h).collect(), high.to_vec())
+    }
+}
+
+impl Default for CartPole {
+    fn default() -> Self {
+        Self::new(CartPoleConfig::default())
+    }
+}
+
+/// Validates a CartPole action: an integer in {0, 1}.
+#[inline(always)]
+pub(crate) fn discrete_action(action: Action<'_>, n: i64) -> Result<i64, EnvError> {
+    match action {
+        Action::Discrete(a) if (0..n).contains(&a) => Ok(a),
+        other => Err(EnvError::InvalidAction {
+            action: other.to_string(),
+            space: Discrete::new(n).to_string(),
+        }),
+    }
+}
+
+impl Dynamics for CartPole {
+    fn id(&self) -> &'static str {
+        "CartPole-v1"
+    }
+    fn observation_space(&self) -> BoxSpace {
+        Self::space()
+    }
+    fn action_space(&self) -> Space {
+        Space::Discrete(Discrete::new(2))
+    }
+    fn reset(&mut self, rng: &mut Pcg64, options: &ResetOptions) -> Result<(), EnvError> {
+        let (low, high) = options.bounds(-0.05, 0.05)?;
+        let mut s = [0.0; 4];
+        for v in &mut s {
+            *v = rng.uniform(low, high);
+        }
+        self.set_state(s);
+        Ok(())
+    }
+    #[inline]
+    fn step(&mut self, action: Action<'_>, _rng: &mut Pcg64) -> Result<Transition, EnvError> {
+        let a = discrete_action(action, 2)?;
+        let s = self.state.ok_or(EnvError::ResetNeeded)?;
+        let next = Self::physics(s, a == 1);
+        self.state = Some(next);
+        let terminated = Self::is_terminal(&next);
+        let sb = self.config.sutton_barto_reward;
+        let mut info = Info::default();
+        let reward = if !terminated {
+            if sb { 0.0 } else { 1.0 }
+        } else {
+            match self.steps_beyond_terminated {
+                None => {
+                    self.steps_beyond_terminated = Some(0);
+                    if sb { -1.0 } else { 1.0 }
+                }
+                Some(n) => {
+                    if n == 0 {
+                        info.warning = Some(WARN_AFTER_TERMINATED);
+                    }
+                    self.steps_beyond_terminated = Some(n.saturating_add(1));
+                    if sb { -1.0 } else { 0.0 }
+                }
+            }
+        };
+        Ok(Transition { reward, terminated, info })
+    }
+    #[inline]
+    fn observe(&self, out: &mut [f32]) {
+        if let Some(s) = &self.state {
+            for (o, v) in out.iter_mut().zip(s) {
+                *o = *v as f32;
+            }
+        }
+    }
+    fn has_state(&self) -> bool {
+        self.state.is_some()
+    }
+    fn render(&self) -> Result<RgbImage, EnvError> {
+        let s = self.state.ok_or(EnvError::ResetNeeded)?;
+        Ok(render_cartpole(&s))
+    }
+    fn max_episode_steps(&self) -> u32 {
+        MAX_EPISODE_STEPS
+    }
+    fn batched_reset(&self, options: &ResetOptions) -> Option<Result<(usize, f64, f64), EnvError>> {
+        Some(options.bounds(-0.05, 0.05).map(|(l, h)| (4, l, h)))
+    }
+    fn reset_from_draws(&mut self, draws: &[f64]) {
+        let mut s = [0.0; 4];
+        s.copy_from_slice(&draws[..4]);
+        self.set_state(s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Env, TaskEnv};
+
+    #[test]
+    fn reset_seed_42_matches_gymnasium() {
+        let mut env = TaskEnv::new(CartPole::default());
+        env.reset(Some(42), &ResetOptions::default()).unwrap();
+        assert_eq!(
+            env.dynamics().state().unwrap(),
+            [0.027395604855596334, -0.006112156024794771, 0.03585979199113824, 0.019736802905936393]
+        );
+    }
+
+    #[test]
+    fn reward_after_termination_is_zero_and_warns_once() {
+        let mut env = TaskEnv::new(CartPole::default());
+        env.reset(Some(0), &ResetOptions::default()).unwrap();
+        let mut steps = 0;
+        while !env.step(Action::Discrete(1)).unwrap().terminated {
+            steps += 1;
+            assert!(steps < 500);
+        }
+        let s = env.step(Action::Discrete(1)).unwrap();
+        assert_eq!((s.reward, s.info.warning.is_some()), (0.0, true));
+        let s = env.step(Action::Discrete(1)).unwrap();
+        assert_eq!((s.reward, s.info.warning.is_some()), (0.0, false));
+    }
+
+    #[test]
+    fn sutton_barto_reward() {
+        let mut env = TaskEnv::new(CartPole::new(CartPoleConfig { sutton_barto_reward: true }));
+        env.reset(Some(1), &ResetOptions::default()).unwrap();
+        loop {
+            let s = env.step(Action::Discrete(0)).unwrap();
+            if s.terminated {
+                assert_eq!(s.reward, -1.0);
+                break;
+            }
+            assert_eq!(s.reward, 0.0);
+        }
+    }
+
+    #[test]
+    fn invalid_action_leaves_state() {
+        let mut env = TaskEnv::new(CartPole::default());
+        assert_eq!(env.step(Action::Discrete(0)).unwrap_err(), EnvError::ResetNeeded);
+        env.reset(Some(3), &ResetOptions::default()).unwrap();
+        let before = env.dynamics().state();
+        assert!(matches!(env.step(Action::Discrete(2)), Err(EnvError::InvalidAction { .. })));
+        assert!(matches!(env.step(Action::Continuous(&[0.0])), Err(EnvError::InvalidAction { .. })));
+        assert_eq!(env.dynamics().state(), before);
+        assert!(env.step(Action::Discrete(1)).is_ok());
+    }
+
+    #[test]
+    fn reset_options_bounds() {
+        let mut env = TaskEnv::new(CartPole::default());
+        let opts = ResetOptions { low: Some(-0.2), high: Some(-0.1) };
+        env.reset(Some(0), &opts).unwrap();
+        assert!(env.dynamics().state().unwrap().iter().all(|v| (-0.2..-0.1).contains(v)));
+        let bad = ResetOptions { low: Some(0.5), high: Some(0.1) };
+        assert!(matches!(env.reset(Some(0), &bad), Err(EnvError::InvalidOption(_))));
+    }
+}

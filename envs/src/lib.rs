@@ -1,0 +1,43 @@
+//! # ibc-envs
+//!
+//! Gymnasium-compatible control tasks for research on causal confusion in
+//! imitation learning: CartPole-v1 and Acrobot-v1 bit for bit with
+//! gymnasium 1.4, multi-environment versions of any task with spurious
+//! correlates injected into the observation ([`spurious`]), numpy-exact
+//! seeding ([`seeding`]), and a native vector env ([`vector`]).
+//!
+//! ```
+//! use ibc_envs::{Action, CartPole, Env, ResetOptions, Spurious, SpuriousConfig, TaskEnv, TimeLimit};
+//!
+//! // Training environment 1 of spurious CartPole, with gymnasium's time limit.
+//! let plain = TimeLimit::new(TaskEnv::new(CartPole::default()), 500);
+//! let mut env = Spurious::new(plain, 1, &SpuriousConfig::default()).unwrap();
+//! let (obs, _) = env.reset(Some(42), &ResetOptions::default()).unwrap();
+//! assert_eq!(obs.len(), 8); // 4 true dims, 3 spurious, the indicator
+//! let step = env.step(Action::Discrete(1)).unwrap();
+//! assert_eq!(step.reward, 1.0);
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod acrobot;
+pub mod cartpole;
+pub mod env;
+pub mod error;
+pub mod registry;
+pub mod render;
+pub mod seeding;
+pub mod spaces;
+pub mod spurious;
+pub mod vector;
+
+pub use acrobot::{Acrobot, AcrobotConfig};
+pub use cartpole::{CartPole, CartPoleConfig};
+pub use env::{Action, Dynamics, Env, Info, ResetOptions, Step, TaskEnv, TimeLimit, Transition};
+pub use error::EnvError;
+pub use registry::{BatchEnv, EnvSpec, Task, make, make_vec};
+pub use render::RgbImage;
+pub use seeding::{Pcg64, SeedSequence};
+pub use spaces::{BoxSpace, Discrete, Space};
+pub use spurious::{Spurious, SpuriousConfig, SpuriousInjection};
+pub use vector::{AutoresetMode, BatchAction, RngMode, VectorConfig, VectorEnv};

@@ -1,0 +1,645 @@
+//! A native vector environment: `N` copies of a task stepped in one call
+//! over contiguous buffers, with gymnasium's autoreset semantics.
+//!
+//! Two generator layouts reproduce gymnasium's two kinds of vector env:
+//! - [`RngMode::PerEnv`]: every copy owns a generator, seeded `seed + i`
+//!   on `reset(seed)`, like `SyncVectorEnv` over single envs. Copy `i`
+//!   then follows exactly the trajectory of a single env reset with
+//!   `seed + i`.
+//! - [`RngMode::Shared`]: one generator for the batch, drawing start states
+//!   for all resetting copies at once, dimension-major
+//!   (`uniform(low, high, size=(n, k))`), like gymnasium's native
+//!   `CartPoleVectorEnv`. Only tasks with a batched reset support it.
+//!
+//! Autoreset is [`AutoresetMode::NextStep`] (the step after a copy ends
+//! resets it, reporting reward 0 and no termination) or
+//! [`AutoresetMode::SameStep`] (a copy that ends is reset in the same call;
+//! its last observation is kept in [`VectorEnv::final_obs`]).
+//!
+//! Stepping can run on rayon threads; each copy's computation touches only
+//! its own state and generators, and resets that draw from a shared
+//! generator run afterwards in index order, so results do not depend on the
+//! number of threads. Stepping allocates nothing.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Action, Dynamics, ResetOptions};
+use crate::error::EnvError;
+use crate::render::RgbImage;
+use crate::seeding::Pcg64;
+use crate::spaces::{BoxSpace, Space};
+use crate::spurious::SpuriousInjection;
+
+/// When a finished sub-environment is reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoresetMode {
+    /// On the next step (gymnasium's default).
+    #[default]
+    NextStep,
+    /// Within the step that ended the episode.
+    SameStep,
+}
+
+/// How sub-environments draw their random numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RngMode {
+    /// One generator per copy, seeded `seed + i` (`SyncVectorEnv`).
+    #[default]
+    PerEnv,
+    /// One generator for the batch (gymnasium's native vector envs).
+    Shared,
+}
+
+/// The vector env's arguments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VectorConfig {
+    /// Number of copies.
+    pub num_envs: usize,
+    /// Autoreset behaviour.
+    pub autoreset_mode: AutoresetMode,
+    /// Generator layout.
+    pub rng_mode: RngMode,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: u32,
+    /// Worker threads: 1 steps on the calling thread, 0 uses rayon's global
+    /// pool, `n > 1` a dedicated pool of `n` threads.
+    pub num_threads: usize,
+}
+
+impl Default for VectorConfig {
+    fn default() -> Self {
+        Self {
+            num_envs: 1,
+            autoreset_mode: AutoresetMode::NextStep,
+            rng_mode: RngMode::PerEnv,
+            max_episode_steps: 500,
+            num_threads: 1,
+        }
+    }
+}
+
+/// The actions of a batch, one per copy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BatchAction<'a> {
+    /// One integer per copy.
+    Discrete(&'a [i64]),
+    /// `num_envs x action_dim` floats, row-major.
+    Continuous(&'a [f32]),
+}
+
+#[derive(Debug, Clone)]
+struct Slot<D> {
+    dynamics: D,
+    rng: Pcg64,
+    noise: Pcg64,
+    base: Vec<f32>,
+    steps: u32,
+    done: bool,
+    pending_reset: bool,
+}
+
+/// Most start-state draws a batched reset may take per copy.
+const MAX_RESET_DRAWS: usize = 16;
+
+/// `N` copies of a task behind one batched API.
+pub struct VectorEnv<D: Dynamics> {
+    slots: Vec<Slot<D>>,
+    config: VectorConfig,
+    injection: Option<SpuriousInjection>,
+    shared_rng: Pcg64,
+    seeded: bool,
+    reset_called: bool,
+    closed: bool,
+    bounds: (f64, f64),
+    draws: Vec<f64>,
+    pending: Vec<usize>,
+    obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminations: Vec<bool>,
+    truncations: Vec<bool>,
+    final_obs: Vec<f32>,
+    final_mask: Vec<bool>,
+    single_observation_space: BoxSpace,
+    single_action_space: Space,
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+/// Per-copy outputs of one step, borrowed from the batch buffers.
+struct Out<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut f64,
+    terminated: &'a mut bool,
+    truncated: &'a mut bool,
+    final_obs: &'a mut [f32],
+    final_flag: &'a mut bool,
+}
+
+impl<D: Dynamics> VectorEnv<D> {
+    /// `config.num_envs` copies of `dynamics`, with an optional injection
+    /// (the same environment index for every copy).
+    pub fn new(dynamics: D, config: VectorConfig, injection: Option<SpuriousInjection>) -> Result<Self, EnvError> {
+        if config.num_envs == 0 {
+            return Err(EnvError::InvalidConfig("num_envs must be at least 1".into()));
+        }
+        if config.max_episode_steps == 0 {
+            return Err(EnvError::InvalidConfig("max_episode_steps must be at least 1".into()));
+        }
+        let base_space = dynamics.observation_space();
+        if config.rng_mode == RngMode::Shared && dynamics.batched_reset(&ResetOptions::default()).is_none() {
+            return Err(EnvError::InvalidConfig(format!(
+                "{} has no batched reset: use rng_mode per_env",
+                dynamics.id()
+            )));
+        }
+        let single_observation_space = match &injection {
+            Some(inj) => {
+                if inj.base_dim != base_space.dim() {
+                    return Err(EnvError::InvalidConfig(format!(
+                        "the injection expects {} base dims, {} has {}",
+                        inj.base_dim,
+                        dynamics.id(),
+                        base_space.dim()
+                    )));
+                }
+                inj.observation_space(&base_space)
+            }
+            None => base_space.clone(),
+        };
+        let n = config.num_envs;
+        let dim = single_observation_space.dim();
+        let pool = match config.num_threads {
+            0 | 1 => None,
+            t => Some(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| EnvError::InvalidConfig(format!("cannot start {t} threads: {e}")))?,
+            )),
+        };
+        let slot = Slot {
+            dynamics: dynamics.clone(),
+            rng: Pcg64::from_seed(0),
+            noise: Pcg64::from_seed(0),
+            base: vec![0.0; base_space.dim()],
+            steps: 0,
+            done: false,
+            pending_reset: false,
+        };
+        Ok(Self {
+            slots: vec![slot; n],
+            single_action_space: dynamics.action_space(),
+            config,
+            injection,
+            shared_rng: Pcg64::from_seed(0),
+            seeded: false,
+            reset_called: false,
+            closed: false,
+            bounds: (0.0, 0.0),
+            draws: Vec::with_capacity(n * MAX_RESET_DRAWS),
+            pending: Vec::with_capacity(n),
+            obs: vec![0.0; n * dim],
+            rewards: vec![0.0; n],
+            terminations: vec![false; n],
+            truncations: vec![false; n],
+            final_obs: vec![0.0; n * dim],
+            final_mask: vec![false; n],
+            single_observation_space,
+            pool,
+        })
+    }
+
+    /// Number of copies.
+    pub fn num_envs(&self) -> usize {
+        self.config.num_envs
+    }
+    /// The configuration.
+    pub fn config(&self) -> &VectorConfig {
+        &self.config
+    }
+    /// The injection, if any.
+    pub fn injection(&self) -> Option<&SpuriousInjection> {
+        self.injection.as_ref()
+    }
+    /// The observation space of one copy.
+    pub fn single_observation_space(&self) -> &BoxSpace {
+        &self.single_observation_space
+    }
+    /// The action space of one copy.
+    pub fn single_action_space(&self) -> &Space {
+        &self.single_action_space
+    }
+    /// Observations of the last call, `num_envs x obs_dim` row-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    /// Terminations of the last step.
+    pub fn terminations(&self) -> &[bool] {
+        &self.terminations
+    }
+    /// Truncations of the last step.
+    pub fn truncations(&self) -> &[bool] {
+        &self.truncations
+    }
+    /// With [`AutoresetMode::SameStep`]: the last observation of the copies
+    /// that ended in the last step (rows where [`VectorEnv::final_mask`] is
+    /// set).
+    pub fn final_obs(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// Which copies ended in the last step (SameStep mode).
+    pub fn final_mask(&self) -> &[bool] {
+        &self.final_mask
+    }
+    /// The shared generator (RngMode::Shared) or copy 0's generator.
+    pub fn np_random(&self) -> &Pcg64 {
+        match self.config.rng_mode {
+            RngMode::Shared => &self.shared_rng,
+            RngMode::PerEnv => &self.slots[0].rng,
+        }
+    }
+    /// Mutable access to the generator of [`VectorEnv::np_random`].
+    pub fn np_random_mut(&mut self) -> &mut Pcg64 {
+        self.seeded = true;
+        match self.config.rng_mode {
+            RngMode::Shared => &mut self.shared_rng,
+            RngMode::PerEnv => &mut self.slots[0].rng,
+        }
+    }
+    /// The true-cause mask of one copy's observation.
+    pub fn true_cause_mask(&self) -> Vec<bool> {
+        match &self.injection {
+            Some(inj) => inj.true_cause_mask(),
+            None => vec![true; self.single_observation_space.dim()],
+        }
+    }
+    /// The dynamics of copy `i`.
+    pub fn dynamics(&self, i: usize) -> Option<&D> {
+        self.slots.get(i).map(|s| &s.dynamics)
+    }
+    /// Frames of every copy.
+    pub fn render(&self) -> Result<Vec<RgbImage>, EnvError> {
+        if !self.reset_called {
+            return Err(EnvError::ResetNeeded);
+        }
+        self.slots.iter().map(|s| s.dynamics.render()).collect()
+    }
+    /// Closes the env; later calls fail with [`EnvError::Closed`].
+    pub fn close(&mut self) {
+        self.closed = true;
+    }
+
+    /// Resets every copy. In PerEnv mode copy `i` is seeded `seed + i`.
+    pub fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<&[f32], EnvError> {
+        let seeds: Vec<Option<u64>> = (0..self.num_envs()).map(|i| seed.map(|s| s.wrapping_add(i as u64))).collect();
+        let mut obs = std::mem::take(&mut self.obs);
+        let r = self.reset_impl(&seeds, seed, options, &mut obs);
+        self.obs = obs;
+        r.map(|_| self.obs.as_slice())
+    }
+
+    /// Resets every copy with its own seed (PerEnv mode); in Shared mode
+    /// only the first seed seeds the batch generator.
+    pub fn reset_with_seeds(&mut self, seeds: &[Option<u64>], options: &ResetOptions) -> Result<&[f32], EnvError> {
+        if seeds.len() != self.num_envs() {
+            return Err(EnvError::BatchShape { expected: self.num_envs(), got: seeds.len() });
+        }
+        let mut obs = std::mem::take(&mut self.obs);
+        let r = self.reset_impl(seeds, seeds[0], options, &mut obs);
+        self.obs = obs;
+        r.map(|_| self.obs.as_slice())
+    }
+
+    /// [`VectorEnv::reset`] writing the observations into `obs_out`
+    /// (`num_envs x obs_dim`) instead of the internal buffer.
+    pub fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs_out: &mut [f32]) -> Result<(), EnvError> {
+        let seeds: Vec<Option<u64>> = (0..self.num_envs()).map(|i| seed.map(|s| s.wrapping_add(i as u64))).collect();
+        self.reset_impl(&seeds, seed, options, obs_out)
+    }
+
+    fn reset_impl(
+        &mut self,
+        seeds: &[Option<u64>],
+        batch_seed: Option<u64>,
+        options: &ResetOptions,
+        obs_out: &mut [f32],
+    ) -> Result<(), EnvError> {
+        if self.closed {
+            return Err(EnvError::Closed);
+        }
+        self.check_obs_len(obs_out)?;
+        // Validate options before touching any state.
+        let batched = match self.config.rng_mode {
+            RngMode::Shared => Some(
+                self.slots[0]
+                    .dynamics
+                    .batched_reset(options)
+                    .ok_or_else(|| EnvError::InvalidConfig("no batched reset".into()))??,
+            ),
+            RngMode::PerEnv => {
+                let mut probe = self.slots[0].dynamics.clone();
+                probe.reset(&mut Pcg64::from_seed(0), options)?;
+                None
+            }
+        };
+        let first = !self.seeded;
+        for (slot, seed) in self.slots.iter_mut().zip(seeds) {
+            match seed {
+                Some(s) => {
+                    slot.rng = Pcg64::from_seed(*s);
+                    slot.noise = SpuriousInjection::noise_rng(*s);
+                }
+                None if first => {
+                    slot.rng = Pcg64::from_os_entropy();
+                    slot.noise = Pcg64::from_os_entropy();
+                }
+                None => {}
+            }
+            slot.steps = 0;
+            slot.done = false;
+        }
+        match batch_seed {
+            Some(s) => self.shared_rng = Pcg64::from_seed(s),
+            None if first => self.shared_rng = Pcg64::from_os_entropy(),
+            None => {}
+        }
+        self.seeded = true;
+        match batched {
+            Some((n, low, high)) => {
+                self.bounds = (low, high);
+                let all: Vec<usize> = (0..self.num_envs()).collect();
+                self.batched_reset_of(&all, n);
+            }
+            None => {
+                for slot in &mut self.slots {
+                    slot.dynamics.reset(&mut slot.rng, options)?;
+                }
+            }
+        }
+        let dim = self.single_observation_space.dim();
+        let inj = self.injection.as_ref();
+        for (slot, row) in self.slots.iter_mut().zip(obs_out.chunks_exact_mut(dim)) {
+            observe(slot, inj, row);
+        }
+        self.rewards.fill(0.0);
+        self.terminations.fill(false);
+        self.truncations.fill(false);
+        self.final_mask.fill(false);
+        self.reset_called = true;
+        Ok(())
+    }
+
+    /// Draws start states for the copies in `idx` from the shared generator,
+    /// dimension-major as numpy's `uniform(size=(n, len(idx)))`.
+    fn batched_reset_of(&mut self, idx: &[usize], n: usize) {
+        let k = idx.len();
+        if k == 0 {
+            return;
+        }
+        let (low, high) = self.bounds;
+        self.draws.clear();
+        for _ in 0..n * k {
+            let v = self.shared_rng.uniform(low, high);
+            self.draws.push(v);
+        }
+        let mut one = [0.0f64; 16];
+        for (c, &i) in idx.iter().enumerate() {
+            for d in 0..n {
+                one[d] = self.draws[d * k + c];
+            }
+            let slot = &mut self.slots[i];
+            slot.dynamics.reset_from_draws(&one[..n]);
+            slot.steps = 0;
+        }
+    }
+
+    fn check_obs_len(&self, obs: &[f32]) -> Result<(), EnvError> {
+        let want = self.num_envs() * self.single_observation_space.dim();
+        if obs.len() != want {
+            return Err(EnvError::InvalidConfig(format!(
+                "observation buffer has {} floats, expected {want}",
+                obs.len()
+            )));
+        }
+        Ok(())
+    }
+
+    fn validate(&self, actions: &BatchAction<'_>) -> Result<(), EnvError> {
+        let n = self.num_envs();
+        match (actions, &self.single_action_space) {
+            (BatchAction::Discrete(a), Space::Discrete(d)) => {
+                if a.len() != n {
+                    return Err(EnvError::BatchShape { expected: n, got: a.len() });
+                }
+                if let Some(bad) = a.iter().find(|&&x| !d.contains(x)) {
+                    return Err(EnvError::InvalidAction { action: bad.to_string(), space: d.to_string() });
+                }
+            }
+            (BatchAction::Continuous(a), Space::Box(b)) => {
+                let dim = b.dim();
+                if a.len() != n * dim {
+                    return Err(EnvError::BatchShape { expected: n, got: a.len() / dim.max(1) });
+                }
+                if let Some(bad) = a.iter().find(|v| !v.is_finite()) {
+                    return Err(EnvError::InvalidAction { action: bad.to_string(), space: b.to_string() });
+                }
+            }
+            (_, space) => {
+                return Err(EnvError::InvalidAction {
+                    action: "batch of the wrong kind".into(),
+                    space: space.to_string(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Steps every copy with its action; results in the internal buffers.
+    pub fn step(&mut self, actions: BatchAction<'_>) -> Result<&[f32], EnvError> {
+        let mut obs = std::mem::take(&mut self.obs);
+        let r = self.step_into(actions, &mut obs);
+        self.obs = obs;
+        r.map(|_| self.obs.as_slice())
+    }
+
+    /// [`VectorEnv::step`] writing observations into `obs_out`
+    /// (`num_envs x obs_dim`), e.g. a freshly allocated numpy array.
+    pub fn step_into(&mut self, actions: BatchAction<'_>, obs_out: &mut [f32]) -> Result<(), EnvError> {
+        if self.closed {
+            return Err(EnvError::Closed);
+        }
+        if !self.reset_called {
+            return Err(EnvError::ResetNeeded);
+        }
+        self.check_obs_len(obs_out)?;
+        self.validate(&actions)?;
+        let dim = self.single_observation_space.dim();
+        let act_dim = match &self.single_action_space {
+            Space::Box(b) => b.dim(),
+            Space::Discrete(_) => 1,
+        };
+        let mode = self.config.autoreset_mode;
+        let shared = self.config.rng_mode == RngMode::Shared;
+        let max_steps = self.config.max_episode_steps;
+        let inj = self.injection.as_ref();
+        let n = self.num_envs();
+
+        let work = |i: usize, slot: &mut Slot<D>, out: Out<'_>| {
+            let action = match actions {
+                BatchAction::Discrete(a) => Action::Discrete(a[i]),
+                BatchAction::Continuous(a) => Action::Continuous(&a[i * act_dim..(i + 1) * act_dim]),
+            };
+            step_slot(slot, action, out, mode, shared, max_steps, inj);
+        };
+
+        {
+            let slots = &mut self.slots;
+            let rewards = &mut self.rewards;
+            let terms = &mut self.terminations;
+            let truncs = &mut self.truncations;
+            let finals = &mut self.final_obs;
+            let fmask = &mut self.final_mask;
+            match &self.pool {
+                None if self.config.num_threads == 1 => {
+                    for (i, (((((slot, o), r), t), tr), (fo, ff))) in slots
+                        .iter_mut()
+                        .zip(obs_out.chunks_exact_mut(dim))
+                        .zip(rewards.iter_mut())
+                        .zip(terms.iter_mut())
+                        .zip(truncs.iter_mut())
+                        .zip(finals.chunks_exact_mut(dim).zip(fmask.iter_mut()))
+                        .enumerate()
+                    {
+                        work(i, slot, Out { obs: o, reward: r, terminated: t, truncated: tr, final_obs: fo, final_flag: ff });
+                    }
+                }
+                pool => {
+                    let mut run = || {
+                        slots
+                            .par_iter_mut()
+                            .zip(obs_out.par_chunks_exact_mut(dim))
+                            .zip(rewards.par_iter_mut())
+                            .zip(terms.par_iter_mut())
+                            .zip(truncs.par_iter_mut())
+                            .zip(finals.par_chunks_exact_mut(dim).zip(fmask.par_iter_mut()))
+                            .enumerate()
+                            .with_min_len(64)
+                            .for_each(|(i, (((((slot, o), r), t), tr), (fo, ff)))| {
+                                work(i, slot, Out { obs: o, reward: r, terminated: t, truncated: tr, final_obs: fo, final_flag: ff });
+                            });
+                    };
+                    match pool {
+                        Some(p) => p.install(run),
+                        None => run(),
+                    }
+                }
+            }
+        }
+
+        if shared {
+            // Resets that draw from the batch generator run after the
+            // parallel phase, in index order, so the draw order (and the
+            // result) does not depend on the thread count.
+            let mut pending = std::mem::take(&mut self.pending);
+            pending.clear();
+            pending.extend(self.slots.iter().enumerate().filter(|(_, s)| s.pending_reset).map(|(i, _)| i));
+            if let Some(Ok((ndraws, _, _))) = self.slots[0].dynamics.batched_reset(&ResetOptions::default()) {
+                self.batched_reset_of(&pending, ndraws);
+            }
+            let inj = self.injection.as_ref();
+            for &i in &pending {
+                let slot = &mut self.slots[i];
+                slot.pending_reset = false;
+                slot.done = false;
+                observe(slot, inj, &mut obs_out[i * dim..(i + 1) * dim]);
+            }
+            self.pending = pending;
+        }
+        let _ = n;
+        Ok(())
+    }
+}
+
+#[inline]
+fn observe<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInjection>, row: &mut [f32]) {
+    match inj {
+        Some(inj) => {
+            slot.dynamics.observe(&mut slot.base);
+            inj.inject(&slot.base, &mut slot.noise, row);
+        }
+        None => slot.dynamics.observe(row),
+    }
+}
+
+/// Resets one copy from its own generator with the default options, as
+/// `SyncVectorEnv` does (`env.reset()` without options).
+#[inline]
+fn reset_own<D: Dynamics>(slot: &mut Slot<D>) {
+    // The default options are always valid; an error cannot occur here.
+    let _ = slot.dynamics.reset(&mut slot.rng, &ResetOptions::default());
+    slot.steps = 0;
+}
+
+#[inline]
+fn step_slot<D: Dynamics>(
+    slot: &mut Slot<D>,
+    action: Action<'_>,
+    out: Out<'_>,
+    mode: AutoresetMode,
+    shared: bool,
+    max_steps: u32,
+    inj: Option<&SpuriousInjection>,
+) {
+    *out.final_flag = false;
+    if mode == AutoresetMode::NextStep && slot.done {
+        *out.reward = 0.0;
+        *out.terminated = false;
+        *out.truncated = false;
+        if shared {
+            slot.pending_reset = true;
+        } else {
+            reset_own(slot);
+            slot.done = false;
+            observe(slot, inj, out.obs);
+        }
+        return;
+    }
+    // Actions were validated for the whole batch before any copy stepped.
+    let t = slot.dynamics.step(action, &mut slot.rng).unwrap_or_default();
+    slot.steps = slot.steps.saturating_add(1);
+    let truncated = slot.steps >= max_steps;
+    *out.reward = t.reward;
+    *out.terminated = t.terminated;
+    *out.truncated = truncated;
+    let ended = t.terminated || truncated;
+    match mode {
+        AutoresetMode::NextStep => {
+            observe(slot, inj, out.obs);
+            slot.done = ended;
+        }
+        AutoresetMode::SameStep => {
+            if ended {
+                observe(slot, inj, out.final_obs);
+                *out.final_flag = true;
+                if shared {
+                    slot.pending_reset = true;
+                } else {
+                    reset_own(slot);
+                    observe(slot, inj, out.obs);
+                }
+            } else {
+                observe(slot, inj, out.obs);
+            }
+            slot.done = false;
+        }
+    }
+}
