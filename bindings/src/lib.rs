@@ -1,0 +1,481 @@
+//! Python bindings of `ibc-envs`: the native core of the `ibc_gym` package.
+//!
+//! The Python classes in `ibc_gym.envs` and `ibc_gym.vector` are the public
+//! API (gymnasium `Env`/`VectorEnv` subclasses); this module holds the Rust
+//! objects they delegate to. Every Rust error becomes the Python exception
+//! gymnasium raises in the same situation; nothing panics across the FFI.
+
+use ibc_envs::registry::BatchEnv;
+use ibc_envs::seeding::Pcg64State;
+use ibc_envs::vector::{AutoresetMode, BatchAction, RngMode, VectorConfig};
+use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Space, SpuriousConfig, Task};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyInt, PyTuple};
+use pyo3::{intern, IntoPyObjectExt};
+
+fn gym_error(py: Python<'_>, name: &str, msg: String) -> PyErr {
+    match py
+        .import("gymnasium.error")
+        .and_then(|m| m.getattr(name))
+        .and_then(|cls| cls.call1((msg.clone(),)))
+    {
+        Ok(exc) => PyErr::from_value(exc),
+        Err(_) => PyRuntimeError::new_err(msg),
+    }
+}
+
+fn to_py_err(py: Python<'_>, e: EnvError) -> PyErr {
+    match e {
+        EnvError::InvalidAction { .. } | EnvError::ResetNeeded => PyAssertionError::new_err(e.to_string()),
+        EnvError::Closed => gym_error(
+            py,
+            "ClosedEnvironmentError",
+            "Trying to use an environment after it was closed.".into(),
+        ),
+        EnvError::BatchShape { .. } => PyAssertionError::new_err(e.to_string()),
+        EnvError::InvalidOption(_) | EnvError::InvalidConfig(_) => PyValueError::new_err(e.to_string()),
+        EnvError::Render(_) => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+fn invalid_action(action: &Bound<'_, PyAny>) -> PyErr {
+    let repr = action.repr().map(|r| r.to_string()).unwrap_or_else(|_| "<action>".into());
+    let ty = action.get_type().str().map(|s| s.to_string()).unwrap_or_default();
+    PyAssertionError::new_err(format!("{repr} ({ty}) invalid"))
+}
+
+/// gymnasium's `Discrete.contains` rules: a Python int (bool included) or a
+/// numpy integer scalar / 0-d integer array.
+fn extract_discrete(action: &Bound<'_, PyAny>) -> Option<i64> {
+    if let Ok(i) = action.cast::<PyInt>() {
+        return i.extract::<i64>().ok();
+    }
+    let py = action.py();
+    let dtype = action.getattr(intern!(py, "dtype")).ok()?;
+    let kind: String = dtype.getattr(intern!(py, "kind")).ok()?.extract().ok()?;
+    if kind != "i" && kind != "u" {
+        return None;
+    }
+    let shape: Vec<usize> = action.getattr(intern!(py, "shape")).ok()?.extract().ok()?;
+    if !shape.is_empty() {
+        return None;
+    }
+    action.call_method0(intern!(py, "__int__")).ok()?.extract::<i64>().ok()
+}
+
+fn parse_spec(
+    task: &str,
+    env_index: Option<i64>,
+    spurious: Option<&str>,
+    sutton_barto_reward: bool,
+    max_episode_steps: Option<u32>,
+) -> PyResult<EnvSpec> {
+    let task: Task = task.parse().map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
+    let mut spec = EnvSpec::new(task);
+    spec.cartpole.sutton_barto_reward = sutton_barto_reward;
+    spec.max_episode_steps = max_episode_steps;
+    if let Some(e) = env_index {
+        if e < 0 {
+            return Err(PyValueError::new_err(format!("env_index must be a non-negative integer, got {e}")));
+        }
+        let e = u32::try_from(e).map_err(|_| PyValueError::new_err(format!("env_index {e} is too large")))?;
+        spec.env_index = Some(e);
+    }
+    if let Some(json) = spurious {
+        spec.spurious = serde_json::from_str::<SpuriousConfig>(json)
+            .map_err(|e| PyValueError::new_err(format!("invalid spurious configuration: {e}")))?;
+    }
+    // Building the injection validates the configuration.
+    spec.injection().map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(spec)
+}
+
+fn frame<'py>(py: Python<'py>, img: &RgbImage) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let flat = PyArray1::from_slice(py, &img.pixels);
+    flat.reshape([img.height as usize, img.width as usize, 3])
+}
+
+fn rng_tuple(s: Pcg64State) -> (u128, u128, bool, u32) {
+    (s.state, s.inc, s.has_uint32, s.uinteger)
+}
+
+/// One environment (the unwrapped gymnasium env; time limits are the
+/// Python `TimeLimit` wrapper's job).
+#[pyclass(module = "ibc_gym._core", name = "Env")]
+struct PyEnv {
+    env: Box<dyn Env>,
+    spec: EnvSpec,
+    warned: bool,
+}
+
+#[pymethods]
+impl PyEnv {
+    #[new]
+    #[pyo3(signature = (task, env_index=None, spurious=None, sutton_barto_reward=false))]
+    fn new(task: &str, env_index: Option<i64>, spurious: Option<&str>, sutton_barto_reward: bool) -> PyResult<Self> {
+        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, Some(0))?;
+        let env = ibc_envs::make(&spec).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Self { env, spec, warned: false })
+    }
+
+    /// Resets; returns the first observation.
+    #[pyo3(signature = (seed=None, low=None, high=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        low: Option<f64>,
+        high: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let opts = ResetOptions { low, high };
+        let (obs, _) = self.env.reset(seed, &opts).map_err(|e| to_py_err(py, e))?;
+        Ok(PyArray1::from_slice(py, obs))
+    }
+
+    /// Steps; returns `(obs, reward, terminated, truncated, info)`.
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+        let buf: Vec<f32>;
+        let act = match self.env.action_space() {
+            Space::Discrete(_) => match extract_discrete(action) {
+                Some(a) => Action::Discrete(a),
+                None => return Err(invalid_action(action)),
+            },
+            Space::Box(b) => {
+                let arr = py
+                    .import(intern!(py, "numpy"))?
+                    .call_method1(intern!(py, "asarray"), (action, intern!(py, "float32")))
+                    .map_err(|_| invalid_action(action))?;
+                let arr = arr.cast_into::<PyArray1<f32>>().map_err(|_| invalid_action(action))?;
+                buf = arr.to_vec().map_err(|_| invalid_action(action))?;
+                if buf.len() != b.dim() {
+                    return Err(invalid_action(action));
+                }
+                if buf.iter().any(|v| !v.is_finite()) {
+                    return Err(PyValueError::new_err(format!(
+                        "action {buf:?} contains NaN or infinity"
+                    )));
+                }
+                Action::Continuous(&buf)
+            }
+        };
+        let step = match self.env.step(act) {
+            Ok(s) => s,
+            Err(EnvError::InvalidAction { .. }) => return Err(invalid_action(action)),
+            Err(e) => return Err(to_py_err(py, e)),
+        };
+        let obs = PyArray1::from_slice(py, step.obs);
+        let (reward, terminated, truncated, warning) = (step.reward, step.terminated, step.truncated, step.info.warning);
+        if let Some(msg) = warning {
+            if !self.warned {
+                py.import(intern!(py, "gymnasium.logger"))?.call_method1(intern!(py, "warn"), (msg,))?;
+            }
+        }
+        let info = PyDict::new(py);
+        PyTuple::new(
+            py,
+            [
+                obs.into_any(),
+                reward.into_bound_py_any(py)?,
+                terminated.into_bound_py_any(py)?,
+                truncated.into_bound_py_any(py)?,
+                info.into_any(),
+            ],
+        )
+    }
+
+    /// The current frame, `(H, W, 3)` uint8.
+    fn render<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let img = self.env.render().map_err(|e| to_py_err(py, e))?;
+        frame(py, &img)
+    }
+
+    fn close(&mut self) {
+        self.env.close();
+    }
+
+    fn obs_low<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.env.observation_space().low)
+    }
+
+    fn obs_high<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.env.observation_space().high)
+    }
+
+    /// `("discrete", n, start)` or `("box", low, high)`.
+    fn action_space_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        match self.env.action_space() {
+            Space::Discrete(d) => ("discrete", d.n, d.start).into_pyobject(py),
+            Space::Box(b) => (
+                "box",
+                PyArray1::from_slice(py, &b.low),
+                PyArray1::from_slice(py, &b.high),
+            )
+                .into_pyobject(py),
+        }
+    }
+
+    /// `(state, inc, has_uint32, uinteger)` of the PCG64 generator.
+    fn rng_state(&self) -> (u128, u128, bool, u32) {
+        rng_tuple(self.env.np_random().state())
+    }
+
+    fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
+        self.env.np_random_mut().set_state(Pcg64State { state, inc, has_uint32, uinteger });
+    }
+
+    fn true_cause_mask(&self) -> Vec<bool> {
+        self.env.true_cause_mask()
+    }
+
+    /// The injection of this env as JSON (mixing matrix included), or None.
+    fn injection_json(&self) -> PyResult<Option<String>> {
+        match self.spec.injection() {
+            Ok(Some(inj)) => serde_json::to_string(&inj).map(Some).map_err(|e| PyRuntimeError::new_err(e.to_string())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(PyValueError::new_err(e.to_string())),
+        }
+    }
+
+    fn spec_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.spec).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// The complete mutable state as JSON (for pickling).
+    fn snapshot(&self) -> PyResult<String> {
+        serde_json::to_string(&self.env.snapshot()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    fn restore(&mut self, py: Python<'_>, snapshot: &str) -> PyResult<()> {
+        let v: serde_json::Value =
+            serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))?;
+        self.env.restore(&v).map_err(|e| to_py_err(py, e))
+    }
+}
+
+fn parse_mode(autoreset_mode: &str) -> PyResult<AutoresetMode> {
+    match autoreset_mode.to_ascii_lowercase().as_str() {
+        "next_step" | "nextstep" => Ok(AutoresetMode::NextStep),
+        "same_step" | "samestep" => Ok(AutoresetMode::SameStep),
+        other => Err(PyValueError::new_err(format!(
+            "unsupported autoreset_mode {other:?}: expected NextStep or SameStep"
+        ))),
+    }
+}
+
+fn parse_rng_mode(rng_mode: &str) -> PyResult<RngMode> {
+    match rng_mode {
+        "shared" => Ok(RngMode::Shared),
+        "per_env" => Ok(RngMode::PerEnv),
+        other => Err(PyValueError::new_err(format!("rng_mode must be 'shared' or 'per_env', got {other:?}"))),
+    }
+}
+
+/// A batch of environments stepped in one call.
+#[pyclass(module = "ibc_gym._core", name = "VectorEnv")]
+struct PyVectorEnv {
+    env: Box<dyn BatchEnv>,
+    spec: EnvSpec,
+}
+
+#[pymethods]
+impl PyVectorEnv {
+    #[new]
+    #[pyo3(signature = (task, num_envs, env_index=None, spurious=None, sutton_barto_reward=false,
+        autoreset_mode="next_step", rng_mode="per_env", max_episode_steps=500, num_threads=1))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        task: &str,
+        num_envs: usize,
+        env_index: Option<i64>,
+        spurious: Option<&str>,
+        sutton_barto_reward: bool,
+        autoreset_mode: &str,
+        rng_mode: &str,
+        max_episode_steps: u32,
+        num_threads: usize,
+    ) -> PyResult<Self> {
+        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, None)?;
+        let config = VectorConfig {
+            num_envs,
+            autoreset_mode: parse_mode(autoreset_mode)?,
+            rng_mode: parse_rng_mode(rng_mode)?,
+            max_episode_steps,
+            num_threads,
+        };
+        let env = ibc_envs::make_vec(&spec, config).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Self { env, spec })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.env.num_envs()
+    }
+
+    #[pyo3(signature = (seed=None, seeds=None, low=None, high=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        seeds: Option<Vec<Option<u64>>>,
+        low: Option<f64>,
+        high: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let opts = ResetOptions { low, high };
+        let n = self.env.num_envs();
+        let dim = self.env.single_observation_space().dim();
+        let out = unsafe { PyArray2::<f32>::new(py, [n, dim], false) };
+        match seeds {
+            Some(seeds) => {
+                self.env.reset_with_seeds(&seeds, &opts).map_err(|e| to_py_err(py, e))?;
+                let src = self.env.obs();
+                // SAFETY: `out` was just created and is not shared.
+                unsafe { out.as_slice_mut() }
+                    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?
+                    .copy_from_slice(src);
+            }
+            None => {
+                // SAFETY: `out` was just created, is contiguous and not shared.
+                let slice = unsafe { out.as_slice_mut() }.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+                self.env.reset_into(seed, &opts, slice).map_err(|e| to_py_err(py, e))?;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Steps; returns `(obs, rewards, terminations, truncations, final_obs,
+    /// final_mask)` where the last two are None unless a copy ended in
+    /// SameStep mode.
+    #[pyo3(signature = (actions, reward_f32=false))]
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, reward_f32: bool) -> PyResult<Bound<'py, PyTuple>> {
+        let n = self.env.num_envs();
+        let dim = self.env.single_observation_space().dim();
+        let np = py.import(intern!(py, "numpy"))?;
+        let owned;
+        let mut act_vec: Vec<f32> = Vec::new();
+        let batch = match self.env.single_action_space() {
+            Space::Discrete(_) => {
+                owned = match actions.cast::<PyArray1<i64>>() {
+                    Ok(a) => a.clone(),
+                    Err(_) => {
+                        let arr = np
+                            .call_method1(intern!(py, "asarray"), (actions,))
+                            .map_err(|_| invalid_action(actions))?;
+                        let kind: String = arr.getattr(intern!(py, "dtype"))?.getattr(intern!(py, "kind"))?.extract()?;
+                        if kind != "i" && kind != "u" {
+                            return Err(invalid_action(actions));
+                        }
+                        arr.call_method1(intern!(py, "astype"), (intern!(py, "int64"),))?
+                            .cast_into::<PyArray1<i64>>()
+                            .map_err(|_| invalid_action(actions))?
+                    }
+                };
+                if owned.ndim() != 1 || owned.len() != n {
+                    return Err(invalid_action(actions));
+                }
+                None
+            }
+            Space::Box(b) => {
+                let arr = np
+                    .call_method1(intern!(py, "asarray"), (actions, intern!(py, "float32")))
+                    .map_err(|_| invalid_action(actions))?
+                    .cast_into::<PyArray2<f32>>()
+                    .map_err(|_| invalid_action(actions))?;
+                if arr.shape() != [n, b.dim()] {
+                    return Err(invalid_action(actions));
+                }
+                act_vec = arr.to_vec().map_err(|_| invalid_action(actions))?;
+                owned = PyArray1::<i64>::zeros(py, 0, false);
+                Some(())
+            }
+        };
+        let ro = owned.readonly();
+        let discrete_slice = ro.as_slice().map_err(|_| invalid_action(actions))?;
+        let batch = match batch {
+            None => BatchAction::Discrete(discrete_slice),
+            Some(()) => BatchAction::Continuous(&act_vec),
+        };
+        let out = unsafe { PyArray2::<f32>::new(py, [n, dim], false) };
+        {
+            // SAFETY: `out` was just created, is contiguous and not shared.
+            let slice = unsafe { out.as_slice_mut() }.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+            match self.env.step_into(batch, slice) {
+                Ok(()) => {}
+                Err(EnvError::InvalidAction { .. }) | Err(EnvError::BatchShape { .. }) => {
+                    return Err(invalid_action(actions));
+                }
+                Err(e) => return Err(to_py_err(py, e)),
+            }
+        }
+        let rewards = if reward_f32 {
+            let v: Vec<f32> = self.env.rewards().iter().map(|&r| r as f32).collect();
+            PyArray1::from_vec(py, v).into_any()
+        } else {
+            PyArray1::from_slice(py, self.env.rewards()).into_any()
+        };
+        let terms = PyArray1::from_slice(py, self.env.terminations());
+        let truncs = PyArray1::from_slice(py, self.env.truncations());
+        let mask = self.env.final_mask();
+        let (final_obs, final_mask) = if mask.iter().any(|&m| m) {
+            let fo = PyArray1::from_slice(py, self.env.final_obs()).reshape([n, dim])?;
+            (fo.into_any(), PyArray1::from_slice(py, mask).into_any())
+        } else {
+            (py.None().into_bound(py), py.None().into_bound(py))
+        };
+        PyTuple::new(py, [out.into_any(), rewards, terms.into_any(), truncs.into_any(), final_obs, final_mask])
+    }
+
+    fn render<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyArray3<u8>>>> {
+        let frames = self.env.render().map_err(|e| to_py_err(py, e))?;
+        frames.iter().map(|f| frame(py, f)).collect()
+    }
+
+    fn close(&mut self) {
+        self.env.close();
+    }
+
+    fn obs_low<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.env.single_observation_space().low)
+    }
+
+    fn obs_high<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.env.single_observation_space().high)
+    }
+
+    fn rng_state(&self) -> (u128, u128, bool, u32) {
+        rng_tuple(self.env.np_random().state())
+    }
+
+    fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
+        self.env.np_random_mut().set_state(Pcg64State { state, inc, has_uint32, uinteger });
+    }
+
+    fn true_cause_mask(&self) -> Vec<bool> {
+        self.env.true_cause_mask()
+    }
+
+    fn spec_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.spec).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+}
+
+/// The mixing matrix of an unseen environment (row-major `d x k`).
+#[pyfunction]
+fn unseen_mixing(task: &str, env_index: u32, d: usize, k: usize) -> PyResult<Vec<f64>> {
+    let task: Task = task.parse().map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
+    if k == 0 || k > d {
+        return Err(PyValueError::new_err(format!("need 1 <= k <= d, got d={d}, k={k}")));
+    }
+    Ok(ibc_envs::spurious::unseen_mixing(task.id(), env_index, d, k))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEnv>()?;
+    m.add_class::<PyVectorEnv>()?;
+    m.add_function(wrap_pyfunction!(unseen_mixing, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    let _ = PyTypeError::new_err("");
+    Ok(())
+}

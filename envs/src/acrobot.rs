@@ -93,6 +93,22 @@ pub struct Acrobot {
     state: Option<AcrobotState>,
 }
 
+unsafe extern "C" {
+    /// The C library's `pow`, which numpy's float64 scalar `**` calls.
+    #[link_name = "pow"]
+    fn libm_pow(x: f64, y: f64) -> f64;
+}
+
+/// `x**2` on a numpy float64 scalar: the C library's `pow(x, 2.0)`, which is
+/// not always the correctly rounded `x * x` (glibc's pow is accurate to
+/// about 0.52 ulp). The exponent goes through `black_box` so the compiler
+/// cannot fold the call into a multiplication.
+#[inline(always)]
+fn np_square(x: f64) -> f64 {
+    // SAFETY: `pow` is a pure C function on two doubles.
+    unsafe { libm_pow(x, std::hint::black_box(2.0)) }
+}
+
 #[inline(always)]
 fn dsdt(s: &[f64; 5]) -> [f64; 5] {
     let m1 = LINK_MASS_1;
@@ -109,11 +125,11 @@ fn dsdt(s: &[f64; 5]) -> [f64; 5] {
     let d1 = m1 * (lc1 * lc1) + m2 * ((l1 * l1) + (lc2 * lc2) + 2.0 * l1 * lc2 * cos_t2) + i1 + i2;
     let d2 = m2 * ((lc2 * lc2) + l1 * lc2 * cos_t2) + i2;
     let phi2 = m2 * lc2 * G * (theta1 + theta2 - PI / 2.0).cos();
-    let phi1 = -m2 * l1 * lc2 * (dtheta2 * dtheta2) * sin_t2 - 2.0 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin_t2
+    let phi1 = -m2 * l1 * lc2 * np_square(dtheta2) * sin_t2 - 2.0 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin_t2
         + (m1 * lc1 + m2 * l1) * G * (theta1 - PI / 2.0).cos()
         + phi2;
-    let ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * (dtheta1 * dtheta1) * sin_t2 - phi2)
-        / (m2 * (lc2 * lc2) + i2 - (d2 * d2) / d1);
+    let ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * np_square(dtheta1) * sin_t2 - phi2)
+        / (m2 * (lc2 * lc2) + i2 - np_square(d2) / d1);
     let ddtheta1 = -(d2 * ddtheta2 + phi1) / d1;
     [dtheta1, dtheta2, ddtheta1, ddtheta2, 0.0]
 }

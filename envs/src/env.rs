@@ -97,7 +97,7 @@ pub struct Transition {
 }
 
 /// A gymnasium environment: spaces, seeded reset, step, render.
-pub trait Env: Send {
+pub trait Env: Send + Sync {
     /// The gymnasium id of the underlying task, e.g. `CartPole-v1`.
     fn id(&self) -> &str;
     /// The observation space.

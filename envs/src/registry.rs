@@ -153,7 +153,7 @@ pub fn make(spec: &EnvSpec) -> Result<Box<dyn Env>, EnvError> {
 }
 
 /// A type-erased vector env (what [`make_vec`] returns).
-pub trait BatchEnv: Send {
+pub trait BatchEnv: Send + Sync {
     /// Number of copies.
     fn num_envs(&self) -> usize;
     /// The observation space of one copy.

@@ -1,0 +1,61 @@
+"""ibc_gym: multi-environment control tasks with spurious correlates.
+
+Importing the package registers, in gymnasium's registry:
+
+- ``ibc_gym/CartPole-v1`` (500 steps, threshold 475)
+- ``ibc_gym/Acrobot-v1`` (500 steps, threshold -100)
+
+each with a native ``vector_entry_point``. ``gymnasium.make(id)`` is the
+plain task, bit for bit with gymnasium's; ``gymnasium.make(id, env_index=e)``
+is environment ``e`` with spurious dims injected (0 and 1 train, ``e >= 2``
+unseen). ``gymnasium.make("ibc_gym:ibc_gym/CartPole-v1")`` imports the
+package on the fly.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from . import _core
+from .envs import AcrobotEnv, CartPoleEnv, RustEnv
+from .vector import AcrobotVectorEnv, CartPoleVectorEnv, RustVectorEnv
+
+__version__ = _core.__version__
+
+__all__ = [
+    "AcrobotEnv",
+    "AcrobotVectorEnv",
+    "CartPoleEnv",
+    "CartPoleVectorEnv",
+    "RustEnv",
+    "RustVectorEnv",
+    "unseen_mixing",
+]
+
+_REGISTRATIONS = [
+    ("ibc_gym/CartPole-v1", "ibc_gym.envs:CartPoleEnv", "ibc_gym.vector:CartPoleVectorEnv", 500, 475.0),
+    ("ibc_gym/Acrobot-v1", "ibc_gym.envs:AcrobotEnv", "ibc_gym.vector:AcrobotVectorEnv", 500, -100.0),
+]
+
+
+def unseen_mixing(task: str, env_index: int, d: int = 3, k: int = 3):
+    """The mixing matrix (``d x k``) of unseen environment ``env_index``."""
+    import numpy as np
+
+    return np.asarray(_core.unseen_mixing(task, env_index, d, k)).reshape(d, k)
+
+
+def _register() -> None:
+    for env_id, entry, vector_entry, steps, threshold in _REGISTRATIONS:
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point=entry,
+            vector_entry_point=vector_entry,
+            max_episode_steps=steps,
+            reward_threshold=threshold,
+        )
+
+
+_register()

@@ -1,0 +1,348 @@
+"""Single environments: gymnasium ``Env`` subclasses backed by Rust.
+
+Each class mirrors its gymnasium counterpart (spaces, reward, reset
+options, render modes, the warnings it logs) and adds the multi-environment
+injection: ``env_index=None`` is the plain task; ``env_index=e`` appends
+the spurious dims and the indicator of environment ``e`` (0 and 1 are the
+training environments, any ``e >= 2`` is unseen).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import error, spaces
+
+from . import _core
+from ._spurious import check_env_index, spurious_json
+
+_U64 = 2**64
+
+
+def _generator_from_state(state: tuple[int, int, bool, int], gen: np.random.Generator | None) -> np.random.Generator:
+    s, inc, has32, u32 = state
+    if gen is None:
+        gen = np.random.Generator(np.random.PCG64())
+    gen.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": s, "inc": inc},
+        "has_uint32": int(has32),
+        "uinteger": u32,
+    }
+    return gen
+
+
+def _state_of(gen: np.random.Generator) -> tuple[int, int, bool, int]:
+    st = gen.bit_generator.state
+    if st.get("bit_generator") != "PCG64":
+        raise TypeError(f"ibc_gym envs run on PCG64; cannot adopt a {st.get('bit_generator')} generator")
+    return (int(st["state"]["state"]), int(st["state"]["inc"]), bool(st["has_uint32"]), int(st["uinteger"]))
+
+
+def parse_reset_options(options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+    """gymnasium's ``maybe_parse_reset_bounds``, leaving defaults to Rust."""
+    if options is None:
+        return None, None
+    out = []
+    for key in ("low", "high"):
+        if key not in options:
+            out.append(None)
+            continue
+        x = options[key]
+        try:
+            out.append(float(x))
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"An option ({x}) could not be converted to a float.") from e
+    return out[0], out[1]
+
+
+def check_seed(seed: Any) -> int | None:
+    """gymnasium's seed rules, plus the 64-bit range the Rust core takes."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise error.Error(f"Seed must be a python integer, actual type: {type(seed)}")
+    if seed >= _U64:
+        raise error.Error(f"Seed must be below 2**64 for ibc_gym environments, got {seed}")
+    return seed
+
+
+class RustEnv(gym.Env[np.ndarray, Any]):
+    """Common base of the Rust-backed environments (not registered itself)."""
+
+    _task: ClassVar[str]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        *,
+        num_spurious: int | None = None,
+        source_dims: list[int] | None = None,
+        train_mixing: list[Any] | None = None,
+        noise_std: float | None = None,
+        indicator: bool | None = None,
+        **task_kwargs: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        env_index = check_env_index(env_index)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator)
+        self._init_kwargs = dict(
+            render_mode=render_mode,
+            env_index=env_index,
+            num_spurious=num_spurious,
+            source_dims=source_dims,
+            train_mixing=train_mixing,
+            noise_std=noise_std,
+            indicator=indicator,
+            **task_kwargs,
+        )
+        self.render_mode = render_mode
+        self.env_index = env_index
+        self._core = _core.Env(self._task, env_index, cfg, **task_kwargs)
+        self._core_step = self._core.step
+        self.observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
+        info = self._core.action_space_info()
+        if info[0] == "discrete":
+            self.action_space = spaces.Discrete(int(info[1]), start=int(info[2]))
+        else:
+            self.action_space = spaces.Box(info[1], info[2], dtype=np.float32)
+        self._ibc_gen: np.random.Generator | None = None
+        self._ibc_gen_state: tuple[int, int, bool, int] | None = None
+        self._ibc_seeded = False
+        self._closed = False
+        self._window = None
+        self._clock = None
+
+    # -- gymnasium API -------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        seed = check_seed(seed)
+        low, high = parse_reset_options(options)
+        if seed is not None:
+            self._np_random_seed = seed
+        else:
+            self._push_python_generator()
+            if not self._ibc_seeded:
+                # Like gymnasium: the first unseeded reset seeds from OS entropy.
+                seq = np.random.SeedSequence()
+                self._core.set_rng_state(*_state_of(np.random.Generator(np.random.PCG64(seq))))
+                self._np_random_seed = int(seq.entropy)
+        self._ibc_seeded = True
+        obs = self._reset_core(seed, low, high)
+        if self.render_mode == "human":
+            self.render()
+        return obs, {}
+
+    def _reset_core(self, seed, low, high):
+        if self._closed:
+            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
+        return self._core.reset(seed, low, high)
+
+    def step(self, action):
+        out = self._core_step(action)
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    def render(self):
+        if self.render_mode is None:
+            assert self.spec is not None or True
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                "You can specify the render_mode at initialization, "
+                f'e.g. gym.make("{self.spec.id if self.spec else "ibc_gym/" + self._task}", render_mode="rgb_array")'
+            )
+            return None
+        try:
+            frame = self._core.render()
+        except AssertionError:
+            return None  # no state yet, as gymnasium's classic-control envs
+        if self.render_mode == "rgb_array":
+            return frame
+        return self._show(frame)
+
+    def _show(self, frame: np.ndarray) -> None:
+        try:
+            import pygame
+        except ImportError as e:
+            raise error.DependencyNotInstalled(
+                'pygame is not installed, run `pip install "ibc_gym[human]"`'
+            ) from e
+        h, w = frame.shape[:2]
+        if self._window is None:
+            pygame.init()
+            pygame.display.init()
+            self._window = pygame.display.set_mode((w, h))
+            self._clock = pygame.time.Clock()
+        surf = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._window.blit(surf, (0, 0))
+        pygame.event.pump()
+        self._clock.tick(self.metadata["render_fps"])
+        pygame.display.flip()
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            pygame.quit()
+            self._window = None
+        self._closed = True
+        self._core.close()
+
+    # -- the generator lives in Rust; np_random mirrors it ---------------
+    def _push_python_generator(self) -> None:
+        gen = self._ibc_gen
+        if gen is not None:
+            st = _state_of(gen)
+            if st != self._ibc_gen_state:
+                self._core.set_rng_state(*st)
+                self._ibc_gen_state = st
+
+    @property
+    def _np_random(self) -> np.random.Generator | None:  # type: ignore[override]
+        if not self._ibc_seeded:
+            return None
+        self._push_python_generator()
+        st = self._core.rng_state()
+        self._ibc_gen = _generator_from_state(st, self._ibc_gen)
+        self._ibc_gen_state = st
+        return self._ibc_gen
+
+    @_np_random.setter
+    def _np_random(self, value: np.random.Generator | None) -> None:
+        if value is None:
+            return
+        st = _state_of(value)
+        self._core.set_rng_state(*st)
+        self._ibc_gen = value
+        self._ibc_gen_state = st
+        self._ibc_seeded = True
+
+    # -- extras ------------------------------------------------------------
+    @property
+    def true_cause_mask(self) -> np.ndarray:
+        """Per observation dim: True for the task's own state, False for injected dims."""
+        return np.asarray(self._core.true_cause_mask(), dtype=bool)
+
+    @property
+    def injection(self) -> dict[str, Any] | None:
+        """The injection of this environment (mixing matrix, noise, indicator), or None."""
+        js = self._core.injection_json()
+        if js is None:
+            return None
+        inj = json.loads(js)
+        d, k = len(inj["source_dims"]), inj["num_spurious"]
+        inj["mixing"] = np.asarray(inj["mixing"]).reshape(d, k)
+        return inj
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The task's raw state (as gymnasium's ``env.unwrapped.state``), read-only."""
+        snap = json.loads(self._core.snapshot())
+        while "dynamics" not in snap:
+            snap = snap["inner"]
+        st = snap["dynamics"]["state"]
+        if st is None:
+            return None
+        if isinstance(st, dict):  # Acrobot: {"Reset": [...]} or {"Stepped": [...]}
+            (kind, vals), = st.items()
+            return np.asarray(vals, dtype=np.float32 if kind == "Reset" else np.float64)
+        return np.asarray(st, dtype=np.float64)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
+                "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["kwargs"])
+        self._core.restore(state["core"])
+        self._ibc_seeded = state["seeded"]
+        self._np_random_seed = state["np_random_seed"]
+        self.spec = state["spec"]
+        self._closed = state["closed"]
+
+    def __repr__(self) -> str:
+        if self.spec is None:
+            return f"<{type(self).__name__} instance>"
+        return f"<{type(self).__name__}<{self.spec.id}>>"
+
+
+class CartPoleEnv(RustEnv):
+    """CartPole-v1 bit for bit with gymnasium, plus spurious injection.
+
+    Observation: ``Box([-4.8, -inf, -0.419, -inf], [4.8, inf, 0.419, inf])``
+    (with ``env_index``: 3 spurious dims and the indicator after them).
+    Action: ``Discrete(2)``. Reward +1 per step (``sutton_barto_reward``:
+    0 and -1 on termination). Start state ``uniform(-0.05, 0.05, 4)``
+    (reset options ``low``/``high``). Terminates at |x| > 2.4 or
+    |theta| > 12 degrees; ``gymnasium.make`` adds the 500-step limit.
+    """
+
+    _task = "CartPole-v1"
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        sutton_barto_reward: bool = False,
+        *,
+        num_spurious: int | None = None,
+        source_dims: list[int] | None = None,
+        train_mixing: list[Any] | None = None,
+        noise_std: float | None = None,
+        indicator: bool | None = None,
+    ) -> None:
+        super().__init__(
+            render_mode,
+            env_index,
+            num_spurious=num_spurious,
+            source_dims=source_dims,
+            train_mixing=train_mixing,
+            noise_std=noise_std,
+            indicator=indicator,
+            sutton_barto_reward=bool(sutton_barto_reward),
+        )
+
+
+class AcrobotEnv(RustEnv):
+    """Acrobot-v1 bit for bit with gymnasium, plus spurious injection.
+
+    Observation: ``[cos th1, sin th1, cos th2, sin th2, thd1, thd2]``
+    (with ``env_index``: 3 spurious dims and the indicator after them).
+    Action: ``Discrete(3)`` (torque -1, 0, +1). Reward -1 per step, 0 on the
+    terminal step. Start state ``uniform(-0.1, 0.1, 4)`` as float32.
+    Terminates when the tip rises above the target line;
+    ``gymnasium.make`` adds the 500-step limit.
+    """
+
+    _task = "Acrobot-v1"
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        *,
+        num_spurious: int | None = None,
+        source_dims: list[int] | None = None,
+        train_mixing: list[Any] | None = None,
+        noise_std: float | None = None,
+        indicator: bool | None = None,
+    ) -> None:
+        super().__init__(
+            render_mode,
+            env_index,
+            num_spurious=num_spurious,
+            source_dims=source_dims,
+            train_mixing=train_mixing,
+            noise_std=noise_std,
+            indicator=indicator,
+        )

@@ -1,0 +1,217 @@
+"""Native vector environments: N copies stepped in one Rust call.
+
+``gymnasium.make_vec("ibc_gym/CartPole-v1", num_envs=n)`` returns a
+:class:`CartPoleVectorEnv`, identical to gymnasium's own
+``CartPoleVectorEnv`` (one generator for the batch, NEXT_STEP autoreset,
+float32 rewards). ``gymnasium.make_vec("ibc_gym/Acrobot-v1", ...)`` returns
+an :class:`AcrobotVectorEnv`, identical to a ``SyncVectorEnv`` of single
+envs (copy ``i`` seeded ``seed + i``). Both also support
+``autoreset_mode=AutoresetMode.SAME_STEP`` and the spurious injection.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import error, spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _core
+from ._spurious import check_env_index, spurious_json
+from .envs import _generator_from_state, _state_of, check_seed, parse_reset_options
+
+
+def _mode(autoreset_mode: Any) -> AutoresetMode:
+    if isinstance(autoreset_mode, AutoresetMode):
+        mode = autoreset_mode
+    else:
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError as e:
+            raise ValueError(f"Invalid autoreset_mode {autoreset_mode!r}") from e
+    if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
+    return mode
+
+
+class RustVectorEnv(VectorEnv):
+    """Common base of the Rust-backed vector envs (not registered itself)."""
+
+    _task: ClassVar[str]
+    _default_rng_mode: ClassVar[str] = "per_env"
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        rng_mode: str | None = None,
+        num_threads: int = 1,
+        num_spurious: int | None = None,
+        source_dims: list[int] | None = None,
+        train_mixing: list[Any] | None = None,
+        noise_std: float | None = None,
+        indicator: bool | None = None,
+        **task_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if max_episode_steps is None or int(max_episode_steps) < 1:
+            raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
+        if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 0:
+            raise ValueError(f"num_threads must be a non-negative int, got {num_threads!r}")
+        mode = _mode(autoreset_mode)
+        rng_mode = rng_mode or self._default_rng_mode
+        env_index = check_env_index(env_index)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator)
+        self._core = _core.VectorEnv(
+            self._task,
+            num_envs,
+            env_index,
+            cfg,
+            autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step",
+            rng_mode=rng_mode,
+            max_episode_steps=int(max_episode_steps),
+            num_threads=num_threads,
+            **task_kwargs,
+        )
+        self._core_step = self._core.step
+        # gymnasium's CartPoleVectorEnv returns float32 rewards, SyncVectorEnv float64.
+        self._reward_f32 = rng_mode == "shared"
+        self.num_envs = num_envs
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_mode = render_mode
+        self.env_index = env_index
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.single_observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.single_action_space = spaces.Discrete(self._n_actions)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._ibc_gen: np.random.Generator | None = None
+        self._ibc_seeded = False
+        self._closed = False
+
+    _n_actions: ClassVar[int]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        if self._closed:
+            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
+        low, high = parse_reset_options(options)
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != self.num_envs:
+                raise ValueError(
+                    f"If seeds are passed as a list the length must match num_envs={self.num_envs} but got length={len(seed)}."
+                )
+            seeds = [check_seed(s) for s in seed]
+            obs = self._core.reset(seeds=seeds, low=low, high=high)
+            if seeds[0] is not None:
+                self._np_random_seed = seeds[0]
+        else:
+            seed = check_seed(seed)
+            if seed is not None:
+                self._np_random_seed = seed
+            obs = self._core.reset(seed=seed, low=low, high=high)
+        self._ibc_seeded = True
+        return obs, {}
+
+    def step(self, actions):
+        obs, rew, term, trunc, final_obs, final_mask = self._core_step(actions, self._reward_f32)
+        if final_mask is None:
+            return obs, rew, term, trunc, {}
+        # SAME_STEP: gymnasium's info layout for the copies that ended.
+        fo = np.empty(self.num_envs, dtype=object)
+        fi = np.empty(self.num_envs, dtype=object)
+        for i in np.flatnonzero(final_mask):
+            fo[i] = final_obs[i]
+            fi[i] = {}
+        infos = {"final_obs": fo, "_final_obs": final_mask.copy(), "final_info": fi, "_final_info": final_mask.copy()}
+        return obs, rew, term, trunc, infos
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                f'You can specify the render_mode at initialization, e.g. gym.make_vec("ibc_gym/{self._task}", render_mode="rgb_array")'
+            )
+            return None
+        return tuple(self._core.render())
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._closed = True
+        self._core.close()
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """A snapshot of the batch generator (copy 0's in per-env mode)."""
+        if not self._ibc_seeded:
+            self.reset()
+        self._ibc_gen = _generator_from_state(self._core.rng_state(), self._ibc_gen)
+        return self._ibc_gen
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._core.set_rng_state(*_state_of(value))
+        self._ibc_gen = value
+        self._np_random_seed = -1
+
+    @property
+    def true_cause_mask(self) -> np.ndarray:
+        """Per observation dim of one copy: True for the task's state, False for injected dims."""
+        return np.asarray(self._core.true_cause_mask(), dtype=bool)
+
+    def __repr__(self) -> str:
+        name = self.spec.id if self.spec is not None else f"ibc_gym/{self._task}"
+        return f"{type(self).__name__}({name}, num_envs={self.num_envs})"
+
+
+class CartPoleVectorEnv(RustVectorEnv):
+    """CartPole-v1 batch, bit for bit with gymnasium's ``CartPoleVectorEnv``."""
+
+    _task = "CartPole-v1"
+    _default_rng_mode = "shared"
+    _n_actions = 2
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        sutton_barto_reward: bool = False,
+        env_index: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(num_envs, max_episode_steps, render_mode, env_index,
+                         sutton_barto_reward=bool(sutton_barto_reward), **kwargs)
+
+
+class AcrobotVectorEnv(RustVectorEnv):
+    """Acrobot-v1 batch, bit for bit with a ``SyncVectorEnv`` of Acrobot-v1."""
+
+    _task = "Acrobot-v1"
+    _default_rng_mode = "per_env"
+    _n_actions = 3
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 15,
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(num_envs, max_episode_steps, render_mode, env_index, **kwargs)
