@@ -10,10 +10,10 @@ use ibc_envs::seeding::Pcg64State;
 use ibc_envs::vector::{AutoresetMode, BatchAction, RngMode, VectorConfig};
 use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Space, SpuriousConfig, Task};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyInt, PyTuple};
-use pyo3::{intern, IntoPyObjectExt};
+use pyo3::{IntoPyObjectExt, intern};
 
 fn gym_error(py: Python<'_>, name: &str, msg: String) -> PyErr {
     match py
@@ -41,7 +41,10 @@ fn to_py_err(py: Python<'_>, e: EnvError) -> PyErr {
 }
 
 fn invalid_action(action: &Bound<'_, PyAny>) -> PyErr {
-    let repr = action.repr().map(|r| r.to_string()).unwrap_or_else(|_| "<action>".into());
+    let repr = action
+        .repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "<action>".into());
     let ty = action.get_type().str().map(|s| s.to_string()).unwrap_or_default();
     PyAssertionError::new_err(format!("{repr} ({ty}) invalid"))
 }
@@ -72,13 +75,17 @@ fn parse_spec(
     sutton_barto_reward: bool,
     max_episode_steps: Option<u32>,
 ) -> PyResult<EnvSpec> {
-    let task: Task = task.parse().map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
+    let task: Task = task
+        .parse()
+        .map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
     let mut spec = EnvSpec::new(task);
     spec.cartpole.sutton_barto_reward = sutton_barto_reward;
     spec.max_episode_steps = max_episode_steps;
     if let Some(e) = env_index {
         if e < 0 {
-            return Err(PyValueError::new_err(format!("env_index must be a non-negative integer, got {e}")));
+            return Err(PyValueError::new_err(format!(
+                "env_index must be a non-negative integer, got {e}"
+            )));
         }
         let e = u32::try_from(e).map_err(|_| PyValueError::new_err(format!("env_index {e} is too large")))?;
         spec.env_index = Some(e);
@@ -107,7 +114,6 @@ fn rng_tuple(s: Pcg64State) -> (u128, u128, bool, u32) {
 struct PyEnv {
     env: Box<dyn Env>,
     spec: EnvSpec,
-    warned: bool,
 }
 
 #[pymethods]
@@ -117,7 +123,7 @@ impl PyEnv {
     fn new(task: &str, env_index: Option<i64>, spurious: Option<&str>, sutton_barto_reward: bool) -> PyResult<Self> {
         let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, Some(0))?;
         let env = ibc_envs::make(&spec).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(Self { env, spec, warned: false })
+        Ok(Self { env, spec })
     }
 
     /// Resets; returns the first observation.
@@ -166,11 +172,12 @@ impl PyEnv {
             Err(e) => return Err(to_py_err(py, e)),
         };
         let obs = PyArray1::from_slice(py, step.obs);
-        let (reward, terminated, truncated, warning) = (step.reward, step.terminated, step.truncated, step.info.warning);
+        let (reward, terminated, truncated, warning) =
+            (step.reward, step.terminated, step.truncated, step.info.warning);
         if let Some(msg) = warning {
-            if !self.warned {
-                py.import(intern!(py, "gymnasium.logger"))?.call_method1(intern!(py, "warn"), (msg,))?;
-            }
+            // gymnasium's own envs log through gymnasium.logger.warn.
+            py.import(intern!(py, "gymnasium.logger"))?
+                .call_method1(intern!(py, "warn"), (msg,))?;
         }
         let info = PyDict::new(py);
         PyTuple::new(
@@ -222,7 +229,12 @@ impl PyEnv {
     }
 
     fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
-        self.env.np_random_mut().set_state(Pcg64State { state, inc, has_uint32, uinteger });
+        self.env.np_random_mut().set_state(Pcg64State {
+            state,
+            inc,
+            has_uint32,
+            uinteger,
+        });
     }
 
     fn true_cause_mask(&self) -> Vec<bool> {
@@ -232,7 +244,9 @@ impl PyEnv {
     /// The injection of this env as JSON (mixing matrix included), or None.
     fn injection_json(&self) -> PyResult<Option<String>> {
         match self.spec.injection() {
-            Ok(Some(inj)) => serde_json::to_string(&inj).map(Some).map_err(|e| PyRuntimeError::new_err(e.to_string())),
+            Ok(Some(inj)) => serde_json::to_string(&inj)
+                .map(Some)
+                .map_err(|e| PyRuntimeError::new_err(e.to_string())),
             Ok(None) => Ok(None),
             Err(e) => Err(PyValueError::new_err(e.to_string())),
         }
@@ -268,7 +282,9 @@ fn parse_rng_mode(rng_mode: &str) -> PyResult<RngMode> {
     match rng_mode {
         "shared" => Ok(RngMode::Shared),
         "per_env" => Ok(RngMode::PerEnv),
-        other => Err(PyValueError::new_err(format!("rng_mode must be 'shared' or 'per_env', got {other:?}"))),
+        other => Err(PyValueError::new_err(format!(
+            "rng_mode must be 'shared' or 'per_env', got {other:?}"
+        ))),
     }
 }
 
@@ -348,7 +364,12 @@ impl PyVectorEnv {
     /// final_mask)` where the last two are None unless a copy ended in
     /// SameStep mode.
     #[pyo3(signature = (actions, reward_f32=false))]
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, reward_f32: bool) -> PyResult<Bound<'py, PyTuple>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+        reward_f32: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.env.num_envs();
         let dim = self.env.single_observation_space().dim();
         let np = py.import(intern!(py, "numpy"))?;
@@ -362,7 +383,10 @@ impl PyVectorEnv {
                         let arr = np
                             .call_method1(intern!(py, "asarray"), (actions,))
                             .map_err(|_| invalid_action(actions))?;
-                        let kind: String = arr.getattr(intern!(py, "dtype"))?.getattr(intern!(py, "kind"))?.extract()?;
+                        let kind: String = arr
+                            .getattr(intern!(py, "dtype"))?
+                            .getattr(intern!(py, "kind"))?
+                            .extract()?;
                         if kind != "i" && kind != "u" {
                             return Err(invalid_action(actions));
                         }
@@ -423,7 +447,17 @@ impl PyVectorEnv {
         } else {
             (py.None().into_bound(py), py.None().into_bound(py))
         };
-        PyTuple::new(py, [out.into_any(), rewards, terms.into_any(), truncs.into_any(), final_obs, final_mask])
+        PyTuple::new(
+            py,
+            [
+                out.into_any(),
+                rewards,
+                terms.into_any(),
+                truncs.into_any(),
+                final_obs,
+                final_mask,
+            ],
+        )
     }
 
     fn render<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyArray3<u8>>>> {
@@ -448,7 +482,12 @@ impl PyVectorEnv {
     }
 
     fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
-        self.env.np_random_mut().set_state(Pcg64State { state, inc, has_uint32, uinteger });
+        self.env.np_random_mut().set_state(Pcg64State {
+            state,
+            inc,
+            has_uint32,
+            uinteger,
+        });
     }
 
     fn true_cause_mask(&self) -> Vec<bool> {
@@ -463,7 +502,9 @@ impl PyVectorEnv {
 /// The mixing matrix of an unseen environment (row-major `d x k`).
 #[pyfunction]
 fn unseen_mixing(task: &str, env_index: u32, d: usize, k: usize) -> PyResult<Vec<f64>> {
-    let task: Task = task.parse().map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
+    let task: Task = task
+        .parse()
+        .map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
     if k == 0 || k > d {
         return Err(PyValueError::new_err(format!("need 1 <= k <= d, got d={d}, k={k}")));
     }
@@ -476,6 +517,5 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVectorEnv>()?;
     m.add_function(wrap_pyfunction!(unseen_mixing, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    let _ = PyTypeError::new_err("");
     Ok(())
 }

@@ -100,11 +100,34 @@ unsafe extern "C" {
 }
 
 /// `x**2` on a numpy float64 scalar: the C library's `pow(x, 2.0)`, which is
-/// not always the correctly rounded `x * x` (glibc's pow is accurate to
-/// about 0.52 ulp). The exponent goes through `black_box` so the compiler
-/// cannot fold the call into a multiplication.
+/// not always the correctly rounded `x * x`.
+///
+/// glibc documents its `pow` as accurate to 0.52 ulp in round-to-nearest.
+/// So whenever the exact square lies within 0.45 ulp of `p = x * x` (its
+/// rounding error `e` is computed exactly by Dekker's product), every other
+/// double is more than 0.52 ulp away and `pow` must return `p` too; only the
+/// remaining ~10% of inputs, near a rounding midpoint, call `pow` itself.
+/// A test checks the shortcut against `pow` on millions of inputs.
 #[inline(always)]
 fn np_square(x: f64) -> f64 {
+    let p = x * x;
+    // Dekker's split keeps every partial product exact for |x| < 2^500.
+    if p.is_normal() && p < 1e300 && p > 1e-290 {
+        let c = 134_217_729.0 * x; // 2^27 + 1
+        let xh = c - (c - x);
+        let xl = x - xh;
+        let e = ((xh * xh - p) + 2.0 * xh * xl) + xl * xl;
+        let ulp = f64::from_bits(p.to_bits() & 0x7ff0_0000_0000_0000) * f64::EPSILON;
+        if e.abs() < 0.45 * ulp {
+            return p;
+        }
+    }
+    libm_square(x)
+}
+
+/// `pow(x, 2.0)` from the C library, never folded into `x * x`.
+#[inline(never)]
+fn libm_square(x: f64) -> f64 {
     // SAFETY: `pow` is a pure C function on two doubles.
     unsafe { libm_pow(x, std::hint::black_box(2.0)) }
 }
@@ -136,7 +159,13 @@ fn dsdt(s: &[f64; 5]) -> [f64; 5] {
 
 #[inline(always)]
 fn axpy(y: &[f64; 5], h: f64, k: &[f64; 5]) -> [f64; 5] {
-    [y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3], y[4] + h * k[4]]
+    [
+        y[0] + h * k[0],
+        y[1] + h * k[1],
+        y[2] + h * k[2],
+        y[3] + h * k[3],
+        y[4] + h * k[4],
+    ]
 }
 
 /// gymnasium's `wrap(x, m, M)`.
@@ -241,7 +270,11 @@ impl Dynamics for Acrobot {
         let ns = Self::physics(s, AVAIL_TORQUE[a as usize]);
         self.state = Some(AcrobotState::Stepped(ns));
         let terminated = Self::is_terminal(&ns);
-        Ok(Transition { reward: if terminated { 0.0 } else { -1.0 }, terminated, info: Info::default() })
+        Ok(Transition {
+            reward: if terminated { 0.0 } else { -1.0 },
+            terminated,
+            info: Info::default(),
+        })
     }
     #[inline]
     fn observe(&self, out: &mut [f32]) {
@@ -285,8 +318,8 @@ const TWO_OVER_PI: f32 = f32::from_bits(0x3f22_f983);
 const PIO2_HIGH: f32 = f32::from_bits(0xbfc9_0fd8);
 const PIO2_MED: f32 = f32::from_bits(0xb4a8_885a);
 const PIO2_LOW: f32 = f32::from_bits(0xa7c2_34c4);
-const MAX_CODY_COS: f32 = 71476.0625;
-const MAX_CODY_SIN: f32 = 117435.992;
+const MAX_CODY_COS: f32 = f32::from_bits(0x478b9a08); // 71476.0625
+const MAX_CODY_SIN: f32 = f32::from_bits(0x47e55dff); // 117435.992
 
 #[inline]
 fn np_sincos_f32(x: f32, cos: bool) -> f32 {
@@ -340,6 +373,27 @@ mod tests {
     use crate::env::{Env, TaskEnv};
 
     #[test]
+    fn square_shortcut_agrees_with_libm_pow() {
+        let mut rng = Pcg64::from_seed(2024);
+        let mut fallbacks = 0usize;
+        let n = 2_000_000;
+        for i in 0..n {
+            // Magnitudes from 1e-6 to 1e6, the range of Acrobot's terms.
+            let x = (rng.random() * 2.0 - 1.0) * 10f64.powf(rng.uniform(-6.0, 6.0));
+            let x = if i % 2 == 0 { x } else { -x };
+            let fast = np_square(x);
+            let reference = libm_square(x);
+            assert_eq!(fast.to_bits(), reference.to_bits(), "x = {x:e}");
+            if fast != x * x {
+                fallbacks += 1;
+            }
+        }
+        // pow differs from x*x on a small fraction of inputs: the shortcut
+        // must actually be exercised on both sides.
+        assert!(fallbacks > 0 && fallbacks < n / 100, "{fallbacks}");
+    }
+
+    #[test]
     fn float32_trig_is_accurate() {
         let mut x = -3.0f32;
         while x < 3.0 {
@@ -364,6 +418,9 @@ mod tests {
             assert!(s.obs.iter().all(|v| v.is_finite()));
             assert_eq!(s.reward, if s.terminated { 0.0 } else { -1.0 });
         }
-        assert!(matches!(env.step(Action::Discrete(3)), Err(EnvError::InvalidAction { .. })));
+        assert!(matches!(
+            env.step(Action::Discrete(3)),
+            Err(EnvError::InvalidAction { .. })
+        ));
     }
 }

@@ -78,7 +78,11 @@ pub struct CartPole {
 impl CartPole {
     /// A CartPole with the given arguments; it has no state until reset.
     pub fn new(config: CartPoleConfig) -> Self {
-        Self { config, state: None, steps_beyond_terminated: None }
+        Self {
+            config,
+            state: None,
+            steps_beyond_terminated: None,
+        }
     }
 
     /// The arguments.
@@ -125,7 +129,12 @@ impl CartPole {
 
     /// The observation space (shared with the vector env).
     pub fn space() -> BoxSpace {
-        let high = [(X_THRESHOLD * 2.0) as f32, f32::INFINITY, (THETA_THRESHOLD * 2.0) as f32, f32::INFINITY];
+        let high = [
+            (X_THRESHOLD * 2.0) as f32,
+            f32::INFINITY,
+            (THETA_THRESHOLD * 2.0) as f32,
+            f32::INFINITY,
+        ];
         BoxSpace::new(high.iter().map(|h| -h).collect(), high.to_vec())
     }
 }
@@ -193,7 +202,11 @@ impl Dynamics for CartPole {
                 }
             }
         };
-        Ok(Transition { reward, terminated, info })
+        Ok(Transition {
+            reward,
+            terminated,
+            info,
+        })
     }
     #[inline]
     fn observe(&self, out: &mut [f32]) {
@@ -234,7 +247,12 @@ mod tests {
         env.reset(Some(42), &ResetOptions::default()).unwrap();
         assert_eq!(
             env.dynamics().state().unwrap(),
-            [0.027395604855596334, -0.006112156024794771, 0.03585979199113824, 0.019736802905936393]
+            [
+                0.027395604855596334,
+                -0.006112156024794771,
+                0.03585979199113824,
+                0.019736802905936393
+            ]
         );
     }
 
@@ -255,7 +273,9 @@ mod tests {
 
     #[test]
     fn sutton_barto_reward() {
-        let mut env = TaskEnv::new(CartPole::new(CartPoleConfig { sutton_barto_reward: true }));
+        let mut env = TaskEnv::new(CartPole::new(CartPoleConfig {
+            sutton_barto_reward: true,
+        }));
         env.reset(Some(1), &ResetOptions::default()).unwrap();
         loop {
             let s = env.step(Action::Discrete(0)).unwrap();
@@ -273,8 +293,14 @@ mod tests {
         assert_eq!(env.step(Action::Discrete(0)).unwrap_err(), EnvError::ResetNeeded);
         env.reset(Some(3), &ResetOptions::default()).unwrap();
         let before = env.dynamics().state();
-        assert!(matches!(env.step(Action::Discrete(2)), Err(EnvError::InvalidAction { .. })));
-        assert!(matches!(env.step(Action::Continuous(&[0.0])), Err(EnvError::InvalidAction { .. })));
+        assert!(matches!(
+            env.step(Action::Discrete(2)),
+            Err(EnvError::InvalidAction { .. })
+        ));
+        assert!(matches!(
+            env.step(Action::Continuous(&[0.0])),
+            Err(EnvError::InvalidAction { .. })
+        ));
         assert_eq!(env.dynamics().state(), before);
         assert!(env.step(Action::Discrete(1)).is_ok());
     }
@@ -282,10 +308,16 @@ mod tests {
     #[test]
     fn reset_options_bounds() {
         let mut env = TaskEnv::new(CartPole::default());
-        let opts = ResetOptions { low: Some(-0.2), high: Some(-0.1) };
+        let opts = ResetOptions {
+            low: Some(-0.2),
+            high: Some(-0.1),
+        };
         env.reset(Some(0), &opts).unwrap();
         assert!(env.dynamics().state().unwrap().iter().all(|v| (-0.2..-0.1).contains(v)));
-        let bad = ResetOptions { low: Some(0.5), high: Some(0.1) };
+        let bad = ResetOptions {
+            low: Some(0.5),
+            high: Some(0.1),
+        };
         assert!(matches!(env.reset(Some(0), &bad), Err(EnvError::InvalidOption(_))));
     }
 }

@@ -132,6 +132,16 @@ pub trait Env: Send + Sync {
     fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError>;
 }
 
+/// A generator state as JSON (its integers are strings, so this cannot fail).
+pub(crate) fn state_value(s: crate::seeding::Pcg64State) -> serde_json::Value {
+    serde_json::json!({
+        "state": s.state.to_string(),
+        "inc": s.inc.to_string(),
+        "has_uint32": s.has_uint32,
+        "uinteger": s.uinteger,
+    })
+}
+
 pub(crate) fn field<T: serde::de::DeserializeOwned>(v: &serde_json::Value, name: &str) -> Result<T, EnvError> {
     let f = v
         .get(name)
@@ -300,7 +310,7 @@ impl<D: Dynamics> Env for TaskEnv<D> {
     fn snapshot(&self) -> serde_json::Value {
         serde_json::json!({
             "dynamics": serde_json::to_value(&self.dynamics).unwrap_or(serde_json::Value::Null),
-            "rng": serde_json::to_value(self.rng.state()).unwrap_or(serde_json::Value::Null),
+            "rng": crate::env::state_value(self.rng.state()),
             "seeded": self.seeded,
             "closed": self.closed,
         })
@@ -328,7 +338,11 @@ pub struct TimeLimit<E: Env> {
 impl<E: Env> TimeLimit<E> {
     /// Wraps `inner` with a limit of `max_episode_steps` steps per episode.
     pub fn new(inner: E, max_episode_steps: u32) -> Self {
-        Self { inner, max_episode_steps, elapsed: 0 }
+        Self {
+            inner,
+            max_episode_steps,
+            elapsed: 0,
+        }
     }
     /// The wrapped environment.
     pub fn inner(&self) -> &E {

@@ -136,7 +136,11 @@ impl EnvSpec {
 fn wrap_env<D: Dynamics + 'static>(d: D, spec: &EnvSpec) -> Result<Box<dyn Env>, EnvError> {
     let base = TaskEnv::new(d);
     let limit = spec.time_limit();
-    let timed: Box<dyn Env> = if limit > 0 { Box::new(TimeLimit::new(base, limit)) } else { Box::new(base) };
+    let timed: Box<dyn Env> = if limit > 0 {
+        Box::new(TimeLimit::new(base, limit))
+    } else {
+        Box::new(base)
+    };
     match spec.env_index {
         None => Ok(timed),
         Some(e) => Ok(Box::new(Spurious::new(timed, e, &spec.spurious)?)),

@@ -24,9 +24,7 @@
 //!
 //! Frames are `(height, width, 3)` row-major RGB, like gymnasium's.
 
-use tiny_skia::{
-    Color, FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform,
-};
+use tiny_skia::{Color, FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
 /// Width of a CartPole-v1 frame in pixels (`CartPoleEnv.screen_width`).
 pub const CARTPOLE_SCREEN_WIDTH: u32 = 600;
@@ -91,11 +89,7 @@ impl RgbImage {
         for _ in 0..count {
             pixels.extend_from_slice(&rgb);
         }
-        Self {
-            width,
-            height,
-            pixels,
-        }
+        Self { width, height, pixels }
     }
 
     /// The colour of pixel `(x, y)` (`x` to the right, `y` down from the top
@@ -211,11 +205,7 @@ const CRC_TABLE: [u32; 256] = {
         let mut c = n as u32;
         let mut k = 0;
         while k < 8 {
-            c = if c & 1 != 0 {
-                0xedb8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
+            c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
             k += 1;
         }
         table[n] = c;
@@ -281,8 +271,7 @@ impl Canvas {
     /// [`RenderError::InvalidSize`] if either side is zero or the pixmap
     /// would be too large for tiny-skia.
     pub fn new(width: u32, height: u32, background: [u8; 3]) -> Result<Self, RenderError> {
-        let mut pixmap =
-            Pixmap::new(width, height).ok_or(RenderError::InvalidSize { width, height })?;
+        let mut pixmap = Pixmap::new(width, height).ok_or(RenderError::InvalidSize { width, height })?;
         let [r, g, b] = background;
         pixmap.fill(Color::from_rgba8(r, g, b, 255));
         Ok(Self {
@@ -316,13 +305,8 @@ impl Canvas {
         }
         pb.close();
         if let Some(path) = pb.finish() {
-            self.pixmap.fill_path(
-                &path,
-                &paint(rgb),
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
+            self.pixmap
+                .fill_path(&path, &paint(rgb), FillRule::Winding, Transform::identity(), None);
         }
     }
 
@@ -332,13 +316,8 @@ impl Canvas {
             return;
         }
         if let Some(path) = PathBuilder::from_circle(cx, self.height - cy, r) {
-            self.pixmap.fill_path(
-                &path,
-                &paint(rgb),
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
+            self.pixmap
+                .fill_path(&path, &paint(rgb), FillRule::Winding, Transform::identity(), None);
         }
     }
 
@@ -375,11 +354,7 @@ impl Canvas {
             let c = px.demultiply();
             pixels.extend_from_slice(&[c.red(), c.green(), c.blue()]);
         }
-        RgbImage {
-            width,
-            height,
-            pixels,
-        }
+        RgbImage { width, height, pixels }
     }
 }
 
@@ -474,13 +449,7 @@ pub fn render_cartpole(state: &[f64; 4]) -> RgbImage {
     });
     gfx_polygon(&mut canvas, &pole, CARTPOLE_POLE_COLOR);
 
-    gfx_circle(
-        &mut canvas,
-        cart_x,
-        cart_y + axle_offset,
-        half,
-        CARTPOLE_AXLE_COLOR,
-    );
+    gfx_circle(&mut canvas, cart_x, cart_y + axle_offset, half, CARTPOLE_AXLE_COLOR);
 
     // gfxdraw.hline(surf, 0, screen_width, carty): both ends inclusive.
     let (x0, y0) = pixel_centre(0.0, cart_y);

@@ -127,13 +127,30 @@ impl SeedSequence {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Pcg64State {
     /// The 128-bit LCG state.
+    #[serde(with = "u128_string")]
     pub state: u128,
     /// The 128-bit LCG increment (always odd).
+    #[serde(with = "u128_string")]
     pub inc: u128,
     /// Whether a buffered upper half word is pending (`has_uint32`).
     pub has_uint32: bool,
     /// The buffered half word (`uinteger`).
     pub uinteger: u32,
+}
+
+/// 128-bit integers as decimal strings: JSON numbers (and `serde_json::Value`)
+/// cannot hold them.
+mod u128_string {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &u128, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(v)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u128, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
 }
 
 /// numpy's `PCG64` bit generator with the `Generator` methods used here.
@@ -349,6 +366,15 @@ mod tests {
     }
 
     #[test]
+    fn state_round_trips_through_json_value() {
+        let mut g = Pcg64::from_seed(8);
+        g.next_u32();
+        let v = serde_json::to_value(g.state()).unwrap();
+        let back: Pcg64State = serde_json::from_value(v).unwrap();
+        assert_eq!(back, g.state());
+    }
+
+    #[test]
     fn state_round_trips() {
         let mut g = Pcg64::from_seed(3);
         g.next_u32();
@@ -405,6 +431,9 @@ mod numpy_recorded {
     // SeedSequence(5, spawn_key=(7,)).generate_state(4)
     #[test]
     fn spawn_key_matches_numpy() {
-        assert_eq!(SeedSequence::with_spawn_key(5, &[7]).generate_state_u32(4), vec![4037575360, 475697274, 2445172038, 1042379297]);
+        assert_eq!(
+            SeedSequence::with_spawn_key(5, &[7]).generate_state_u32(4),
+            vec![4037575360, 475697274, 2445172038, 1042379297]
+        );
     }
 }

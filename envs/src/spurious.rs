@@ -133,7 +133,9 @@ impl SpuriousConfig {
                 )));
             }
             if m.iter().any(|v| !v.is_finite()) {
-                return Err(EnvError::InvalidConfig(format!("train_mixing[{e}] has a non-finite entry")));
+                return Err(EnvError::InvalidConfig(format!(
+                    "train_mixing[{e}] has a non-finite entry"
+                )));
             }
         }
         Ok(())
@@ -143,7 +145,9 @@ impl SpuriousConfig {
 /// FNV-1a, a stable 64-bit hash of the task id (std's hasher is not stable
 /// across releases).
 fn stable_hash(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// The mixing matrix of an unseen environment `e` of task `task_id`:
@@ -374,7 +378,13 @@ impl<E: Env> Env for Spurious<E> {
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
         let st = self.inner.step(action)?;
         self.injection.inject(st.obs, &mut self.noise, &mut self.obs);
-        Ok(Step { obs: &self.obs, reward: st.reward, terminated: st.terminated, truncated: st.truncated, info: st.info })
+        Ok(Step {
+            obs: &self.obs,
+            reward: st.reward,
+            terminated: st.terminated,
+            truncated: st.truncated,
+            info: st.info,
+        })
     }
     fn render(&self) -> Result<RgbImage, EnvError> {
         self.inner.render()
@@ -394,7 +404,7 @@ impl<E: Env> Env for Spurious<E> {
     fn snapshot(&self) -> serde_json::Value {
         serde_json::json!({
             "inner": self.inner.snapshot(),
-            "noise": serde_json::to_value(self.noise.state()).unwrap_or(serde_json::Value::Null),
+            "noise": crate::env::state_value(self.noise.state()),
             "noise_seeded": self.noise_seeded,
             "obs": self.obs,
         })

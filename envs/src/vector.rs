@@ -300,7 +300,9 @@ impl<D: Dynamics> VectorEnv<D> {
 
     /// Resets every copy. In PerEnv mode copy `i` is seeded `seed + i`.
     pub fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<&[f32], EnvError> {
-        let seeds: Vec<Option<u64>> = (0..self.num_envs()).map(|i| seed.map(|s| s.wrapping_add(i as u64))).collect();
+        let seeds: Vec<Option<u64>> = (0..self.num_envs())
+            .map(|i| seed.map(|s| s.wrapping_add(i as u64)))
+            .collect();
         let mut obs = std::mem::take(&mut self.obs);
         let r = self.reset_impl(&seeds, seed, options, &mut obs);
         self.obs = obs;
@@ -311,7 +313,10 @@ impl<D: Dynamics> VectorEnv<D> {
     /// only the first seed seeds the batch generator.
     pub fn reset_with_seeds(&mut self, seeds: &[Option<u64>], options: &ResetOptions) -> Result<&[f32], EnvError> {
         if seeds.len() != self.num_envs() {
-            return Err(EnvError::BatchShape { expected: self.num_envs(), got: seeds.len() });
+            return Err(EnvError::BatchShape {
+                expected: self.num_envs(),
+                got: seeds.len(),
+            });
         }
         let mut obs = std::mem::take(&mut self.obs);
         let r = self.reset_impl(seeds, seeds[0], options, &mut obs);
@@ -321,8 +326,15 @@ impl<D: Dynamics> VectorEnv<D> {
 
     /// [`VectorEnv::reset`] writing the observations into `obs_out`
     /// (`num_envs x obs_dim`) instead of the internal buffer.
-    pub fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs_out: &mut [f32]) -> Result<(), EnvError> {
-        let seeds: Vec<Option<u64>> = (0..self.num_envs()).map(|i| seed.map(|s| s.wrapping_add(i as u64))).collect();
+    pub fn reset_into(
+        &mut self,
+        seed: Option<u64>,
+        options: &ResetOptions,
+        obs_out: &mut [f32],
+    ) -> Result<(), EnvError> {
+        let seeds: Vec<Option<u64>> = (0..self.num_envs())
+            .map(|i| seed.map(|s| s.wrapping_add(i as u64)))
+            .collect();
         self.reset_impl(&seeds, seed, options, obs_out)
     }
 
@@ -413,8 +425,8 @@ impl<D: Dynamics> VectorEnv<D> {
         }
         let mut one = [0.0f64; 16];
         for (c, &i) in idx.iter().enumerate() {
-            for d in 0..n {
-                one[d] = self.draws[d * k + c];
+            for (d, v) in one.iter_mut().take(n).enumerate() {
+                *v = self.draws[d * k + c];
             }
             let slot = &mut self.slots[i];
             slot.dynamics.reset_from_draws(&one[..n]);
@@ -438,19 +450,31 @@ impl<D: Dynamics> VectorEnv<D> {
         match (actions, &self.single_action_space) {
             (BatchAction::Discrete(a), Space::Discrete(d)) => {
                 if a.len() != n {
-                    return Err(EnvError::BatchShape { expected: n, got: a.len() });
+                    return Err(EnvError::BatchShape {
+                        expected: n,
+                        got: a.len(),
+                    });
                 }
                 if let Some(bad) = a.iter().find(|&&x| !d.contains(x)) {
-                    return Err(EnvError::InvalidAction { action: bad.to_string(), space: d.to_string() });
+                    return Err(EnvError::InvalidAction {
+                        action: bad.to_string(),
+                        space: d.to_string(),
+                    });
                 }
             }
             (BatchAction::Continuous(a), Space::Box(b)) => {
                 let dim = b.dim();
                 if a.len() != n * dim {
-                    return Err(EnvError::BatchShape { expected: n, got: a.len() / dim.max(1) });
+                    return Err(EnvError::BatchShape {
+                        expected: n,
+                        got: a.len() / dim.max(1),
+                    });
                 }
                 if let Some(bad) = a.iter().find(|v| !v.is_finite()) {
-                    return Err(EnvError::InvalidAction { action: bad.to_string(), space: b.to_string() });
+                    return Err(EnvError::InvalidAction {
+                        action: bad.to_string(),
+                        space: b.to_string(),
+                    });
                 }
             }
             (_, space) => {
@@ -510,16 +534,20 @@ impl<D: Dynamics> VectorEnv<D> {
             let fmask = &mut self.final_mask;
             match &self.pool {
                 None if self.config.num_threads == 1 => {
-                    for (i, (((((slot, o), r), t), tr), (fo, ff))) in slots
-                        .iter_mut()
-                        .zip(obs_out.chunks_exact_mut(dim))
-                        .zip(rewards.iter_mut())
-                        .zip(terms.iter_mut())
-                        .zip(truncs.iter_mut())
-                        .zip(finals.chunks_exact_mut(dim).zip(fmask.iter_mut()))
-                        .enumerate()
-                    {
-                        work(i, slot, Out { obs: o, reward: r, terminated: t, truncated: tr, final_obs: fo, final_flag: ff });
+                    for (i, slot) in slots.iter_mut().enumerate() {
+                        let row = i * dim..(i + 1) * dim;
+                        work(
+                            i,
+                            slot,
+                            Out {
+                                obs: &mut obs_out[row.clone()],
+                                reward: &mut rewards[i],
+                                terminated: &mut terms[i],
+                                truncated: &mut truncs[i],
+                                final_obs: &mut finals[row],
+                                final_flag: &mut fmask[i],
+                            },
+                        );
                     }
                 }
                 pool => {
@@ -534,7 +562,18 @@ impl<D: Dynamics> VectorEnv<D> {
                             .enumerate()
                             .with_min_len(64)
                             .for_each(|(i, (((((slot, o), r), t), tr), (fo, ff)))| {
-                                work(i, slot, Out { obs: o, reward: r, terminated: t, truncated: tr, final_obs: fo, final_flag: ff });
+                                work(
+                                    i,
+                                    slot,
+                                    Out {
+                                        obs: o,
+                                        reward: r,
+                                        terminated: t,
+                                        truncated: tr,
+                                        final_obs: fo,
+                                        final_flag: ff,
+                                    },
+                                );
                             });
                     };
                     match pool {
@@ -551,7 +590,13 @@ impl<D: Dynamics> VectorEnv<D> {
             // result) does not depend on the thread count.
             let mut pending = std::mem::take(&mut self.pending);
             pending.clear();
-            pending.extend(self.slots.iter().enumerate().filter(|(_, s)| s.pending_reset).map(|(i, _)| i));
+            pending.extend(
+                self.slots
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| s.pending_reset)
+                    .map(|(i, _)| i),
+            );
             if let Some(Ok((ndraws, _, _))) = self.slots[0].dynamics.batched_reset(&ResetOptions::default()) {
                 self.batched_reset_of(&pending, ndraws);
             }

@@ -73,24 +73,15 @@ fn cart_is_black_at_its_centre_and_moves_125_px_per_metre() {
     assert_eq!(px(&at0, 300, row(CARTPOLE_SCREEN_HEIGHT, 100)), BLACK);
     assert_eq!(px(&at0, 300, y), BLACK);
     // gfxdraw fills both end pixels: columns 275..=325.
-    assert_eq!(
-        columns_with(&at0, y, BLACK),
-        (275..=325).collect::<Vec<_>>()
-    );
+    assert_eq!(columns_with(&at0, y, BLACK), (275..=325).collect::<Vec<_>>());
 
     let at1 = render_cartpole(&[1.0, 0.0, 0.0, 0.0]);
     assert_eq!(px(&at1, 425, y), BLACK);
-    assert_eq!(
-        columns_with(&at1, y, BLACK),
-        (400..=450).collect::<Vec<_>>()
-    );
+    assert_eq!(columns_with(&at1, y, BLACK), (400..=450).collect::<Vec<_>>());
     assert_eq!(px(&at1, 300, y), WHITE);
 
     let at_neg = render_cartpole(&[-1.0, 0.0, 0.0, 0.0]);
-    assert_eq!(
-        columns_with(&at_neg, y, BLACK),
-        (150..=200).collect::<Vec<_>>()
-    );
+    assert_eq!(columns_with(&at_neg, y, BLACK), (150..=200).collect::<Vec<_>>());
 }
 
 #[test]
@@ -185,12 +176,7 @@ fn acrobot_links_follow_the_angles() {
     assert_eq!(px(&right, elbow_x, row(dim, 250)), ACROBOT_JOINT_COLOR);
     // theta2 = pi/2 on top of that turns the second link a further quarter
     // turn, to point straight up from the elbow.
-    let folded = render_acrobot(&[
-        std::f64::consts::FRAC_PI_2,
-        std::f64::consts::FRAC_PI_2,
-        0.0,
-        0.0,
-    ]);
+    let folded = render_acrobot(&[std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 0.0, 0.0]);
     assert_eq!(px(&folded, elbow_x, row(dim, 330)), ACROBOT_LINK_COLOR);
     assert_eq!(px(&folded, elbow_x, row(dim, 170)), WHITE);
     assert_eq!(px(&folded, elbow_x + 60, row(dim, 250)), WHITE);
@@ -208,18 +194,11 @@ fn non_finite_states_do_not_panic() {
 fn canvas_rejects_empty_sizes() {
     assert_eq!(
         Canvas::new(0, 10, WHITE).err(),
-        Some(RenderError::InvalidSize {
-            width: 0,
-            height: 10
-        })
+        Some(RenderError::InvalidSize { width: 0, height: 10 })
     );
     assert!(Canvas::new(10, 0, WHITE).is_err());
     assert_eq!(
-        RenderError::InvalidSize {
-            width: 0,
-            height: 10
-        }
-        .to_string(),
+        RenderError::InvalidSize { width: 0, height: 10 }.to_string(),
         "invalid canvas size 0x10"
     );
 }
@@ -228,10 +207,7 @@ fn canvas_rejects_empty_sizes() {
 fn canvas_uses_y_up_coordinates() -> Result<(), RenderError> {
     let mut canvas = Canvas::new(4, 4, WHITE)?;
     // The bottom-left 2x2 pixels.
-    canvas.fill_polygon(
-        &[(0.0, 0.0), (0.0, 2.0), (2.0, 2.0), (2.0, 0.0)],
-        [255, 0, 0],
-    );
+    canvas.fill_polygon(&[(0.0, 0.0), (0.0, 2.0), (2.0, 2.0), (2.0, 0.0)], [255, 0, 0]);
     canvas.fill_circle(3.5, 3.5, 0.5, [0, 0, 255]);
     let img = canvas.finish();
     for y in 0..4 {
@@ -245,10 +221,7 @@ fn canvas_uses_y_up_coordinates() -> Result<(), RenderError> {
     }
     // A disc of radius 0.5 covers ~79% of the top-right pixel.
     let corner = px(&img, 3, 0);
-    assert!(
-        corner[2] == 255 && corner[0] < 100 && corner[0] > 20,
-        "{corner:?}"
-    );
+    assert!(corner[2] == 255 && corner[0] < 100 && corner[0] > 20, "{corner:?}");
 
     let mut canvas = Canvas::new(5, 5, BLACK)?;
     // A horizontal one-pixel line through the centres of y-up row 1.
