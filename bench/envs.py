@@ -102,15 +102,16 @@ def _time_vec(env, actions, n):
 
 def measure(timer, env, actions, steps_per_call, repeats, min_time):
     """Median env-steps/s over `repeats` runs of >= min_time seconds each."""
-    # warm-up (also JIT-free code paths, caches, page faults)
-    timer(env, actions, 200)
-    # calibrate the number of calls per run
-    n = 100
+    # warm-up + calibration: grow the call count until one run takes >= 0.05 s
+    # (starting from 1 call: a 256-copy SyncVectorEnv of Acrobot takes ~25 ms a call),
+    # then once more at that size so caches and allocator are warm.
+    n = 1
     while True:
         dt = timer(env, actions, n)
         if dt >= 0.05:
             break
-        n *= 4 if dt < 0.0125 else 2
+        n *= 8 if dt < 0.005 else 2
+    dt = timer(env, actions, n)
     calls = max(1, int(n * min_time / dt * 1.1))
     rates = []
     for _ in range(repeats):
@@ -158,9 +159,13 @@ def make_vec(impl, task, n):
     elif impl == "envpool":
         if envpool is None:
             raise RuntimeError(f"envpool import failed: {ENVPOOL_ERR}")
+        # envpool takes its seed at construction (reset(seed=) is ignored with a
+        # warning) and casts its float64 Box bounds to float32 (another warning).
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            env = envpool.make_gymnasium(task, num_envs=n, batch_size=n, num_threads=1)
+            env = envpool.make_gymnasium(task, num_envs=n, batch_size=n, num_threads=1, seed=0)
+            env.reset()
+        return env
     else:
         raise ValueError(impl)
     env.reset(seed=0)

@@ -105,7 +105,10 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         self.render_mode = render_mode
         self.env_index = env_index
         self._core = _core.Env(self._task, env_index, cfg, **task_kwargs)
-        self._core_step = self._core.step
+        if render_mode != "human":
+            # Stepping without a window needs no Python frame: bind the Rust
+            # method directly (wrappers call `env.step`, which finds it).
+            self.step = self._core.step  # type: ignore[method-assign]
         self.observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
         info = self._core.action_space_info()
         if info[0] == "discrete":
@@ -144,14 +147,13 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         return self._core.reset(seed, low, high)
 
     def step(self, action):
-        out = self._core_step(action)
+        out = self._core.step(action)
         if self.render_mode == "human":
             self.render()
         return out
 
     def render(self):
         if self.render_mode is None:
-            assert self.spec is not None or True
             gym.logger.warn(
                 "You are calling render method without specifying any render mode. "
                 "You can specify the render_mode at initialization, "
