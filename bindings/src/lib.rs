@@ -378,8 +378,8 @@ impl PyVectorEnv {
         let batch = match self.env.single_action_space() {
             Space::Discrete(_) => {
                 owned = match actions.cast::<PyArray1<i64>>() {
-                    Ok(a) => a.clone(),
-                    Err(_) => {
+                    Ok(a) if a.is_c_contiguous() => a.clone(),
+                    _ => {
                         let arr = np
                             .call_method1(intern!(py, "asarray"), (actions,))
                             .map_err(|_| invalid_action(actions))?;
@@ -390,7 +390,13 @@ impl PyVectorEnv {
                         if kind != "i" && kind != "u" {
                             return Err(invalid_action(actions));
                         }
-                        arr.call_method1(intern!(py, "astype"), (intern!(py, "int64"),))?
+                        // Values beyond int64 cannot be valid actions.
+                        if arr.getattr(intern!(py, "size"))?.extract::<usize>()? > 0
+                            && arr.call_method0(intern!(py, "max"))?.gt(i64::MAX)?
+                        {
+                            return Err(invalid_action(actions));
+                        }
+                        np.call_method1(intern!(py, "ascontiguousarray"), (arr, intern!(py, "int64")))?
                             .cast_into::<PyArray1<i64>>()
                             .map_err(|_| invalid_action(actions))?
                     }

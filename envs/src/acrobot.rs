@@ -168,10 +168,17 @@ fn axpy(y: &[f64; 5], h: f64, k: &[f64; 5]) -> [f64; 5] {
     ]
 }
 
-/// gymnasium's `wrap(x, m, M)`.
+/// gymnasium's `wrap(x, m, M)`: repeated subtraction or addition of `M - m`,
+/// bit for bit. gymnasium's loop runs `|x| / (M - m)` times and never ends
+/// once `x - (M - m) == x`; far outside the range (which only absurd reset
+/// options reach) this uses one Euclidean remainder instead, so a step always
+/// terminates.
 #[inline(always)]
 fn wrap(mut x: f64, m: f64, big_m: f64) -> f64 {
     let diff = big_m - m;
+    if x.abs() > 1e4 * diff {
+        return m + (x - m).rem_euclid(diff);
+    }
     while x > big_m {
         x -= diff;
     }
@@ -328,9 +335,9 @@ fn np_sincos_f32(x: f32, cos: bool) -> f32 {
     }
     let limit = if cos { MAX_CODY_COS } else { MAX_CODY_SIN };
     if x.abs() > limit {
-        // numpy falls back to the C library for large arguments.
-        let v = f64::from(x);
-        return (if cos { v.cos() } else { v.sin() }) as f32;
+        // numpy falls back to the C library's float32 functions for large
+        // arguments.
+        return if cos { x.cos() } else { x.sin() };
     }
     let magic = f32::from_bits(0x4b40_0000); // 0x1.8p23
     let quadrant = (x * TWO_OVER_PI + magic) - magic;
@@ -391,6 +398,30 @@ mod tests {
         // pow differs from x*x on a small fraction of inputs: the shortcut
         // must actually be exercised on both sides.
         assert!(fallbacks > 0 && fallbacks < n / 100, "{fallbacks}");
+    }
+
+    #[test]
+    fn wrap_terminates_far_out_of_range() {
+        assert_eq!(wrap(1.0, -PI, PI), 1.0);
+        assert_eq!(wrap(3.0 * PI, -PI, PI), 3.0 * PI - 2.0 * PI);
+        for x in [1e20, -1e20, 1e300, f64::MAX] {
+            let w = wrap(x, -PI, PI);
+            assert!((-PI..=PI).contains(&w), "{x} -> {w}");
+        }
+        assert!(wrap(f64::NAN, -PI, PI).is_nan());
+        // Huge reset bounds: steps still finish.
+        let mut env = TaskEnv::new(Acrobot::default());
+        env.reset(
+            Some(0),
+            &ResetOptions {
+                low: Some(1e30),
+                high: Some(1e30),
+            },
+        )
+        .unwrap();
+        for _ in 0..5 {
+            env.step(Action::Discrete(1)).unwrap();
+        }
     }
 
     #[test]
