@@ -108,12 +108,65 @@ fn rng_tuple(s: Pcg64State) -> (u128, u128, bool, u32) {
     (s.state, s.inc, s.has_uint32, s.uinteger)
 }
 
+/// Observation arrays handed out and recycled once nobody else holds them.
+///
+/// Allocating a numpy array costs more than a CartPole step. An array whose
+/// only reference is this pool's (refcount 1: the caller dropped it and no
+/// view of it exists) can be refilled and returned again; every observation
+/// a caller still holds is left untouched, so no two live observations ever
+/// share memory.
+struct ObsPool {
+    arrays: Vec<Py<PyArray1<f32>>>,
+    next: usize,
+}
+
+/// How many arrays the pool keeps: an RL loop holds one or two observations
+/// while stepping; more live ones get fresh arrays.
+const OBS_POOL_SIZE: usize = 4;
+
+impl ObsPool {
+    fn new() -> Self {
+        Self {
+            arrays: Vec::with_capacity(OBS_POOL_SIZE),
+            next: 0,
+        }
+    }
+
+    fn emit<'py>(&mut self, py: Python<'py>, obs: &[f32]) -> Bound<'py, PyArray1<f32>> {
+        for k in 0..self.arrays.len() {
+            let i = (self.next + k) % self.arrays.len();
+            let arr = self.arrays[i].bind(py);
+            // SAFETY: reading the reference count and flags of a live object.
+            let (refcnt, flags) = unsafe { (pyo3::ffi::Py_REFCNT(arr.as_ptr()), (*arr.as_array_ptr()).fields.flags) };
+            let writeable = flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0;
+            if refcnt == 1 && writeable && arr.len() == obs.len() && arr.is_c_contiguous() {
+                // SAFETY: the pool holds the only reference, so no Python
+                // code can observe or alias this buffer while it is written.
+                if let Ok(dst) = unsafe { arr.as_slice_mut() } {
+                    dst.copy_from_slice(obs);
+                    self.next = (i + 1) % self.arrays.len();
+                    return arr.clone();
+                }
+            }
+        }
+        let fresh = PyArray1::from_slice(py, obs);
+        if self.arrays.len() < OBS_POOL_SIZE {
+            self.arrays.push(fresh.clone().unbind());
+        } else {
+            self.arrays[self.next] = fresh.clone().unbind();
+            self.next = (self.next + 1) % OBS_POOL_SIZE;
+        }
+        fresh
+    }
+}
+
 /// One environment (the unwrapped gymnasium env; time limits are the
 /// Python `TimeLimit` wrapper's job).
 #[pyclass(module = "ibc_gym._core", name = "Env")]
 struct PyEnv {
     env: Box<dyn Env>,
     spec: EnvSpec,
+    pool: ObsPool,
 }
 
 #[pymethods]
@@ -123,7 +176,11 @@ impl PyEnv {
     fn new(task: &str, env_index: Option<i64>, spurious: Option<&str>, sutton_barto_reward: bool) -> PyResult<Self> {
         let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, Some(0))?;
         let env = ibc_envs::make(&spec).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(Self { env, spec })
+        Ok(Self {
+            env,
+            spec,
+            pool: ObsPool::new(),
+        })
     }
 
     /// Resets; returns the first observation.
@@ -137,7 +194,7 @@ impl PyEnv {
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let opts = ResetOptions { low, high };
         let (obs, _) = self.env.reset(seed, &opts).map_err(|e| to_py_err(py, e))?;
-        Ok(PyArray1::from_slice(py, obs))
+        Ok(self.pool.emit(py, obs))
     }
 
     /// Steps; returns `(obs, reward, terminated, truncated, info)`.
@@ -171,7 +228,7 @@ impl PyEnv {
             Err(EnvError::InvalidAction { .. }) => return Err(invalid_action(action)),
             Err(e) => return Err(to_py_err(py, e)),
         };
-        let obs = PyArray1::from_slice(py, step.obs);
+        let obs = self.pool.emit(py, step.obs);
         let (reward, terminated, truncated, warning) =
             (step.reward, step.terminated, step.truncated, step.info.warning);
         if let Some(msg) = warning {
