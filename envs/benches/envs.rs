@@ -62,7 +62,32 @@ fn bench_vector<D: Dynamics + 'static>(c: &mut Criterion, name: &str, d: D, k: i
     }
 }
 
+/// The floor: gymnasium's CartPole arithmetic alone over 256 states, no
+/// env bookkeeping. What the vector env costs above this is overhead.
+fn bench_physics_floor(c: &mut Criterion) {
+    let n = 256;
+    let acts = actions(n, 2);
+    let mut states = vec![[0.01f64, 0.0, 0.02, 0.0]; n];
+    let mut g = c.benchmark_group("CartPole-v1/physics-floor");
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function("256", |b| {
+        b.iter(|| {
+            for (s, &a) in states.iter_mut().zip(&acts) {
+                let next = CartPole::physics(*s, a == 1);
+                *s = if CartPole::is_terminal(&next) {
+                    [0.01, 0.0, 0.02, 0.0]
+                } else {
+                    next
+                };
+            }
+            black_box(states[0][0])
+        })
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
+    bench_physics_floor(c);
     bench_single(c, "CartPole-v1", CartPole::default(), 2);
     bench_single(c, "Acrobot-v1", Acrobot::default(), 3);
     bench_vector(c, "CartPole-v1", CartPole::default(), 2, RngMode::Shared);

@@ -177,10 +177,20 @@ impl Dynamics for CartPole {
         Ok(())
     }
     #[inline]
-    fn step(&mut self, action: Action<'_>, _rng: &mut Pcg64) -> Result<Transition, EnvError> {
-        let a = discrete_action(action, 2)?;
-        let s = self.state.ok_or(EnvError::ResetNeeded)?;
-        let next = Self::physics(s, a == 1);
+    fn step(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Result<Transition, EnvError> {
+        discrete_action(action, 2)?;
+        if self.state.is_none() {
+            return Err(EnvError::ResetNeeded);
+        }
+        Ok(self.step_valid(action, rng))
+    }
+    #[inline]
+    fn step_valid(&mut self, action: Action<'_>, _rng: &mut Pcg64) -> Transition {
+        let push_right = matches!(action, Action::Discrete(1));
+        let Some(s) = self.state else {
+            return Transition::default();
+        };
+        let next = Self::physics(s, push_right);
         self.state = Some(next);
         let terminated = Self::is_terminal(&next);
         let sb = self.config.sutton_barto_reward;
@@ -202,11 +212,11 @@ impl Dynamics for CartPole {
                 }
             }
         };
-        Ok(Transition {
+        Transition {
             reward,
             terminated,
             info,
-        })
+        }
     }
     #[inline]
     fn observe(&self, out: &mut [f32]) {

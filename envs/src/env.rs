@@ -166,6 +166,14 @@ pub trait Dynamics: Clone + Send + Sync + serde::Serialize + serde::de::Deserial
     /// Applies a (validated or not) action; invalid actions return an error
     /// and leave the state unchanged.
     fn step(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Result<Transition, EnvError>;
+    /// [`Dynamics::step`] for an action already checked against the action
+    /// space and a state that exists (the vector env validates a whole batch
+    /// first). Tasks may skip their checks; an invalid call must still not
+    /// panic, and returns a default transition.
+    #[inline]
+    fn step_valid(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Transition {
+        self.step(action, rng).unwrap_or_default()
+    }
     /// Writes the observation of the current state into `out`
     /// (`out.len() == observation_space().dim()`).
     fn observe(&self, out: &mut [f32]);

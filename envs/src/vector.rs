@@ -26,7 +26,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Action, Dynamics, ResetOptions};
+use crate::env::{Action, Dynamics, ResetOptions, Transition};
 use crate::error::EnvError;
 use crate::render::RgbImage;
 use crate::seeding::Pcg64;
@@ -119,6 +119,7 @@ pub struct VectorEnv<D: Dynamics> {
     bounds: (f64, f64),
     draws: Vec<f64>,
     pending: Vec<usize>,
+    trans: Vec<Option<Transition>>,
     obs: Vec<f32>,
     rewards: Vec<f64>,
     terminations: Vec<bool>,
@@ -128,6 +129,62 @@ pub struct VectorEnv<D: Dynamics> {
     single_observation_space: BoxSpace,
     single_action_space: Space,
     pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+/// Copies per parallel task.
+const PAR_CHUNK: usize = 64;
+
+/// What every copy of one step shares.
+struct Params<'a> {
+    actions: BatchAction<'a>,
+    act_dim: usize,
+    mode: AutoresetMode,
+    shared: bool,
+    max_steps: u32,
+    inj: Option<&'a SpuriousInjection>,
+}
+
+/// The output buffers of a run of consecutive copies.
+struct Batch<'a> {
+    obs: &'a mut [f32],
+    rewards: &'a mut [f64],
+    terminations: &'a mut [bool],
+    truncations: &'a mut [bool],
+    final_obs: &'a mut [f32],
+    final_mask: &'a mut [bool],
+    trans: &'a mut [Option<Transition>],
+}
+
+/// Steps the copies `slots` (global indices from `start`) in two passes:
+/// first the dynamics of every copy in a tight loop, so the processor
+/// overlaps the long floating-point chains of independent copies, then the
+/// bookkeeping (time limits, autoreset, observations).
+#[inline]
+fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>, p: &Params<'_>, dim: usize) {
+    for (k, (slot, t)) in slots.iter_mut().zip(b.trans.iter_mut()).enumerate() {
+        let i = start + k;
+        *t = if p.mode == AutoresetMode::NextStep && slot.done {
+            None
+        } else {
+            let action = match p.actions {
+                BatchAction::Discrete(a) => Action::Discrete(a[i]),
+                BatchAction::Continuous(a) => Action::Continuous(&a[i * p.act_dim..(i + 1) * p.act_dim]),
+            };
+            Some(slot.dynamics.step_valid(action, &mut slot.rng))
+        };
+    }
+    for (k, slot) in slots.iter_mut().enumerate() {
+        let row = k * dim..(k + 1) * dim;
+        let out = Out {
+            obs: &mut b.obs[row.clone()],
+            reward: &mut b.rewards[k],
+            terminated: &mut b.terminations[k],
+            truncated: &mut b.truncations[k],
+            final_obs: &mut b.final_obs[row],
+            final_flag: &mut b.final_mask[k],
+        };
+        finish_slot(slot, b.trans[k], out, p.mode, p.shared, p.max_steps, p.inj);
+    }
 }
 
 /// Per-copy outputs of one step, borrowed from the batch buffers.
@@ -203,6 +260,7 @@ impl<D: Dynamics> VectorEnv<D> {
             bounds: (0.0, 0.0),
             draws: Vec::with_capacity(n * MAX_RESET_DRAWS),
             pending: Vec::with_capacity(n),
+            trans: vec![None; n],
             obs: vec![0.0; n * dim],
             rewards: vec![0.0; n],
             terminations: vec![false; n],
@@ -515,66 +573,69 @@ impl<D: Dynamics> VectorEnv<D> {
         let shared = self.config.rng_mode == RngMode::Shared;
         let max_steps = self.config.max_episode_steps;
         let inj = self.injection.as_ref();
-        let n = self.num_envs();
-
-        let work = |i: usize, slot: &mut Slot<D>, out: Out<'_>| {
-            let action = match actions {
-                BatchAction::Discrete(a) => Action::Discrete(a[i]),
-                BatchAction::Continuous(a) => Action::Continuous(&a[i * act_dim..(i + 1) * act_dim]),
-            };
-            step_slot(slot, action, out, mode, shared, max_steps, inj);
+        let params = Params {
+            actions,
+            act_dim,
+            mode,
+            shared,
+            max_steps,
+            inj,
         };
-
         {
+            let mut trans = std::mem::take(&mut self.trans);
+            let batch = Batch {
+                obs: obs_out,
+                rewards: &mut self.rewards,
+                terminations: &mut self.terminations,
+                truncations: &mut self.truncations,
+                final_obs: &mut self.final_obs,
+                final_mask: &mut self.final_mask,
+                trans: &mut trans,
+            };
             let slots = &mut self.slots;
-            let rewards = &mut self.rewards;
-            let terms = &mut self.terminations;
-            let truncs = &mut self.truncations;
-            let finals = &mut self.final_obs;
-            let fmask = &mut self.final_mask;
             match &self.pool {
-                None if self.config.num_threads == 1 => {
-                    for (i, slot) in slots.iter_mut().enumerate() {
-                        let row = i * dim..(i + 1) * dim;
-                        work(
-                            i,
-                            slot,
-                            Out {
-                                obs: &mut obs_out[row.clone()],
-                                reward: &mut rewards[i],
-                                terminated: &mut terms[i],
-                                truncated: &mut truncs[i],
-                                final_obs: &mut finals[row],
-                                final_flag: &mut fmask[i],
-                            },
-                        );
-                    }
-                }
+                None if self.config.num_threads == 1 => process_chunk(slots, 0, batch, &params, dim),
                 pool => {
-                    let mut run = || {
+                    let run = || {
+                        let Batch {
+                            obs,
+                            rewards,
+                            terminations,
+                            truncations,
+                            final_obs,
+                            final_mask,
+                            trans,
+                        } = batch;
                         slots
-                            .par_iter_mut()
-                            .zip(obs_out.par_chunks_exact_mut(dim))
-                            .zip(rewards.par_iter_mut())
-                            .zip(terms.par_iter_mut())
-                            .zip(truncs.par_iter_mut())
-                            .zip(finals.par_chunks_exact_mut(dim).zip(fmask.par_iter_mut()))
+                            .par_chunks_mut(PAR_CHUNK)
+                            .zip(obs.par_chunks_mut(PAR_CHUNK * dim))
+                            .zip(rewards.par_chunks_mut(PAR_CHUNK))
+                            .zip(terminations.par_chunks_mut(PAR_CHUNK))
+                            .zip(truncations.par_chunks_mut(PAR_CHUNK))
+                            .zip(final_obs.par_chunks_mut(PAR_CHUNK * dim))
+                            .zip(final_mask.par_chunks_mut(PAR_CHUNK))
+                            .zip(trans.par_chunks_mut(PAR_CHUNK))
                             .enumerate()
-                            .with_min_len(64)
-                            .for_each(|(i, (((((slot, o), r), t), tr), (fo, ff)))| {
-                                work(
-                                    i,
-                                    slot,
-                                    Out {
-                                        obs: o,
-                                        reward: r,
-                                        terminated: t,
-                                        truncated: tr,
-                                        final_obs: fo,
-                                        final_flag: ff,
-                                    },
-                                );
-                            });
+                            .for_each(
+                                |(
+                                    c,
+                                    (
+                                        ((((((sl, obs), rewards), terminations), truncations), final_obs), final_mask),
+                                        trans,
+                                    ),
+                                )| {
+                                    let part = Batch {
+                                        obs,
+                                        rewards,
+                                        terminations,
+                                        truncations,
+                                        final_obs,
+                                        final_mask,
+                                        trans,
+                                    };
+                                    process_chunk(sl, c * PAR_CHUNK, part, &params, dim);
+                                },
+                            );
                     };
                     match pool {
                         Some(p) => p.install(run),
@@ -582,6 +643,7 @@ impl<D: Dynamics> VectorEnv<D> {
                     }
                 }
             }
+            self.trans = trans;
         }
 
         if shared {
@@ -609,12 +671,11 @@ impl<D: Dynamics> VectorEnv<D> {
             }
             self.pending = pending;
         }
-        let _ = n;
         Ok(())
     }
 }
 
-#[inline]
+#[inline(always)]
 fn observe<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInjection>, row: &mut [f32]) {
     match inj {
         Some(inj) => {
@@ -634,10 +695,10 @@ fn reset_own<D: Dynamics>(slot: &mut Slot<D>) {
     slot.steps = 0;
 }
 
-#[inline]
-fn step_slot<D: Dynamics>(
+#[inline(always)]
+fn finish_slot<D: Dynamics>(
     slot: &mut Slot<D>,
-    action: Action<'_>,
+    t: Option<Transition>,
     out: Out<'_>,
     mode: AutoresetMode,
     shared: bool,
@@ -645,7 +706,8 @@ fn step_slot<D: Dynamics>(
     inj: Option<&SpuriousInjection>,
 ) {
     *out.final_flag = false;
-    if mode == AutoresetMode::NextStep && slot.done {
+    let Some(t) = t else {
+        // NextStep: this copy ended last step and resets now.
         *out.reward = 0.0;
         *out.terminated = false;
         *out.truncated = false;
@@ -657,9 +719,7 @@ fn step_slot<D: Dynamics>(
             observe(slot, inj, out.obs);
         }
         return;
-    }
-    // Actions were validated for the whole batch before any copy stepped.
-    let t = slot.dynamics.step(action, &mut slot.rng).unwrap_or_default();
+    };
     slot.steps = slot.steps.saturating_add(1);
     let truncated = slot.steps >= max_steps;
     *out.reward = t.reward;
