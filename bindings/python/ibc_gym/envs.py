@@ -127,6 +127,10 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         seed = check_seed(seed)
         low, high = parse_reset_options(options)
         if seed is not None:
+            # Like gymnasium's fresh Generator: a generator handed out before
+            # a seeded reset no longer drives the env.
+            self._ibc_gen = None
+            self._ibc_gen_state = None
             self._np_random_seed = seed
         else:
             self._push_python_generator()
@@ -137,6 +141,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
                 self._np_random_seed = int(seq.entropy)
         self._ibc_seeded = True
         obs = self._reset_core(seed, low, high)
+        self._pull_rust_generator()
         if self.render_mode == "human":
             self.render()
         return obs, {}
@@ -206,6 +211,13 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             if st != self._ibc_gen_state:
                 self._core.set_rng_state(*st)
                 self._ibc_gen_state = st
+
+    def _pull_rust_generator(self) -> None:
+        # Keep a generator handed out to the caller in step with Rust's draws.
+        if self._ibc_gen is not None:
+            st = self._core.rng_state()
+            _generator_from_state(st, self._ibc_gen)
+            self._ibc_gen_state = st
 
     @property
     def _np_random(self) -> np.random.Generator | None:  # type: ignore[override]
