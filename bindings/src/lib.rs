@@ -8,7 +8,7 @@
 use ibc_envs::registry::BatchEnv;
 use ibc_envs::seeding::Pcg64State;
 use ibc_envs::vector::{AutoresetMode, BatchAction, RngMode, VectorConfig};
-use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Space, SpuriousConfig, Task};
+use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Seed, Space, SpuriousConfig, Task};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -133,19 +133,26 @@ impl ObsPool {
     }
 
     fn emit<'py>(&mut self, py: Python<'py>, obs: &[f32]) -> Bound<'py, PyArray1<f32>> {
-        for k in 0..self.arrays.len() {
+        let mut k = 0;
+        while k < self.arrays.len() {
             let i = (self.next + k) % self.arrays.len();
-            let arr = self.arrays[i].bind(py);
-            // SAFETY: reading the reference count and flags of a live object.
-            let (refcnt, flags) = unsafe { (pyo3::ffi::Py_REFCNT(arr.as_ptr()), (*arr.as_array_ptr()).fields.flags) };
-            let writeable = flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0;
-            if refcnt == 1 && writeable && arr.len() == obs.len() && arr.is_c_contiguous() {
-                // SAFETY: the pool holds the only reference, so no Python
-                // code can observe or alias this buffer while it is written.
-                if let Ok(dst) = unsafe { arr.as_slice_mut() } {
-                    dst.copy_from_slice(obs);
-                    self.next = (i + 1) % self.arrays.len();
-                    return arr.clone();
+            match Self::check(self.arrays[i].bind(py), obs.len()) {
+                Reuse::Yes => {
+                    let arr = self.arrays[i].bind(py).clone();
+                    // SAFETY: the pool holds the only reference (checked), so
+                    // no Python code can observe this buffer while it is written.
+                    if let Ok(dst) = unsafe { arr.as_slice_mut() } {
+                        dst.copy_from_slice(obs);
+                        self.next = (i + 1) % self.arrays.len();
+                        return arr;
+                    }
+                    k += 1;
+                }
+                Reuse::Busy => k += 1,
+                Reuse::Evict => {
+                    // Changed in place or weakly referenced: let it go, so it
+                    // is freed as soon as the caller's last reference is.
+                    self.arrays.swap_remove(i);
                 }
             }
         }
@@ -158,6 +165,37 @@ impl ObsPool {
         }
         fresh
     }
+
+    /// Whether a pooled array can be refilled: only this pool references
+    /// it, no weak reference exists, and it is still the 1-d float32,
+    /// contiguous, writeable array of `n` elements it was created as (a
+    /// caller may have reshaped it or changed its dtype in place).
+    fn check(arr: &Bound<'_, PyArray1<f32>>, n: usize) -> Reuse {
+        // SAFETY: reading the header fields of a live numpy array.
+        unsafe {
+            let f = &(*arr.as_array_ptr()).fields;
+            let intact = f.nd == 1
+                && *f.dimensions == n as numpy::npyffi::npy_intp
+                && (*f.descr).fields.type_num == numpy::npyffi::NPY_TYPES::NPY_FLOAT as std::os::raw::c_int
+                && f.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
+                && f.flags & numpy::npyffi::NPY_ARRAY_C_CONTIGUOUS != 0
+                && f.flags & numpy::npyffi::NPY_ARRAY_OWNDATA != 0
+                && f.weakreflist.is_null();
+            if !intact {
+                Reuse::Evict
+            } else if pyo3::ffi::Py_REFCNT(arr.as_ptr()) == 1 {
+                Reuse::Yes
+            } else {
+                Reuse::Busy
+            }
+        }
+    }
+}
+
+enum Reuse {
+    Yes,
+    Busy,
+    Evict,
 }
 
 /// One environment (the unwrapped gymnasium env; time limits are the
@@ -195,6 +233,12 @@ impl PyEnv {
         let opts = ResetOptions { low, high };
         let (obs, _) = self.env.reset(seed, &opts).map_err(|e| to_py_err(py, e))?;
         Ok(self.pool.emit(py, obs))
+    }
+
+    /// Reseeds every generator from a seed given as little-endian u32 words,
+    /// without starting an episode.
+    fn reseed(&mut self, words: Vec<u32>) {
+        self.env.reseed(&Seed::from_words(words));
     }
 
     /// Steps; returns `(obs, reward, terminated, truncated, info)`.
@@ -345,6 +389,10 @@ fn parse_rng_mode(rng_mode: &str) -> PyResult<RngMode> {
     }
 }
 
+/// Upper bound on `num_threads`: far beyond any useful count, low enough that
+/// starting the pool cannot stall the interpreter.
+const MAX_THREADS: usize = 256;
+
 /// A batch of environments stepped in one call.
 #[pyclass(module = "ibc_gym._core", name = "VectorEnv")]
 struct PyVectorEnv {
@@ -369,6 +417,11 @@ impl PyVectorEnv {
         max_episode_steps: u32,
         num_threads: usize,
     ) -> PyResult<Self> {
+        if num_threads > MAX_THREADS {
+            return Err(PyValueError::new_err(format!(
+                "num_threads must be at most {MAX_THREADS}, got {num_threads}"
+            )));
+        }
         let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, None)?;
         let config = VectorConfig {
             num_envs,
@@ -390,8 +443,8 @@ impl PyVectorEnv {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: Option<u64>,
-        seeds: Option<Vec<Option<u64>>>,
+        seed: Option<Vec<u32>>,
+        seeds: Option<Vec<Option<Vec<u32>>>>,
         low: Option<f64>,
         high: Option<f64>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
@@ -401,6 +454,7 @@ impl PyVectorEnv {
         let out = unsafe { PyArray2::<f32>::new(py, [n, dim], false) };
         match seeds {
             Some(seeds) => {
+                let seeds: Vec<Option<Seed>> = seeds.into_iter().map(|s| s.map(Seed::from_words)).collect();
                 self.env.reset_with_seeds(&seeds, &opts).map_err(|e| to_py_err(py, e))?;
                 let src = self.env.obs();
                 // SAFETY: `out` was just created and is not shared.
@@ -411,7 +465,10 @@ impl PyVectorEnv {
             None => {
                 // SAFETY: `out` was just created, is contiguous and not shared.
                 let slice = unsafe { out.as_slice_mut() }.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-                self.env.reset_into(seed, &opts, slice).map_err(|e| to_py_err(py, e))?;
+                let seed = seed.map(Seed::from_words);
+                self.env
+                    .reset_into(seed.as_ref(), &opts, slice)
+                    .map_err(|e| to_py_err(py, e))?;
             }
         }
         Ok(out)
@@ -444,7 +501,8 @@ impl PyVectorEnv {
                             .getattr(intern!(py, "dtype"))?
                             .getattr(intern!(py, "kind"))?
                             .extract()?;
-                        if kind != "i" && kind != "u" {
+                        // Integers and booleans, as gymnasium's MultiDiscrete.
+                        if kind != "i" && kind != "u" && kind != "b" {
                             return Err(invalid_action(actions));
                         }
                         // Values beyond int64 cannot be valid actions.

@@ -8,7 +8,7 @@
 
 use crate::error::EnvError;
 use crate::render::RgbImage;
-use crate::seeding::Pcg64;
+use crate::seeding::{Pcg64, Seed};
 use crate::spaces::{BoxSpace, Space};
 
 /// An action: an integer for `Discrete` spaces, a float slice for `Box` ones.
@@ -108,6 +108,11 @@ pub trait Env: Send + Sync {
     /// gymnasium does; `None` keeps it (seeding from OS entropy the first
     /// time). Returns the first observation.
     fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<(&[f32], Info), EnvError>;
+    /// Reseeds every generator of the environment from `seed` (of any size)
+    /// without starting an episode, as gymnasium's `Env.reset(seed=...)`
+    /// does before it draws. `reset(Some(s), ..)` is `reseed(s)` followed
+    /// by `reset(None, ..)`.
+    fn reseed(&mut self, seed: &Seed);
     /// Advances one step.
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError>;
     /// The current frame (gymnasium's `rgb_array`).
@@ -267,10 +272,7 @@ impl<D: Dynamics> Env for TaskEnv<D> {
             return Err(EnvError::Closed);
         }
         match seed {
-            Some(s) => {
-                self.rng = Pcg64::from_seed(s);
-                self.seeded = true;
-            }
+            Some(s) => self.reseed(&Seed::from(s)),
             None if !self.seeded => {
                 self.rng = Pcg64::from_os_entropy();
                 self.seeded = true;
@@ -280,6 +282,10 @@ impl<D: Dynamics> Env for TaskEnv<D> {
         self.dynamics.reset(&mut self.rng, options)?;
         self.dynamics.observe(&mut self.obs);
         Ok((&self.obs, Info::default()))
+    }
+    fn reseed(&mut self, seed: &Seed) {
+        self.rng = Pcg64::from_big_seed(seed);
+        self.seeded = true;
     }
     #[inline]
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
@@ -384,6 +390,9 @@ impl<E: Env> Env for TimeLimit<E> {
         self.elapsed = 0;
         self.inner.reset(seed, options)
     }
+    fn reseed(&mut self, seed: &Seed) {
+        self.inner.reseed(seed)
+    }
     #[inline]
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
         let limit = self.max_episode_steps;
@@ -435,6 +444,9 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<(&[f32], Info), EnvError> {
         (**self).reset(seed, options)
+    }
+    fn reseed(&mut self, seed: &Seed) {
+        (**self).reseed(seed)
     }
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
         (**self).step(action)

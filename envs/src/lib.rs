@@ -37,7 +37,7 @@ pub use env::{Action, Dynamics, Env, Info, ResetOptions, Step, TaskEnv, TimeLimi
 pub use error::EnvError;
 pub use registry::{BatchEnv, EnvSpec, Task, make, make_vec};
 pub use render::RgbImage;
-pub use seeding::{Pcg64, SeedSequence};
+pub use seeding::{Pcg64, Seed, SeedSequence};
 pub use spaces::{BoxSpace, Discrete, Space};
 pub use spurious::{Spurious, SpuriousConfig, SpuriousInjection};
 pub use vector::{AutoresetMode, BatchAction, RngMode, VectorConfig, VectorEnv};

@@ -10,7 +10,7 @@ use crate::cartpole::{self, CartPole, CartPoleConfig};
 use crate::env::{Dynamics, Env, ResetOptions, TaskEnv, TimeLimit};
 use crate::error::EnvError;
 use crate::render::RgbImage;
-use crate::seeding::Pcg64;
+use crate::seeding::{Pcg64, Seed};
 use crate::spaces::{BoxSpace, Space};
 use crate::spurious::{Spurious, SpuriousConfig, SpuriousInjection};
 use crate::vector::{BatchAction, VectorConfig, VectorEnv};
@@ -165,9 +165,9 @@ pub trait BatchEnv: Send + Sync {
     /// The action space of one copy.
     fn single_action_space(&self) -> &Space;
     /// See [`VectorEnv::reset_into`].
-    fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<(), EnvError>;
+    fn reset_into(&mut self, seed: Option<&Seed>, options: &ResetOptions, obs: &mut [f32]) -> Result<(), EnvError>;
     /// See [`VectorEnv::reset_with_seeds`]; observations in [`BatchEnv::obs`].
-    fn reset_with_seeds(&mut self, seeds: &[Option<u64>], options: &ResetOptions) -> Result<(), EnvError>;
+    fn reset_with_seeds(&mut self, seeds: &[Option<Seed>], options: &ResetOptions) -> Result<(), EnvError>;
     /// See [`VectorEnv::step_into`].
     fn step_into(&mut self, actions: BatchAction<'_>, obs: &mut [f32]) -> Result<(), EnvError>;
     /// Observations of the last `reset_with_seeds`/internal call.
@@ -206,10 +206,10 @@ impl<D: Dynamics + 'static> BatchEnv for VectorEnv<D> {
     fn single_action_space(&self) -> &Space {
         VectorEnv::single_action_space(self)
     }
-    fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<(), EnvError> {
+    fn reset_into(&mut self, seed: Option<&Seed>, options: &ResetOptions, obs: &mut [f32]) -> Result<(), EnvError> {
         VectorEnv::reset_into(self, seed, options, obs)
     }
-    fn reset_with_seeds(&mut self, seeds: &[Option<u64>], options: &ResetOptions) -> Result<(), EnvError> {
+    fn reset_with_seeds(&mut self, seeds: &[Option<Seed>], options: &ResetOptions) -> Result<(), EnvError> {
         VectorEnv::reset_with_seeds(self, seeds, options).map(|_| ())
     }
     fn step_into(&mut self, actions: BatchAction<'_>, obs: &mut [f32]) -> Result<(), EnvError> {

@@ -22,6 +22,60 @@ const POOL_SIZE: usize = 4;
 /// PCG64's 128-bit LCG multiplier (`PCG_DEFAULT_MULTIPLIER_128`).
 const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
 
+/// A non-negative integer seed of any size, as numpy's `SeedSequence` takes
+/// it: little-endian 32-bit words, without high zero words (zero is `[0]`).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Seed {
+    words: Vec<u32>,
+}
+
+impl Seed {
+    /// A seed from little-endian 32-bit words (high zero words are dropped).
+    pub fn from_words(mut words: Vec<u32>) -> Self {
+        while words.len() > 1 && words.last() == Some(&0) {
+            words.pop();
+        }
+        if words.is_empty() {
+            words.push(0);
+        }
+        Self { words }
+    }
+
+    /// The little-endian 32-bit words.
+    pub fn words(&self) -> &[u32] {
+        &self.words
+    }
+
+    /// `self + k`, as Python's `seed + i` in `SyncVectorEnv.reset`.
+    pub fn plus(&self, k: u64) -> Self {
+        let mut words = self.words.clone();
+        let mut carry = u128::from(k);
+        let mut i = 0;
+        while carry > 0 {
+            if i == words.len() {
+                words.push(0);
+            }
+            let v = u128::from(words[i]) + (carry & 0xffff_ffff);
+            words[i] = v as u32;
+            carry = (carry >> 32) + (v >> 32);
+            i += 1;
+        }
+        Self::from_words(words)
+    }
+}
+
+impl From<u64> for Seed {
+    fn from(v: u64) -> Self {
+        Self::from_words(int_to_words(u128::from(v)))
+    }
+}
+
+impl From<u128> for Seed {
+    fn from(v: u128) -> Self {
+        Self::from_words(int_to_words(v))
+    }
+}
+
 /// numpy's `SeedSequence`: turns entropy (and an optional spawn key) into a
 /// well-mixed pool of four 32-bit words.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -64,6 +118,20 @@ impl SeedSequence {
     /// `SeedSequence(entropy, spawn_key=spawn_key)`.
     pub fn with_spawn_key(entropy: u128, spawn_key: &[u128]) -> Self {
         let mut words = int_to_words(entropy);
+        if !spawn_key.is_empty() {
+            if words.len() < POOL_SIZE {
+                words.resize(POOL_SIZE, 0);
+            }
+            for &k in spawn_key {
+                words.extend(int_to_words(k));
+            }
+        }
+        Self::from_entropy_words(&words)
+    }
+
+    /// `SeedSequence(seed, spawn_key=spawn_key)` for a seed of any size.
+    pub fn from_seed(seed: &Seed, spawn_key: &[u128]) -> Self {
+        let mut words = seed.words().to_vec();
         if !spawn_key.is_empty() {
             if words.len() < POOL_SIZE {
                 words.resize(POOL_SIZE, 0);
@@ -166,6 +234,11 @@ impl Pcg64 {
     /// `Generator(PCG64(SeedSequence(seed)))`, gymnasium's `seeding.np_random(seed)`.
     pub fn from_seed(seed: u64) -> Self {
         Self::from_seed_sequence(&SeedSequence::new(u128::from(seed)))
+    }
+
+    /// [`Pcg64::from_seed`] for a seed of any size.
+    pub fn from_big_seed(seed: &Seed) -> Self {
+        Self::from_seed_sequence(&SeedSequence::from_seed(seed, &[]))
     }
 
     /// A generator seeded from operating-system entropy, as
@@ -338,6 +411,26 @@ mod tests {
                 0.03585979199113824,
                 0.019736802905936393
             ]
+        );
+    }
+
+    #[test]
+    fn big_seeds_match_numpy_and_add_with_carry() {
+        // np.random.SeedSequence(2**64 + 5).generate_state(2) and the
+        // u64 path agree on seeds below 2**64.
+        let s = Seed::from_words(vec![5, 0, 1, 0]);
+        assert_eq!(s.words(), &[5, 0, 1]);
+        assert_eq!(
+            SeedSequence::from_seed(&s, &[]).generate_state_u32(4),
+            vec![3_598_628_658, 1_002_794_727, 830_655_469, 2_018_478_785]
+        );
+        assert_eq!(SeedSequence::from_seed(&Seed::from(42u64), &[]), SeedSequence::new(42));
+        assert_eq!(Seed::from(u64::MAX).plus(1), Seed::from(1u128 << 64));
+        assert_eq!(Seed::from(7u64).plus(3), Seed::from(10u64));
+        assert_eq!(Seed::from_words(vec![]), Seed::from(0u64));
+        assert_eq!(
+            SeedSequence::from_seed(&Seed::from(5u64), &[7]),
+            SeedSequence::with_spawn_key(5, &[7])
         );
     }
 

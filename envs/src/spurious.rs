@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Action, Env, Info, ResetOptions, Step};
 use crate::error::EnvError;
 use crate::render::RgbImage;
-use crate::seeding::{Pcg64, SeedSequence};
+use crate::seeding::{Pcg64, Seed, SeedSequence};
 use crate::spaces::{BoxSpace, Space};
 
 /// Spawn key of the noise generator's seed sequence ("IBC" in ASCII).
@@ -294,9 +294,10 @@ impl SpuriousInjection {
         m
     }
 
-    /// The noise generator for a reset seed.
-    pub fn noise_rng(seed: u64) -> Pcg64 {
-        Pcg64::from_seed_sequence(&SeedSequence::with_spawn_key(u128::from(seed), &[NOISE_STREAM]))
+    /// The noise generator for a reset seed:
+    /// `PCG64(SeedSequence(seed, spawn_key=(NOISE_STREAM,)))`.
+    pub fn noise_rng(seed: &Seed) -> Pcg64 {
+        Pcg64::from_seed_sequence(&SeedSequence::from_seed(seed, &[NOISE_STREAM]))
     }
 }
 
@@ -360,19 +361,21 @@ impl<E: Env> Env for Spurious<E> {
     }
     fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<(&[f32], Info), EnvError> {
         match seed {
-            Some(s) => {
-                self.noise = SpuriousInjection::noise_rng(s);
-                self.noise_seeded = true;
-            }
+            Some(s) => self.reseed(&Seed::from(s)),
             None if !self.noise_seeded => {
                 self.noise = Pcg64::from_os_entropy();
                 self.noise_seeded = true;
             }
             None => {}
         }
-        let (s, info) = self.inner.reset(seed, options)?;
+        let (s, info) = self.inner.reset(None, options)?;
         self.injection.inject(s, &mut self.noise, &mut self.obs);
         Ok((&self.obs, info))
+    }
+    fn reseed(&mut self, seed: &Seed) {
+        self.noise = SpuriousInjection::noise_rng(seed);
+        self.noise_seeded = true;
+        self.inner.reseed(seed);
     }
     #[inline]
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {

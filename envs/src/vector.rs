@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Action, Dynamics, ResetOptions, Transition};
 use crate::error::EnvError;
 use crate::render::RgbImage;
-use crate::seeding::Pcg64;
+use crate::seeding::{Pcg64, Seed};
 use crate::spaces::{BoxSpace, Space};
 use crate::spurious::SpuriousInjection;
 
@@ -358,18 +358,17 @@ impl<D: Dynamics> VectorEnv<D> {
 
     /// Resets every copy. In PerEnv mode copy `i` is seeded `seed + i`.
     pub fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<&[f32], EnvError> {
-        let seeds: Vec<Option<u64>> = (0..self.num_envs())
-            .map(|i| seed.map(|s| s.wrapping_add(i as u64)))
-            .collect();
+        let seed = seed.map(Seed::from);
+        let seeds = self.consecutive_seeds(seed.as_ref());
         let mut obs = std::mem::take(&mut self.obs);
-        let r = self.reset_impl(&seeds, seed, options, &mut obs);
+        let r = self.reset_impl(&seeds, seed.as_ref(), options, &mut obs);
         self.obs = obs;
         r.map(|_| self.obs.as_slice())
     }
 
     /// Resets every copy with its own seed (PerEnv mode); in Shared mode
     /// only the first seed seeds the batch generator.
-    pub fn reset_with_seeds(&mut self, seeds: &[Option<u64>], options: &ResetOptions) -> Result<&[f32], EnvError> {
+    pub fn reset_with_seeds(&mut self, seeds: &[Option<Seed>], options: &ResetOptions) -> Result<&[f32], EnvError> {
         if seeds.len() != self.num_envs() {
             return Err(EnvError::BatchShape {
                 expected: self.num_envs(),
@@ -377,7 +376,7 @@ impl<D: Dynamics> VectorEnv<D> {
             });
         }
         let mut obs = std::mem::take(&mut self.obs);
-        let r = self.reset_impl(seeds, seeds[0], options, &mut obs);
+        let r = self.reset_impl(seeds, seeds[0].as_ref(), options, &mut obs);
         self.obs = obs;
         r.map(|_| self.obs.as_slice())
     }
@@ -386,20 +385,23 @@ impl<D: Dynamics> VectorEnv<D> {
     /// (`num_envs x obs_dim`) instead of the internal buffer.
     pub fn reset_into(
         &mut self,
-        seed: Option<u64>,
+        seed: Option<&Seed>,
         options: &ResetOptions,
         obs_out: &mut [f32],
     ) -> Result<(), EnvError> {
-        let seeds: Vec<Option<u64>> = (0..self.num_envs())
-            .map(|i| seed.map(|s| s.wrapping_add(i as u64)))
-            .collect();
+        let seeds = self.consecutive_seeds(seed);
         self.reset_impl(&seeds, seed, options, obs_out)
+    }
+
+    /// `[seed + i for i in range(num_envs)]`, as `SyncVectorEnv.reset`.
+    fn consecutive_seeds(&self, seed: Option<&Seed>) -> Vec<Option<Seed>> {
+        (0..self.num_envs()).map(|i| seed.map(|s| s.plus(i as u64))).collect()
     }
 
     fn reset_impl(
         &mut self,
-        seeds: &[Option<u64>],
-        batch_seed: Option<u64>,
+        seeds: &[Option<Seed>],
+        batch_seed: Option<&Seed>,
         options: &ResetOptions,
         obs_out: &mut [f32],
     ) -> Result<(), EnvError> {
@@ -425,8 +427,8 @@ impl<D: Dynamics> VectorEnv<D> {
         for (slot, seed) in self.slots.iter_mut().zip(seeds) {
             match seed {
                 Some(s) => {
-                    slot.rng = Pcg64::from_seed(*s);
-                    slot.noise = SpuriousInjection::noise_rng(*s);
+                    slot.rng = Pcg64::from_big_seed(s);
+                    slot.noise = SpuriousInjection::noise_rng(s);
                 }
                 None if first => {
                     slot.rng = Pcg64::from_os_entropy();
@@ -438,7 +440,7 @@ impl<D: Dynamics> VectorEnv<D> {
             slot.done = false;
         }
         match batch_seed {
-            Some(s) => self.shared_rng = Pcg64::from_seed(s),
+            Some(s) => self.shared_rng = Pcg64::from_big_seed(s),
             None if first => self.shared_rng = Pcg64::from_os_entropy(),
             None => {}
         }

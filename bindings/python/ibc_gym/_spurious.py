@@ -75,7 +75,10 @@ def spurious_json(
             raise ValueError("train_mixing must hold at least one matrix")
         cfg["train_mixing"] = mats
     if noise_std is not None:
-        cfg["noise_std"] = float(noise_std)
+        noise_std = float(noise_std)
+        if not (np.isfinite(noise_std) and noise_std >= 0):
+            raise ValueError(f"noise_std must be finite and non-negative, got {noise_std}")
+        cfg["noise_std"] = noise_std
     if indicator is not None:
         if not isinstance(indicator, (bool, np.bool_)):
             raise TypeError(f"indicator must be a bool, got {indicator!r}")

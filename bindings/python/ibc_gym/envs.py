@@ -19,9 +19,6 @@ from gymnasium import error, spaces
 from . import _core
 from ._spurious import check_env_index, spurious_json
 
-_U64 = 2**64
-
-
 def _generator_from_state(state: tuple[int, int, bool, int], gen: np.random.Generator | None) -> np.random.Generator:
     s, inc, has32, u32 = state
     if gen is None:
@@ -60,14 +57,24 @@ def parse_reset_options(options: dict[str, Any] | None) -> tuple[float | None, f
 
 
 def check_seed(seed: Any) -> int | None:
-    """gymnasium's seed rules, plus the 64-bit range the Rust core takes."""
+    """gymnasium's seed rules (``seeding.np_random``): None or an int >= 0."""
     if seed is None:
         return None
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not isinstance(seed, int):
         raise error.Error(f"Seed must be a python integer, actual type: {type(seed)}")
-    if seed >= _U64:
-        raise error.Error(f"Seed must be below 2**64 for ibc_gym environments, got {seed}")
-    return seed
+    if seed < 0:
+        raise error.Error(f"Seed must be greater or equal to zero, actual value: {seed}")
+    return int(seed)
+
+
+def seed_words(seed: int) -> list[int]:
+    """A non-negative int as little-endian 32-bit words (numpy's SeedSequence layout)."""
+    words = []
+    while True:
+        words.append(seed & 0xFFFFFFFF)
+        seed >>= 32
+        if seed == 0:
+            return words
 
 
 class RustEnv(gym.Env[np.ndarray, Any]):
@@ -125,10 +132,13 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     # -- gymnasium API -------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         seed = check_seed(seed)
-        low, high = parse_reset_options(options)
+        if self._closed:
+            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
         if seed is not None:
-            # Like gymnasium's fresh Generator: a generator handed out before
-            # a seeded reset no longer drives the env.
+            # As gymnasium's Env.reset: seed first (even if the options then
+            # turn out invalid). A generator handed out before no longer
+            # drives the env, like gymnasium's fresh Generator.
+            self._core.reseed(seed_words(seed))
             self._ibc_gen = None
             self._ibc_gen_state = None
             self._np_random_seed = seed
@@ -136,20 +146,16 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             self._push_python_generator()
             if not self._ibc_seeded:
                 # Like gymnasium: the first unseeded reset seeds from OS entropy.
-                seq = np.random.SeedSequence()
-                self._core.set_rng_state(*_state_of(np.random.Generator(np.random.PCG64(seq))))
-                self._np_random_seed = int(seq.entropy)
+                entropy = int(np.random.SeedSequence().entropy)
+                self._core.reseed(seed_words(entropy))
+                self._np_random_seed = entropy
         self._ibc_seeded = True
-        obs = self._reset_core(seed, low, high)
+        low, high = parse_reset_options(options)
+        obs = self._core.reset(None, low, high)
         self._pull_rust_generator()
         if self.render_mode == "human":
             self.render()
         return obs, {}
-
-    def _reset_core(self, seed, low, high):
-        if self._closed:
-            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
-        return self._core.reset(seed, low, high)
 
     def step(self, action):
         out = self._core.step(action)
@@ -271,6 +277,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         return np.asarray(st, dtype=np.float64)
 
     def __getstate__(self) -> dict[str, Any]:
+        self._push_python_generator()
         return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
                 "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
 

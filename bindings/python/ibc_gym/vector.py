@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import _core
 from ._spurious import check_env_index, spurious_json
-from .envs import _generator_from_state, _state_of, check_seed, parse_reset_options
+from .envs import _generator_from_state, _state_of, check_seed, parse_reset_options, seed_words
 
 
 def _mode(autoreset_mode: Any) -> AutoresetMode:
@@ -66,8 +66,8 @@ class RustVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        if max_episode_steps is None or int(max_episode_steps) < 1:
-            raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
+        if max_episode_steps is None or not 1 <= int(max_episode_steps) < 2**32:
+            raise ValueError(f"max_episode_steps must be an int in [1, 2**32), got {max_episode_steps!r}")
         if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 0:
             raise ValueError(f"num_threads must be a non-negative int, got {num_threads!r}")
         mode = _mode(autoreset_mode)
@@ -114,14 +114,15 @@ class RustVectorEnv(VectorEnv):
                     f"If seeds are passed as a list the length must match num_envs={self.num_envs} but got length={len(seed)}."
                 )
             seeds = [check_seed(s) for s in seed]
-            obs = self._core.reset(seeds=seeds, low=low, high=high)
+            words = [None if s is None else seed_words(s) for s in seeds]
+            obs = self._core.reset(seeds=words, low=low, high=high)
             if seeds[0] is not None:
                 self._np_random_seed = seeds[0]
         else:
             seed = check_seed(seed)
             if seed is not None:
                 self._np_random_seed = seed
-            obs = self._core.reset(seed=seed, low=low, high=high)
+            obs = self._core.reset(seed=None if seed is None else seed_words(seed), low=low, high=high)
         self._ibc_seeded = True
         return obs, {}
 
@@ -130,12 +131,11 @@ class RustVectorEnv(VectorEnv):
         if final_mask is None:
             return obs, rew, term, trunc, {}
         # SAME_STEP: gymnasium's info layout for the copies that ended.
+        # The tasks' infos are empty, so final_info batches to an empty dict.
         fo = np.empty(self.num_envs, dtype=object)
-        fi = np.empty(self.num_envs, dtype=object)
         for i in np.flatnonzero(final_mask):
             fo[i] = final_obs[i]
-            fi[i] = {}
-        infos = {"final_obs": fo, "_final_obs": final_mask.copy(), "final_info": fi, "_final_info": final_mask.copy()}
+        infos = {"final_obs": fo, "_final_obs": final_mask.copy(), "final_info": {}, "_final_info": final_mask.copy()}
         return obs, rew, term, trunc, infos
 
     def render(self):
