@@ -315,6 +315,10 @@ impl Dynamics for Acrobot {
     fn max_episode_steps(&self) -> u32 {
         MAX_EPISODE_STEPS
     }
+    fn step_cost_hint_ns(&self) -> u32 {
+        // Measured by `cargo bench -p ibc-envs` (BENCHMARKS.md).
+        450
+    }
 }
 
 // numpy's SIMD float32 sine/cosine (Cody-Waite reduction by pi/2 and

@@ -236,6 +236,10 @@ impl Dynamics for CartPole {
     fn max_episode_steps(&self) -> u32 {
         MAX_EPISODE_STEPS
     }
+    fn step_cost_hint_ns(&self) -> u32 {
+        // Measured by `cargo bench -p ibc-envs` (BENCHMARKS.md).
+        45
+    }
     fn batched_reset(&self, options: &ResetOptions) -> Option<Result<(usize, f64, f64), EnvError>> {
         Some(options.bounds(-0.05, 0.05).map(|(l, h)| (4, l, h)))
     }

@@ -188,6 +188,11 @@ pub trait Dynamics: Clone + Send + Sync + serde::Serialize + serde::de::Deserial
     fn render(&self) -> Result<RgbImage, EnvError>;
     /// The task's default time limit (gymnasium's `max_episode_steps`).
     fn max_episode_steps(&self) -> u32;
+    /// Rough cost of one step in nanoseconds on one core, used by the vector
+    /// env to decide whether a call has enough work for several threads.
+    fn step_cost_hint_ns(&self) -> u32 {
+        1_000
+    }
 
     /// For tasks whose start state is `n` independent uniform draws: `n`
     /// and the `(low, high)` bounds for `options`. gymnasium's native vector

@@ -134,6 +134,9 @@ pub struct VectorEnv<D: Dynamics> {
 /// Copies per parallel task.
 const PAR_CHUNK: usize = 64;
 
+/// Estimated work per call (ns) below which the batch steps on one thread.
+const PAR_MIN_WORK_NS: u64 = 100_000;
+
 /// What every copy of one step shares.
 struct Params<'a> {
     actions: BatchAction<'a>,
@@ -595,8 +598,12 @@ impl<D: Dynamics> VectorEnv<D> {
                 trans: &mut trans,
             };
             let slots = &mut self.slots;
+            // Waking worker threads costs tens of microseconds; below that
+            // much work per call, one thread is faster.
+            let work_ns = slots.len() as u64 * u64::from(slots[0].dynamics.step_cost_hint_ns());
+            let sequential = self.config.num_threads == 1 || work_ns < PAR_MIN_WORK_NS;
             match &self.pool {
-                None if self.config.num_threads == 1 => process_chunk(slots, 0, batch, &params, dim),
+                _ if sequential => process_chunk(slots, 0, batch, &params, dim),
                 pool => {
                     let run = || {
                         let Batch {

@@ -84,8 +84,8 @@ fn trajectory(config: VectorConfig, inj: Option<SpuriousInjection>) -> Vec<f32> 
     let n = config.num_envs;
     let mut venv = VectorEnv::new(CartPole::default(), config, inj).unwrap();
     let mut out = venv.reset(Some(7), &ResetOptions::default()).unwrap().to_vec();
-    let acts = actions(300 * n, 2, 11);
-    for t in 0..300 {
+    let acts = actions(150 * n, 2, 11);
+    for t in 0..150 {
         venv.step(BatchAction::Discrete(&acts[t * n..(t + 1) * n])).unwrap();
         out.extend_from_slice(venv.obs());
         out.extend(venv.rewards().iter().map(|&r| r as f32));
@@ -99,8 +99,10 @@ fn results_do_not_depend_on_thread_count() {
     for rng_mode in [RngMode::Shared, RngMode::PerEnv] {
         for autoreset_mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
             let inj = SpuriousInjection::new("CartPole-v1", 4, 3, &SpuriousConfig::default()).unwrap();
+            // 2500 CartPole copies: enough work per call for the threaded
+            // path (see PAR_MIN_WORK_NS), with chunks ending mid-batch.
             let base = VectorConfig {
-                num_envs: 300,
+                num_envs: 2500,
                 rng_mode,
                 autoreset_mode,
                 max_episode_steps: 50,
