@@ -164,17 +164,32 @@ struct Batch<'a> {
 /// bookkeeping (time limits, autoreset, observations).
 #[inline]
 fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>, p: &Params<'_>, dim: usize) {
-    for (k, (slot, t)) in slots.iter_mut().zip(b.trans.iter_mut()).enumerate() {
-        let i = start + k;
-        *t = if p.mode == AutoresetMode::NextStep && slot.done {
-            None
-        } else {
-            let action = match p.actions {
-                BatchAction::Discrete(a) => Action::Discrete(a[i]),
-                BatchAction::Continuous(a) => Action::Continuous(&a[i * p.act_dim..(i + 1) * p.act_dim]),
-            };
-            Some(slot.dynamics.step_valid(action, &mut slot.rng))
-        };
+    let next_step = p.mode == AutoresetMode::NextStep;
+    match p.actions {
+        BatchAction::Discrete(a) => {
+            let a = &a[start..start + slots.len()];
+            for ((slot, t), &ai) in slots.iter_mut().zip(b.trans.iter_mut()).zip(a) {
+                *t = if next_step && slot.done {
+                    None
+                } else {
+                    Some(slot.dynamics.step_valid(Action::Discrete(ai), &mut slot.rng))
+                };
+            }
+        }
+        BatchAction::Continuous(a) => {
+            let d = p.act_dim;
+            for (k, (slot, t)) in slots.iter_mut().zip(b.trans.iter_mut()).enumerate() {
+                let i = start + k;
+                *t = if next_step && slot.done {
+                    None
+                } else {
+                    Some(
+                        slot.dynamics
+                            .step_valid(Action::Continuous(&a[i * d..(i + 1) * d]), &mut slot.rng),
+                    )
+                };
+            }
+        }
     }
     for (k, slot) in slots.iter_mut().enumerate() {
         let row = k * dim..(k + 1) * dim;
