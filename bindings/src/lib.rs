@@ -9,7 +9,10 @@ use ibc_envs::registry::BatchEnv;
 use ibc_envs::seeding::Pcg64State;
 use ibc_envs::vector::{AutoresetMode, BatchAction, RngMode, VectorConfig};
 use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Seed, Space, SpuriousConfig, Task};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    Element, IxDyn, PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyInt, PyTuple};
@@ -108,45 +111,51 @@ fn rng_tuple(s: Pcg64State) -> (u128, u128, bool, u32) {
     (s.state, s.inc, s.has_uint32, s.uinteger)
 }
 
-/// Observation arrays handed out and recycled once nobody else holds them.
+/// Result arrays handed out and recycled once nobody else holds them.
 ///
 /// Allocating a numpy array costs more than a CartPole step. An array whose
 /// only reference is this pool's (refcount 1: the caller dropped it and no
-/// view of it exists) can be refilled and returned again; every observation
-/// a caller still holds is left untouched, so no two live observations ever
-/// share memory.
-struct ObsPool {
-    arrays: Vec<Py<PyArray1<f32>>>,
+/// view of it exists) can be refilled and returned again; every array a
+/// caller still holds is left untouched, so no two live results ever share
+/// memory.
+struct ArrayPool<T> {
+    arrays: Vec<Py<PyArrayDyn<T>>>,
     next: usize,
 }
 
-/// How many arrays the pool keeps: an RL loop holds one or two observations
-/// while stepping; more live ones get fresh arrays.
-const OBS_POOL_SIZE: usize = 4;
+/// How many arrays a pool keeps: an RL loop holds one or two results while
+/// stepping; more live ones get fresh arrays.
+const POOL_SIZE: usize = 4;
 
-impl ObsPool {
+impl<T: Element + Copy> ArrayPool<T> {
     fn new() -> Self {
         Self {
-            arrays: Vec::with_capacity(OBS_POOL_SIZE),
+            arrays: Vec::with_capacity(POOL_SIZE),
             next: 0,
         }
     }
 
-    fn emit<'py>(&mut self, py: Python<'py>, obs: &[f32]) -> Bound<'py, PyArray1<f32>> {
+    /// An array of `shape` holding `data` (row-major), recycled if possible.
+    fn emit<'py>(&mut self, py: Python<'py>, shape: &[usize], data: &[T]) -> Bound<'py, PyArrayDyn<T>> {
+        let arr = self.acquire(py, shape);
+        // SAFETY: `acquire` returns an array nobody else references.
+        if let Ok(dst) = unsafe { arr.as_slice_mut() } {
+            dst.copy_from_slice(data);
+        }
+        arr
+    }
+
+    /// An array of `shape` that nobody else references, recycled if
+    /// possible, for the caller to fill completely before handing it out.
+    fn acquire<'py>(&mut self, py: Python<'py>, shape: &[usize]) -> Bound<'py, PyArrayDyn<T>> {
+        let type_num = T::get_dtype(py).num();
         let mut k = 0;
         while k < self.arrays.len() {
             let i = (self.next + k) % self.arrays.len();
-            match Self::check(self.arrays[i].bind(py), obs.len()) {
+            match check_reusable(self.arrays[i].bind(py), shape, type_num) {
                 Reuse::Yes => {
-                    let arr = self.arrays[i].bind(py).clone();
-                    // SAFETY: the pool holds the only reference (checked), so
-                    // no Python code can observe this buffer while it is written.
-                    if let Ok(dst) = unsafe { arr.as_slice_mut() } {
-                        dst.copy_from_slice(obs);
-                        self.next = (i + 1) % self.arrays.len();
-                        return arr;
-                    }
-                    k += 1;
+                    self.next = (i + 1) % self.arrays.len();
+                    return self.arrays[i].bind(py).clone();
                 }
                 Reuse::Busy => k += 1,
                 Reuse::Evict => {
@@ -156,38 +165,42 @@ impl ObsPool {
                 }
             }
         }
-        let fresh = PyArray1::from_slice(py, obs);
-        if self.arrays.len() < OBS_POOL_SIZE {
+        let fresh = PyArrayDyn::<T>::zeros(py, IxDyn(shape), false);
+        if self.arrays.len() < POOL_SIZE {
             self.arrays.push(fresh.clone().unbind());
         } else {
             self.arrays[self.next] = fresh.clone().unbind();
-            self.next = (self.next + 1) % OBS_POOL_SIZE;
+            self.next = (self.next + 1) % POOL_SIZE;
         }
         fresh
     }
+}
 
-    /// Whether a pooled array can be refilled: only this pool references
-    /// it, no weak reference exists, and it is still the 1-d float32,
-    /// contiguous, writeable array of `n` elements it was created as (a
-    /// caller may have reshaped it or changed its dtype in place).
-    fn check(arr: &Bound<'_, PyArray1<f32>>, n: usize) -> Reuse {
-        // SAFETY: reading the header fields of a live numpy array.
-        unsafe {
-            let f = &(*arr.as_array_ptr()).fields;
-            let intact = f.nd == 1
-                && *f.dimensions == n as numpy::npyffi::npy_intp
-                && (*f.descr).fields.type_num == numpy::npyffi::NPY_TYPES::NPY_FLOAT as std::os::raw::c_int
-                && f.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
-                && f.flags & numpy::npyffi::NPY_ARRAY_C_CONTIGUOUS != 0
-                && f.flags & numpy::npyffi::NPY_ARRAY_OWNDATA != 0
-                && f.weakreflist.is_null();
-            if !intact {
-                Reuse::Evict
-            } else if pyo3::ffi::Py_REFCNT(arr.as_ptr()) == 1 {
-                Reuse::Yes
-            } else {
-                Reuse::Busy
-            }
+/// Whether a pooled array can be refilled: only the pool references it, no
+/// weak reference exists, and it is still the contiguous, writeable array of
+/// this shape and dtype it was created as (a caller may have reshaped it or
+/// changed its dtype in place).
+fn check_reusable<T>(arr: &Bound<'_, PyArrayDyn<T>>, shape: &[usize], type_num: std::os::raw::c_int) -> Reuse {
+    // SAFETY: reading the header fields of a live numpy array.
+    unsafe {
+        let f = &(*arr.as_array_ptr()).fields;
+        let dims_ok = f.nd as usize == shape.len()
+            && shape
+                .iter()
+                .enumerate()
+                .all(|(i, &d)| *f.dimensions.add(i) == d as numpy::npyffi::npy_intp);
+        let intact = dims_ok
+            && (*f.descr).fields.type_num == type_num
+            && f.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
+            && f.flags & numpy::npyffi::NPY_ARRAY_C_CONTIGUOUS != 0
+            && f.flags & numpy::npyffi::NPY_ARRAY_OWNDATA != 0
+            && f.weakreflist.is_null();
+        if !intact {
+            Reuse::Evict
+        } else if pyo3::ffi::Py_REFCNT(arr.as_ptr()) == 1 {
+            Reuse::Yes
+        } else {
+            Reuse::Busy
         }
     }
 }
@@ -204,7 +217,7 @@ enum Reuse {
 struct PyEnv {
     env: Box<dyn Env>,
     spec: EnvSpec,
-    pool: ObsPool,
+    pool: ArrayPool<f32>,
 }
 
 #[pymethods]
@@ -217,7 +230,7 @@ impl PyEnv {
         Ok(Self {
             env,
             spec,
-            pool: ObsPool::new(),
+            pool: ArrayPool::new(),
         })
     }
 
@@ -229,10 +242,10 @@ impl PyEnv {
         seed: Option<u64>,
         low: Option<f64>,
         high: Option<f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let opts = ResetOptions { low, high };
         let (obs, _) = self.env.reset(seed, &opts).map_err(|e| to_py_err(py, e))?;
-        Ok(self.pool.emit(py, obs))
+        Ok(self.pool.emit(py, &[obs.len()], obs))
     }
 
     /// Reseeds every generator from a seed given as little-endian u32 words,
@@ -272,7 +285,7 @@ impl PyEnv {
             Err(EnvError::InvalidAction { .. }) => return Err(invalid_action(action)),
             Err(e) => return Err(to_py_err(py, e)),
         };
-        let obs = self.pool.emit(py, step.obs);
+        let obs = self.pool.emit(py, &[step.obs.len()], step.obs);
         let (reward, terminated, truncated, warning) =
             (step.reward, step.terminated, step.truncated, step.info.warning);
         if let Some(msg) = warning {
@@ -398,13 +411,20 @@ const MAX_THREADS: usize = 256;
 struct PyVectorEnv {
     env: Box<dyn BatchEnv>,
     spec: EnvSpec,
+    reward_f32: bool,
+    obs_pool: ArrayPool<f32>,
+    reward_pool_f32: ArrayPool<f32>,
+    reward_pool_f64: ArrayPool<f64>,
+    term_pool: ArrayPool<bool>,
+    trunc_pool: ArrayPool<bool>,
+    reward_scratch: Vec<f32>,
 }
 
 #[pymethods]
 impl PyVectorEnv {
     #[new]
     #[pyo3(signature = (task, num_envs, env_index=None, spurious=None, sutton_barto_reward=false,
-        autoreset_mode="next_step", rng_mode="per_env", max_episode_steps=500, num_threads=1))]
+        autoreset_mode="next_step", rng_mode="per_env", max_episode_steps=500, num_threads=1, reward_f32=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -416,6 +436,7 @@ impl PyVectorEnv {
         rng_mode: &str,
         max_episode_steps: u32,
         num_threads: usize,
+        reward_f32: bool,
     ) -> PyResult<Self> {
         if num_threads > MAX_THREADS {
             return Err(PyValueError::new_err(format!(
@@ -431,7 +452,17 @@ impl PyVectorEnv {
             num_threads,
         };
         let env = ibc_envs::make_vec(&spec, config).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(Self { env, spec })
+        Ok(Self {
+            env,
+            spec,
+            reward_f32,
+            obs_pool: ArrayPool::new(),
+            reward_pool_f32: ArrayPool::new(),
+            reward_pool_f64: ArrayPool::new(),
+            term_pool: ArrayPool::new(),
+            trunc_pool: ArrayPool::new(),
+            reward_scratch: vec![0.0; num_envs],
+        })
     }
 
     #[getter]
@@ -474,16 +505,11 @@ impl PyVectorEnv {
         Ok(out)
     }
 
-    /// Steps; returns `(obs, rewards, terminations, truncations, final_obs,
-    /// final_mask)` where the last two are None unless a copy ended in
-    /// SameStep mode.
-    #[pyo3(signature = (actions, reward_f32=false))]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        actions: &Bound<'py, PyAny>,
-        reward_f32: bool,
-    ) -> PyResult<Bound<'py, PyTuple>> {
+    /// Steps; returns gymnasium's `(obs, rewards, terminations,
+    /// truncations, infos)`. Result arrays are fresh or recycled ones nobody
+    /// holds; rewards are float32 when the env was built with `reward_f32`
+    /// (gymnasium's CartPoleVectorEnv), else float64 (SyncVectorEnv).
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.env.num_envs();
         let dim = self.env.single_observation_space().dim();
         let np = py.import(intern!(py, "numpy"))?;
@@ -535,15 +561,17 @@ impl PyVectorEnv {
                 Some(())
             }
         };
-        let ro = owned.readonly();
-        let discrete_slice = ro.as_slice().map_err(|_| invalid_action(actions))?;
+        // SAFETY: the GIL is held for the whole call and no Python code runs
+        // until it returns, so nothing can write to the action array while it
+        // is read (this skips rust-numpy's dynamic borrow bookkeeping).
+        let discrete_slice = unsafe { owned.as_slice() }.map_err(|_| invalid_action(actions))?;
         let batch = match batch {
             None => BatchAction::Discrete(discrete_slice),
             Some(()) => BatchAction::Continuous(&act_vec),
         };
-        let out = unsafe { PyArray2::<f32>::new(py, [n, dim], false) };
+        let out = self.obs_pool.acquire(py, &[n, dim]);
         {
-            // SAFETY: `out` was just created, is contiguous and not shared.
+            // SAFETY: `acquire` returns a contiguous array nobody else holds.
             let slice = unsafe { out.as_slice_mut() }.map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
             match self.env.step_into(batch, slice) {
                 Ok(()) => {}
@@ -553,31 +581,28 @@ impl PyVectorEnv {
                 Err(e) => return Err(to_py_err(py, e)),
             }
         }
-        let rewards = if reward_f32 {
-            let v: Vec<f32> = self.env.rewards().iter().map(|&r| r as f32).collect();
-            PyArray1::from_vec(py, v).into_any()
+        let rewards = if self.reward_f32 {
+            for (d, &r) in self.reward_scratch.iter_mut().zip(self.env.rewards()) {
+                *d = r as f32;
+            }
+            self.reward_pool_f32.emit(py, &[n], &self.reward_scratch).into_any()
         } else {
-            PyArray1::from_slice(py, self.env.rewards()).into_any()
+            self.reward_pool_f64.emit(py, &[n], self.env.rewards()).into_any()
         };
-        let terms = PyArray1::from_slice(py, self.env.terminations());
-        let truncs = PyArray1::from_slice(py, self.env.truncations());
+        let terms = self.term_pool.emit(py, &[n], self.env.terminations());
+        let truncs = self.trunc_pool.emit(py, &[n], self.env.truncations());
         let mask = self.env.final_mask();
-        let (final_obs, final_mask) = if mask.iter().any(|&m| m) {
+        let infos = if mask.iter().any(|&m| m) {
+            // SameStep: gymnasium's layout, built by the Python side.
             let fo = PyArray1::from_slice(py, self.env.final_obs()).reshape([n, dim])?;
-            (fo.into_any(), PyArray1::from_slice(py, mask).into_any())
+            py.import(intern!(py, "ibc_gym.vector"))?
+                .call_method1(intern!(py, "same_step_infos"), (fo, PyArray1::from_slice(py, mask)))?
         } else {
-            (py.None().into_bound(py), py.None().into_bound(py))
+            PyDict::new(py).into_any()
         };
         PyTuple::new(
             py,
-            [
-                out.into_any(),
-                rewards,
-                terms.into_any(),
-                truncs.into_any(),
-                final_obs,
-                final_mask,
-            ],
+            [out.into_any(), rewards, terms.into_any(), truncs.into_any(), infos],
         )
     }
 

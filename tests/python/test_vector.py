@@ -287,3 +287,30 @@ def test_vector_close_twice_ok(task):
     v.reset(seed=0)
     v.close()
     v.close()
+
+
+@pytest.mark.parametrize("task", ["CartPole-v1", "Acrobot-v1"])
+def test_vector_results_held_by_the_caller_are_never_overwritten(task):
+    """Result arrays are recycled only when nobody holds them."""
+    n = 5
+    held = gym.make_vec(f"ibc_gym/{task}", num_envs=n)
+    fresh = gym.make_vec(f"ibc_gym/{task}", num_envs=n)
+    held.reset(seed=3)
+    fresh.reset(seed=3)
+    rng = np.random.default_rng(0)
+    kept, expected = [], []
+    for t in range(60):
+        a = rng.integers(0, held.single_action_space.n, n)
+        out = held.step(a)
+        ref = fresh.step(a)
+        if t % 2 == 0:
+            kept.append(out[:4])  # hold every other result
+        expected.append([np.copy(x) for x in ref[:4]])
+        # Dropped results may be recycled, but what is returned is correct.
+        for x, y in zip(out[:4], ref[:4], strict=True):
+            assert np.array_equal(x, y) and x.dtype == y.dtype
+    for t, arrays in enumerate(kept):
+        for x, y in zip(arrays, expected[2 * t], strict=True):
+            assert np.array_equal(x, y), f"held result of step {2 * t} changed"
+    ids = [id(x) for arrays in kept for x in arrays]
+    assert len(set(ids)) == len(ids)

@@ -18,6 +18,7 @@ class Env:
     def reset(
         self, seed: int | None = None, low: float | None = None, high: float | None = None
     ) -> npt.NDArray[np.float32]: ...
+    def reseed(self, words: list[int]) -> None: ...
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]: ...
     def render(self) -> npt.NDArray[np.uint8]: ...
     def close(self) -> None: ...
@@ -45,23 +46,23 @@ class VectorEnv:
         rng_mode: str = "per_env",
         max_episode_steps: int = 500,
         num_threads: int = 1,
+        reward_f32: bool = False,
     ) -> None: ...
     def reset(
         self,
-        seed: int | None = None,
-        seeds: list[int | None] | None = None,
+        seed: list[int] | None = None,
+        seeds: list[list[int] | None] | None = None,
         low: float | None = None,
         high: float | None = None,
     ) -> npt.NDArray[np.float32]: ...
     def step(
-        self, actions: Any, reward_f32: bool = False
+        self, actions: Any
     ) -> tuple[
         npt.NDArray[np.float32],
         npt.NDArray[np.floating[Any]],
         npt.NDArray[np.bool_],
         npt.NDArray[np.bool_],
-        npt.NDArray[np.float32] | None,
-        npt.NDArray[np.bool_] | None,
+        dict[str, Any],
     ]: ...
     def render(self) -> list[npt.NDArray[np.uint8]]: ...
     def close(self) -> None: ...

@@ -24,6 +24,18 @@ from ._spurious import check_env_index, spurious_json
 from .envs import _generator_from_state, _state_of, check_seed, parse_reset_options, seed_words
 
 
+def same_step_infos(final_obs: np.ndarray, final_mask: np.ndarray) -> dict[str, Any]:
+    """gymnasium's SAME_STEP info layout for the copies that ended.
+
+    The tasks' own infos are empty, so ``final_info`` batches to an empty
+    dict, as ``SyncVectorEnv`` gives.
+    """
+    fo = np.empty(len(final_mask), dtype=object)
+    for i in np.flatnonzero(final_mask):
+        fo[i] = final_obs[i]
+    return {"final_obs": fo, "_final_obs": final_mask, "final_info": {}, "_final_info": final_mask.copy()}
+
+
 def _mode(autoreset_mode: Any) -> AutoresetMode:
     if isinstance(autoreset_mode, AutoresetMode):
         mode = autoreset_mode
@@ -83,11 +95,13 @@ class RustVectorEnv(VectorEnv):
             rng_mode=rng_mode,
             max_episode_steps=int(max_episode_steps),
             num_threads=num_threads,
+            # gymnasium's CartPoleVectorEnv returns float32 rewards, SyncVectorEnv float64.
+            reward_f32=rng_mode == "shared",
             **task_kwargs,
         )
-        self._core_step = self._core.step
-        # gymnasium's CartPoleVectorEnv returns float32 rewards, SyncVectorEnv float64.
-        self._reward_f32 = rng_mode == "shared"
+        # No Python frame per step: the Rust method returns gymnasium's
+        # 5-tuple itself (wrappers call `envs.step`, which finds it).
+        self.step = self._core.step  # type: ignore[method-assign]
         self.num_envs = num_envs
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
@@ -127,16 +141,8 @@ class RustVectorEnv(VectorEnv):
         return obs, {}
 
     def step(self, actions):
-        obs, rew, term, trunc, final_obs, final_mask = self._core_step(actions, self._reward_f32)
-        if final_mask is None:
-            return obs, rew, term, trunc, {}
-        # SAME_STEP: gymnasium's info layout for the copies that ended.
-        # The tasks' infos are empty, so final_info batches to an empty dict.
-        fo = np.empty(self.num_envs, dtype=object)
-        for i in np.flatnonzero(final_mask):
-            fo[i] = final_obs[i]
-        infos = {"final_obs": fo, "_final_obs": final_mask.copy(), "final_info": {}, "_final_info": final_mask.copy()}
-        return obs, rew, term, trunc, infos
+        """Steps every copy: ``(obs, rewards, terminations, truncations, infos)``."""
+        return self._core.step(actions)
 
     def render(self):
         if self.render_mode is None:
