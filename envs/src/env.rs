@@ -147,6 +147,12 @@ pub(crate) fn state_value(s: crate::seeding::Pcg64State) -> serde_json::Value {
     })
 }
 
+/// A nested snapshot (a wrapper's inner environment).
+pub(crate) fn sub_snapshot<'a>(v: &'a serde_json::Value, name: &str) -> Result<&'a serde_json::Value, EnvError> {
+    v.get(name)
+        .ok_or_else(|| EnvError::InvalidConfig(format!("snapshot has no field {name:?}")))
+}
+
 pub(crate) fn field<T: serde::de::DeserializeOwned>(v: &serde_json::Value, name: &str) -> Result<T, EnvError> {
     let f = v
         .get(name)
@@ -427,9 +433,7 @@ impl<E: Env> Env for TimeLimit<E> {
         serde_json::json!({ "inner": self.inner.snapshot(), "elapsed": self.elapsed })
     }
     fn restore(&mut self, v: &serde_json::Value) -> Result<(), EnvError> {
-        let inner = v
-            .get("inner")
-            .ok_or_else(|| EnvError::InvalidConfig("snapshot has no field \"inner\"".into()))?;
+        let inner = crate::env::sub_snapshot(v, "inner")?;
         let elapsed = field(v, "elapsed")?;
         self.inner.restore(inner)?;
         self.elapsed = elapsed;

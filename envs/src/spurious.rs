@@ -413,9 +413,7 @@ impl<E: Env> Env for Spurious<E> {
         })
     }
     fn restore(&mut self, v: &serde_json::Value) -> Result<(), EnvError> {
-        let inner = v
-            .get("inner")
-            .ok_or_else(|| EnvError::InvalidConfig("snapshot has no field \"inner\"".into()))?;
+        let inner = crate::env::sub_snapshot(v, "inner")?;
         let noise: crate::seeding::Pcg64State = crate::env::field(v, "noise")?;
         let noise_seeded = crate::env::field(v, "noise_seeded")?;
         let obs: Vec<f32> = crate::env::field(v, "obs")?;
