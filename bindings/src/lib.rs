@@ -643,6 +643,17 @@ impl PyVectorEnv {
     fn spec_json(&self) -> PyResult<String> {
         serde_json::to_string(&self.spec).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
+
+    /// The complete mutable state as JSON (for pickling).
+    fn snapshot(&self) -> PyResult<String> {
+        serde_json::to_string(&self.env.snapshot()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    fn restore(&mut self, py: Python<'_>, snapshot: &str) -> PyResult<()> {
+        let v: serde_json::Value =
+            serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))?;
+        self.env.restore(&v).map_err(|e| to_py_err(py, e))
+    }
 }
 
 /// The mixing matrix of an unseen environment (row-major `d x k`).

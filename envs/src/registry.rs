@@ -194,6 +194,10 @@ pub trait BatchEnv: Send + Sync {
     fn close(&mut self);
     /// The configuration.
     fn config(&self) -> &VectorConfig;
+    /// See [`VectorEnv::snapshot`].
+    fn snapshot(&self) -> serde_json::Value;
+    /// See [`VectorEnv::restore`].
+    fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError>;
 }
 
 impl<D: Dynamics + 'static> BatchEnv for VectorEnv<D> {
@@ -250,6 +254,12 @@ impl<D: Dynamics + 'static> BatchEnv for VectorEnv<D> {
     }
     fn config(&self) -> &VectorConfig {
         VectorEnv::config(self)
+    }
+    fn snapshot(&self) -> serde_json::Value {
+        VectorEnv::snapshot(self)
+    }
+    fn restore(&mut self, snapshot: &serde_json::Value) -> Result<(), EnvError> {
+        VectorEnv::restore(self, snapshot)
     }
 }
 

@@ -369,6 +369,92 @@ impl<D: Dynamics> VectorEnv<D> {
         }
         self.slots.iter().map(|s| s.dynamics.render()).collect()
     }
+    /// The complete mutable state (every copy's task state, generators,
+    /// counters, the batch generator and the last results) as JSON, for
+    /// pickling. Floats and generator states round-trip exactly.
+    pub fn snapshot(&self) -> serde_json::Value {
+        let copies: Vec<serde_json::Value> = self
+            .slots
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "dynamics": serde_json::to_value(&s.dynamics).unwrap_or(serde_json::Value::Null),
+                    "rng": crate::env::state_value(s.rng.state()),
+                    "noise": crate::env::state_value(s.noise.state()),
+                    "steps": s.steps,
+                    "done": s.done,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "copies": copies,
+            "shared_rng": crate::env::state_value(self.shared_rng.state()),
+            "seeded": self.seeded,
+            "reset_called": self.reset_called,
+            "closed": self.closed,
+            "bounds": [self.bounds.0, self.bounds.1],
+            "obs": self.obs,
+            "rewards": self.rewards,
+            "terminations": self.terminations,
+            "truncations": self.truncations,
+        })
+    }
+
+    /// Restores a [`VectorEnv::snapshot`] of a vector env built the same way
+    /// (same task, injection and number of copies).
+    pub fn restore(&mut self, v: &serde_json::Value) -> Result<(), EnvError> {
+        use crate::env::field;
+        let copies = crate::env::sub_snapshot(v, "copies")?
+            .as_array()
+            .ok_or_else(|| EnvError::InvalidConfig("snapshot field \"copies\" is not a list".into()))?;
+        if copies.len() != self.slots.len() {
+            return Err(EnvError::InvalidConfig(format!(
+                "snapshot has {} copies, this env {}",
+                copies.len(),
+                self.slots.len()
+            )));
+        }
+        let n = self.slots.len();
+        let obs: Vec<f32> = field(v, "obs")?;
+        let rewards: Vec<f64> = field(v, "rewards")?;
+        let terminations: Vec<bool> = field(v, "terminations")?;
+        let truncations: Vec<bool> = field(v, "truncations")?;
+        if obs.len() != self.obs.len() || rewards.len() != n || terminations.len() != n || truncations.len() != n {
+            return Err(EnvError::InvalidConfig("snapshot buffers have the wrong sizes".into()));
+        }
+        // Parse everything before changing anything.
+        let mut parsed = Vec::with_capacity(n);
+        for c in copies {
+            let dynamics: D = field(c, "dynamics")?;
+            let rng: crate::seeding::Pcg64State = field(c, "rng")?;
+            let noise: crate::seeding::Pcg64State = field(c, "noise")?;
+            let steps: u32 = field(c, "steps")?;
+            let done: bool = field(c, "done")?;
+            parsed.push((dynamics, rng, noise, steps, done));
+        }
+        let shared: crate::seeding::Pcg64State = field(v, "shared_rng")?;
+        let bounds: [f64; 2] = field(v, "bounds")?;
+        self.seeded = field(v, "seeded")?;
+        self.reset_called = field(v, "reset_called")?;
+        self.closed = field(v, "closed")?;
+        for (slot, (dynamics, rng, noise, steps, done)) in self.slots.iter_mut().zip(parsed) {
+            slot.dynamics = dynamics;
+            slot.rng.set_state(rng);
+            slot.noise.set_state(noise);
+            slot.steps = steps;
+            slot.done = done;
+            slot.pending_reset = false;
+        }
+        self.shared_rng.set_state(shared);
+        self.bounds = (bounds[0], bounds[1]);
+        self.obs = obs;
+        self.rewards = rewards;
+        self.terminations = terminations;
+        self.truncations = truncations;
+        self.final_mask.fill(false);
+        Ok(())
+    }
+
     /// Closes the env; later calls fail with [`EnvError::Closed`].
     pub fn close(&mut self) {
         self.closed = true;

@@ -224,3 +224,37 @@ fn bad_batches_are_rejected_and_leave_state() {
     };
     assert!(VectorEnv::new(Acrobot::default(), acro_shared, None).is_err());
 }
+
+#[test]
+fn snapshot_restores_the_batch() {
+    let config = VectorConfig {
+        num_envs: 4,
+        rng_mode: RngMode::Shared,
+        max_episode_steps: 25,
+        ..VectorConfig::default()
+    };
+    let inj = SpuriousInjection::new("CartPole-v1", 4, 1, &SpuriousConfig::default()).unwrap();
+    let mut a = VectorEnv::new(CartPole::default(), config, Some(inj.clone())).unwrap();
+    a.reset(Some(5), &ResetOptions::default()).unwrap();
+    let acts = actions(4 * 200, 2, 9);
+    for t in 0..60 {
+        a.step(BatchAction::Discrete(&acts[t * 4..(t + 1) * 4])).unwrap();
+    }
+    let snap = serde_json::to_string(&a.snapshot()).unwrap();
+    let mut b = VectorEnv::new(CartPole::default(), config, Some(inj)).unwrap();
+    b.restore(&serde_json::from_str(&snap).unwrap()).unwrap();
+    for t in 60..200 {
+        let x = a
+            .step(BatchAction::Discrete(&acts[t * 4..(t + 1) * 4]))
+            .unwrap()
+            .to_vec();
+        let y = b
+            .step(BatchAction::Discrete(&acts[t * 4..(t + 1) * 4]))
+            .unwrap()
+            .to_vec();
+        assert_eq!(x, y, "step {t}");
+        assert_eq!(a.rewards(), b.rewards());
+    }
+    let mut c = VectorEnv::new(CartPole::default(), VectorConfig { num_envs: 3, ..config }, None).unwrap();
+    assert!(matches!(c.restore(&a.snapshot()), Err(EnvError::InvalidConfig(_))));
+}

@@ -152,3 +152,27 @@ def test_copy_of_closed_env_stays_closed(how):
     clone = COPIERS[how](env)
     with pytest.raises(gym.error.ClosedEnvironmentError):
         clone.step(0)
+
+
+@pytest.mark.parametrize("task", ["CartPole-v1", "Acrobot-v1"])
+@pytest.mark.parametrize("env_index", [None, 1])
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_vector_env_pickles_mid_run(task, env_index, mode):
+    """A pickled vector env continues exactly like the original."""
+    kwargs = {} if env_index is None else {"env_index": env_index}
+    envs = gym.make_vec(f"ibc_gym/{task}", num_envs=6, max_episode_steps=30, autoreset_mode=mode, **kwargs)
+    envs.reset(seed=11)
+    rng = np.random.default_rng(1)
+    n_actions = envs.single_action_space.n
+    for _ in range(45):  # past several autoresets
+        envs.step(rng.integers(0, n_actions, 6))
+    copy = pickle.loads(pickle.dumps(envs))
+    assert copy.num_envs == 6 and copy.spec.id == envs.spec.id
+    for _ in range(80):
+        a = rng.integers(0, n_actions, 6)
+        x, y = envs.step(a), copy.step(a)
+        for u, v in zip(x[:4], y[:4], strict=True):
+            assert np.array_equal(u, v) and u.dtype == v.dtype
+        assert x[4].keys() == y[4].keys()
+    # Unseeded resets continue the same generators.
+    assert np.array_equal(envs.reset()[0], copy.reset()[0])

@@ -37,13 +37,18 @@ def same_step_infos(final_obs: np.ndarray, final_mask: np.ndarray) -> dict[str, 
 
 
 def _mode(autoreset_mode: Any) -> AutoresetMode:
+    """An AutoresetMode from the enum, its value ("NextStep") or its name ("next_step")."""
     if isinstance(autoreset_mode, AutoresetMode):
         mode = autoreset_mode
     else:
+        by_name = {m.name.lower(): m for m in AutoresetMode}
         try:
             mode = AutoresetMode(autoreset_mode)
-        except ValueError as e:
-            raise ValueError(f"Invalid autoreset_mode {autoreset_mode!r}") from e
+        except ValueError:
+            key = autoreset_mode.lower() if isinstance(autoreset_mode, str) else None
+            if key not in by_name:
+                raise ValueError(f"Invalid autoreset_mode {autoreset_mode!r}") from None
+            mode = by_name[key]
     if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
         raise ValueError(f"autoreset_mode {mode} is not supported; use NEXT_STEP or SAME_STEP")
     return mode
@@ -82,6 +87,21 @@ class RustVectorEnv(VectorEnv):
             raise ValueError(f"max_episode_steps must be an int in [1, 2**32), got {max_episode_steps!r}")
         if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 0:
             raise ValueError(f"num_threads must be a non-negative int, got {num_threads!r}")
+        self._init_kwargs = dict(
+            num_envs=num_envs,
+            max_episode_steps=max_episode_steps,
+            render_mode=render_mode,
+            env_index=env_index,
+            autoreset_mode=autoreset_mode,
+            rng_mode=rng_mode,
+            num_threads=num_threads,
+            num_spurious=num_spurious,
+            source_dims=source_dims,
+            train_mixing=train_mixing,
+            noise_std=noise_std,
+            indicator=indicator,
+            **task_kwargs,
+        )
         mode = _mode(autoreset_mode)
         rng_mode = rng_mode or self._default_rng_mode
         env_index = check_env_index(env_index)
@@ -175,6 +195,18 @@ class RustVectorEnv(VectorEnv):
     def true_cause_mask(self) -> np.ndarray:
         """Per observation dim of one copy: True for the task's state, False for injected dims."""
         return np.asarray(self._core.true_cause_mask(), dtype=bool)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
+                "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        RustVectorEnv.__init__(self, **state["kwargs"])
+        self._core.restore(state["core"])
+        self._ibc_seeded = state["seeded"]
+        self._np_random_seed = state["np_random_seed"]
+        self.spec = state["spec"]
+        self._closed = state["closed"]
 
     def __repr__(self) -> str:
         name = self.spec.id if self.spec is not None else f"ibc_gym/{self._task}"
