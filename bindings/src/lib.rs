@@ -343,12 +343,9 @@ impl PyEnv {
     }
 
     fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
-        self.env.np_random_mut().set_state(Pcg64State {
-            state,
-            inc,
-            has_uint32,
-            uinteger,
-        });
+        self.env
+            .np_random_mut()
+            .set_state(pcg_state(state, inc, has_uint32, uinteger));
     }
 
     fn true_cause_mask(&self) -> Vec<bool> {
@@ -376,9 +373,9 @@ impl PyEnv {
     }
 
     fn restore(&mut self, py: Python<'_>, snapshot: &str) -> PyResult<()> {
-        let v: serde_json::Value =
-            serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))?;
-        self.env.restore(&v).map_err(|e| to_py_err(py, e))
+        self.env
+            .restore(&parse_snapshot(snapshot)?)
+            .map_err(|e| to_py_err(py, e))
     }
 }
 
@@ -399,6 +396,71 @@ fn parse_rng_mode(rng_mode: &str) -> PyResult<RngMode> {
         other => Err(PyValueError::new_err(format!(
             "rng_mode must be 'shared' or 'per_env', got {other:?}"
         ))),
+    }
+}
+
+/// A batch of discrete actions as a contiguous int64 array of `n`, as
+/// gymnasium's `MultiDiscrete` accepts them (integer or boolean arrays and
+/// sequences); an int64 array passes through untouched.
+fn discrete_batch<'py>(actions: &Bound<'py, PyAny>, n: usize) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let py = actions.py();
+    let arr = match actions.cast::<PyArray1<i64>>() {
+        Ok(a) if a.is_c_contiguous() => a.clone(),
+        _ => {
+            let np = py.import(intern!(py, "numpy"))?;
+            let arr = np
+                .call_method1(intern!(py, "asarray"), (actions,))
+                .map_err(|_| invalid_action(actions))?;
+            let kind: String = arr
+                .getattr(intern!(py, "dtype"))?
+                .getattr(intern!(py, "kind"))?
+                .extract()?;
+            if kind != "i" && kind != "u" && kind != "b" {
+                return Err(invalid_action(actions));
+            }
+            // Values beyond int64 cannot be valid actions.
+            if arr.getattr(intern!(py, "size"))?.extract::<usize>()? > 0
+                && arr.call_method0(intern!(py, "max"))?.gt(i64::MAX)?
+            {
+                return Err(invalid_action(actions));
+            }
+            np.call_method1(intern!(py, "ascontiguousarray"), (arr, intern!(py, "int64")))?
+                .cast_into::<PyArray1<i64>>()
+                .map_err(|_| invalid_action(actions))?
+        }
+    };
+    if arr.ndim() != 1 || arr.len() != n {
+        return Err(invalid_action(actions));
+    }
+    Ok(arr)
+}
+
+/// A batch of continuous actions as a contiguous float32 `n x dim` array.
+fn continuous_batch<'py>(actions: &Bound<'py, PyAny>, n: usize, dim: usize) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let py = actions.py();
+    let arr = py
+        .import(intern!(py, "numpy"))?
+        .call_method1(intern!(py, "ascontiguousarray"), (actions, intern!(py, "float32")))
+        .map_err(|_| invalid_action(actions))?
+        .cast_into::<PyArray2<f32>>()
+        .map_err(|_| invalid_action(actions))?;
+    if arr.shape() != [n, dim] {
+        return Err(invalid_action(actions));
+    }
+    Ok(arr)
+}
+
+/// A snapshot string from Python, parsed.
+fn parse_snapshot(snapshot: &str) -> PyResult<serde_json::Value> {
+    serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))
+}
+
+fn pcg_state(state: u128, inc: u128, has_uint32: bool, uinteger: u32) -> Pcg64State {
+    Pcg64State {
+        state,
+        inc,
+        has_uint32,
+        uinteger,
     }
 }
 
@@ -512,62 +574,22 @@ impl PyVectorEnv {
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.env.num_envs();
         let dim = self.env.single_observation_space().dim();
-        let np = py.import(intern!(py, "numpy"))?;
-        let owned;
-        let mut act_vec: Vec<f32> = Vec::new();
+        let discrete;
+        let continuous;
         let batch = match self.env.single_action_space() {
             Space::Discrete(_) => {
-                owned = match actions.cast::<PyArray1<i64>>() {
-                    Ok(a) if a.is_c_contiguous() => a.clone(),
-                    _ => {
-                        let arr = np
-                            .call_method1(intern!(py, "asarray"), (actions,))
-                            .map_err(|_| invalid_action(actions))?;
-                        let kind: String = arr
-                            .getattr(intern!(py, "dtype"))?
-                            .getattr(intern!(py, "kind"))?
-                            .extract()?;
-                        // Integers and booleans, as gymnasium's MultiDiscrete.
-                        if kind != "i" && kind != "u" && kind != "b" {
-                            return Err(invalid_action(actions));
-                        }
-                        // Values beyond int64 cannot be valid actions.
-                        if arr.getattr(intern!(py, "size"))?.extract::<usize>()? > 0
-                            && arr.call_method0(intern!(py, "max"))?.gt(i64::MAX)?
-                        {
-                            return Err(invalid_action(actions));
-                        }
-                        np.call_method1(intern!(py, "ascontiguousarray"), (arr, intern!(py, "int64")))?
-                            .cast_into::<PyArray1<i64>>()
-                            .map_err(|_| invalid_action(actions))?
-                    }
-                };
-                if owned.ndim() != 1 || owned.len() != n {
-                    return Err(invalid_action(actions));
-                }
-                None
+                discrete = discrete_batch(actions, n)?;
+                // SAFETY: the GIL is held for the whole call and no Python code
+                // runs until it returns, so nothing can write to the action
+                // array while it is read (this skips rust-numpy's dynamic
+                // borrow bookkeeping).
+                BatchAction::Discrete(unsafe { discrete.as_slice() }.map_err(|_| invalid_action(actions))?)
             }
             Space::Box(b) => {
-                let arr = np
-                    .call_method1(intern!(py, "asarray"), (actions, intern!(py, "float32")))
-                    .map_err(|_| invalid_action(actions))?
-                    .cast_into::<PyArray2<f32>>()
-                    .map_err(|_| invalid_action(actions))?;
-                if arr.shape() != [n, b.dim()] {
-                    return Err(invalid_action(actions));
-                }
-                act_vec = arr.to_vec().map_err(|_| invalid_action(actions))?;
-                owned = PyArray1::<i64>::zeros(py, 0, false);
-                Some(())
+                continuous = continuous_batch(actions, n, b.dim())?;
+                // SAFETY: as above.
+                BatchAction::Continuous(unsafe { continuous.as_slice() }.map_err(|_| invalid_action(actions))?)
             }
-        };
-        // SAFETY: the GIL is held for the whole call and no Python code runs
-        // until it returns, so nothing can write to the action array while it
-        // is read (this skips rust-numpy's dynamic borrow bookkeeping).
-        let discrete_slice = unsafe { owned.as_slice() }.map_err(|_| invalid_action(actions))?;
-        let batch = match batch {
-            None => BatchAction::Discrete(discrete_slice),
-            Some(()) => BatchAction::Continuous(&act_vec),
         };
         let out = self.obs_pool.acquire(py, &[n, dim]);
         {
@@ -628,12 +650,9 @@ impl PyVectorEnv {
     }
 
     fn set_rng_state(&mut self, state: u128, inc: u128, has_uint32: bool, uinteger: u32) {
-        self.env.np_random_mut().set_state(Pcg64State {
-            state,
-            inc,
-            has_uint32,
-            uinteger,
-        });
+        self.env
+            .np_random_mut()
+            .set_state(pcg_state(state, inc, has_uint32, uinteger));
     }
 
     fn true_cause_mask(&self) -> Vec<bool> {
@@ -650,9 +669,9 @@ impl PyVectorEnv {
     }
 
     fn restore(&mut self, py: Python<'_>, snapshot: &str) -> PyResult<()> {
-        let v: serde_json::Value =
-            serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))?;
-        self.env.restore(&v).map_err(|e| to_py_err(py, e))
+        self.env
+            .restore(&parse_snapshot(snapshot)?)
+            .map_err(|e| to_py_err(py, e))
     }
 }
 

@@ -117,16 +117,7 @@ impl SeedSequence {
 
     /// `SeedSequence(entropy, spawn_key=spawn_key)`.
     pub fn with_spawn_key(entropy: u128, spawn_key: &[u128]) -> Self {
-        let mut words = int_to_words(entropy);
-        if !spawn_key.is_empty() {
-            if words.len() < POOL_SIZE {
-                words.resize(POOL_SIZE, 0);
-            }
-            for &k in spawn_key {
-                words.extend(int_to_words(k));
-            }
-        }
-        Self::from_entropy_words(&words)
+        Self::from_seed(&Seed::from(entropy), spawn_key)
     }
 
     /// `SeedSequence(seed, spawn_key=spawn_key)` for a seed of any size.

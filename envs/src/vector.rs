@@ -117,6 +117,8 @@ pub struct VectorEnv<D: Dynamics> {
     reset_called: bool,
     closed: bool,
     bounds: (f64, f64),
+    /// Start-state draws per copy of a batched (Shared mode) reset.
+    reset_draws: usize,
     draws: Vec<f64>,
     pending: Vec<usize>,
     trans: Vec<Option<Transition>>,
@@ -226,12 +228,16 @@ impl<D: Dynamics> VectorEnv<D> {
             return Err(EnvError::InvalidConfig("max_episode_steps must be at least 1".into()));
         }
         let base_space = dynamics.observation_space();
-        if config.rng_mode == RngMode::Shared && dynamics.batched_reset(&ResetOptions::default()).is_none() {
-            return Err(EnvError::InvalidConfig(format!(
-                "{} has no batched reset: use rng_mode per_env",
-                dynamics.id()
-            )));
-        }
+        let reset_draws = match (config.rng_mode, dynamics.batched_reset(&ResetOptions::default())) {
+            (RngMode::PerEnv, _) => 0,
+            (RngMode::Shared, Some(Ok((n, _, _)))) if n <= MAX_RESET_DRAWS => n,
+            (RngMode::Shared, _) => {
+                return Err(EnvError::InvalidConfig(format!(
+                    "{} has no batched reset (of at most {MAX_RESET_DRAWS} draws): use rng_mode per_env",
+                    dynamics.id()
+                )));
+            }
+        };
         let single_observation_space = match &injection {
             Some(inj) => {
                 if inj.base_dim != base_space.dim() {
@@ -276,6 +282,7 @@ impl<D: Dynamics> VectorEnv<D> {
             reset_called: false,
             closed: false,
             bounds: (0.0, 0.0),
+            reset_draws,
             draws: Vec::with_capacity(n * MAX_RESET_DRAWS),
             pending: Vec::with_capacity(n),
             trans: vec![None; n],
@@ -550,10 +557,10 @@ impl<D: Dynamics> VectorEnv<D> {
         }
         self.seeded = true;
         match batched {
-            Some((n, low, high)) => {
+            Some((_, low, high)) => {
                 self.bounds = (low, high);
                 let all: Vec<usize> = (0..self.num_envs()).collect();
-                self.batched_reset_of(&all, n);
+                self.batched_reset_of(&all);
             }
             None => {
                 for slot in &mut self.slots {
@@ -576,7 +583,8 @@ impl<D: Dynamics> VectorEnv<D> {
 
     /// Draws start states for the copies in `idx` from the shared generator,
     /// dimension-major as numpy's `uniform(size=(n, len(idx)))`.
-    fn batched_reset_of(&mut self, idx: &[usize], n: usize) {
+    fn batched_reset_of(&mut self, idx: &[usize]) {
+        let n = self.reset_draws;
         let k = idx.len();
         if k == 0 {
             return;
@@ -587,7 +595,7 @@ impl<D: Dynamics> VectorEnv<D> {
             let v = self.shared_rng.uniform(low, high);
             self.draws.push(v);
         }
-        let mut one = [0.0f64; 16];
+        let mut one = [0.0f64; MAX_RESET_DRAWS];
         for (c, &i) in idx.iter().enumerate() {
             for (d, v) in one.iter_mut().take(n).enumerate() {
                 *v = self.draws[d * k + c];
@@ -769,9 +777,7 @@ impl<D: Dynamics> VectorEnv<D> {
                     .filter(|(_, s)| s.pending_reset)
                     .map(|(i, _)| i),
             );
-            if let Some(Ok((ndraws, _, _))) = self.slots[0].dynamics.batched_reset(&ResetOptions::default()) {
-                self.batched_reset_of(&pending, ndraws);
-            }
+            self.batched_reset_of(&pending);
             let inj = self.injection.as_ref();
             for &i in &pending {
                 let slot = &mut self.slots[i];

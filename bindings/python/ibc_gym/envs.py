@@ -314,23 +314,10 @@ class CartPoleEnv(RustEnv):
         render_mode: str | None = None,
         env_index: int | None = None,
         sutton_barto_reward: bool = False,
-        *,
-        num_spurious: int | None = None,
-        source_dims: list[int] | None = None,
-        train_mixing: list[Any] | None = None,
-        noise_std: float | None = None,
-        indicator: bool | None = None,
+        **injection: Any,
     ) -> None:
-        super().__init__(
-            render_mode,
-            env_index,
-            num_spurious=num_spurious,
-            source_dims=source_dims,
-            train_mixing=train_mixing,
-            noise_std=noise_std,
-            indicator=indicator,
-            sutton_barto_reward=bool(sutton_barto_reward),
-        )
+        """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
+        super().__init__(render_mode, env_index, sutton_barto_reward=bool(sutton_barto_reward), **injection)
 
 
 class AcrobotEnv(RustEnv):
@@ -347,23 +334,6 @@ class AcrobotEnv(RustEnv):
     _task = "Acrobot-v1"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
 
-    def __init__(
-        self,
-        render_mode: str | None = None,
-        env_index: int | None = None,
-        *,
-        num_spurious: int | None = None,
-        source_dims: list[int] | None = None,
-        train_mixing: list[Any] | None = None,
-        noise_std: float | None = None,
-        indicator: bool | None = None,
-    ) -> None:
-        super().__init__(
-            render_mode,
-            env_index,
-            num_spurious=num_spurious,
-            source_dims=source_dims,
-            train_mixing=train_mixing,
-            noise_std=noise_std,
-            indicator=indicator,
-        )
+    def __init__(self, render_mode: str | None = None, env_index: int | None = None, **injection: Any) -> None:
+        """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
+        super().__init__(render_mode, env_index, **injection)
