@@ -24,6 +24,7 @@ pub mod acrobot;
 pub mod cartpole;
 pub mod env;
 pub mod error;
+pub mod lunar_lander;
 pub mod registry;
 pub mod render;
 pub mod seeding;

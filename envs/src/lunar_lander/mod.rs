@@ -1,0 +1,1085 @@
+//! LunarLander-v3 and LunarLanderContinuous-v3 on rapier2d, following every
+//! rule of gymnasium 1.4's Box2D `LunarLander`.
+//!
+//! A lander with two spring-loaded legs starts at the top centre of the
+//! screen with a random push and must land on the helipad between the two
+//! flags at (0, 0) in observation coordinates.
+//!
+//! - **Action space**: `Discrete(4)` (0 no-op, 1 fire the left orientation
+//!   engine, 2 the main engine, 3 the right orientation engine) or, with
+//!   [`LunarLanderConfig::continuous`], `Box(-1, 1, (2,), float32)`: the main
+//!   engine fires for `a0 > 0` at power `(clip(a0, 0, 1) + 1) / 2`, the side
+//!   engines for `|a1| > 0.5` at power `clip(|a1|, 0.5, 1)`, direction
+//!   `sign(a1)`. Continuous actions are clipped to [-1, 1] as gymnasium does;
+//!   non-finite components are rejected with [`EnvError::InvalidAction`].
+//! - **Observation space**: `Box([-2.5, -2.5, -10, -10, -2pi, -10, 0, 0],
+//!   [2.5, 2.5, 10, 10, 2pi, 10, 1, 1], float32)`: `(x - 10) / 10`,
+//!   `(y - (H/4 + 18/30)) / (H/2)`, `vx * 10 / 50`, `vy * (H/2) / 50`, the
+//!   (unwrapped) angle, `20 * omega / 50`, and the two leg-contact flags.
+//! - **Reward**: the change of the shaping `-100 |(s0, s1)| - 100 |(s2, s3)|
+//!   - 100 |s4| + 10 s6 + 10 s7`, minus 0.3 per step at full main-engine power
+//!   and 0.03 at full side-engine power; -100 on a crash or on leaving the
+//!   screen, +100 when the lander comes to rest.
+//! - **Start state**: terrain from 12 `uniform(0, H/2)` draws, an initial
+//!   force of two `uniform(-1000, 1000)` draws applied during the first
+//!   physics step, with wind two `integers(-9999, 9999)` offsets; `reset`
+//!   returns the observation after one internal no-op step (which draws two
+//!   dispersion values, like every step). Reset options are ignored, as in
+//!   gymnasium.
+//! - **Episode end**: terminated when the lander's body touches the ground,
+//!   when `|s0| >= 1`, or when the lander is at rest (Box2D's sleep rule:
+//!   every body slower than 0.01 m/s and 0.0349 rad/s for 0.5 s); truncated
+//!   after 1000 steps by the time limit (a wrapper concern).
+//! - **Arguments**: [`LunarLanderConfig`]: `continuous`, `gravity` (in
+//!   (-12, 0)), `enable_wind`, `wind_power`, `turbulence_power`.
+//!
+//! ## Physics
+//!
+//! Box2D is replaced by rapier2d (f32, `enhanced-determinism`), so
+//! trajectories are close to but not the same as gymnasium's; every rule
+//! above is the same. The world is built exactly as gymnasium builds it
+//! (lander polygon of density 5, legs of density 1 on motorised revolute
+//! joints with limits, ground edges), friction is combined by geometric mean
+//! and restitution by maximum as in Box2D, and continuous collision detection
+//! is enabled on the lander and legs (Box2D always sweeps dynamic bodies
+//! against static ones). Forces (the initial push, wind) are cleared after
+//! every step, since rapier keeps them and Box2D does not; engine impulses
+//! are applied at world points. Box2D's island sleeping is replaced by an
+//! explicit rest rule (rapier's own sleeping is disabled) and the unwrapped
+//! Box2D angle by summing wrapped per-step rotations. Contacts count as
+//! touching when the distance is at most [`TOUCH_DISTANCE`] (Box2D's polygon
+//! skins, `2 * b2_polygonRadius`). See [`solver_parameters`] for the solver
+//! settings.
+//!
+//! Version history (gymnasium): v3 resets the wind offsets at every reset,
+//! fixes world destruction and widens the observation bounds; v2 counts fuel
+//! and added wind; v1 added leg contact to the observation.
+
+mod heuristic;
+mod render;
+
+pub use heuristic::{HeuristicAction, heuristic};
+
+use rapier2d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Action, Dynamics, ResetOptions, Transition};
+use crate::error::EnvError;
+use crate::render::RgbImage;
+use crate::seeding::Pcg64;
+use crate::spaces::{BoxSpace, Discrete, Space};
+
+/// Simulation frequency (Hz); one step is `1 / FPS` s.
+pub const FPS: f64 = 50.0;
+/// Pixels per metre.
+pub const SCALE: f64 = 30.0;
+/// Main-engine impulse factor.
+pub const MAIN_ENGINE_POWER: f64 = 13.0;
+/// Side-engine impulse factor.
+pub const SIDE_ENGINE_POWER: f64 = 0.6;
+/// Bound of each component of the initial force (N).
+pub const INITIAL_RANDOM: f64 = 1000.0;
+/// Vertices of the lander's body (pixels, divided by [`SCALE`]).
+pub const LANDER_POLY: [(f64, f64); 6] = [
+    (-14.0, 17.0),
+    (-17.0, 0.0),
+    (-17.0, -10.0),
+    (17.0, -10.0),
+    (17.0, 0.0),
+    (14.0, 17.0),
+];
+/// Horizontal distance of the legs from the body centre (pixels).
+pub const LEG_AWAY: f64 = 20.0;
+/// Vertical offset of the leg joint (pixels).
+pub const LEG_DOWN: f64 = 18.0;
+/// Half-width of a leg (pixels).
+pub const LEG_W: f64 = 2.0;
+/// Half-height of a leg (pixels).
+pub const LEG_H: f64 = 8.0;
+/// Maximum torque of the leg motors (N m).
+pub const LEG_SPRING_TORQUE: f64 = 40.0;
+/// Height of the side engines (pixels).
+pub const SIDE_ENGINE_HEIGHT: f64 = 14.0;
+/// Horizontal offset of the side engines (pixels).
+pub const SIDE_ENGINE_AWAY: f64 = 12.0;
+/// Vertical position of the main engine on the body (pixels).
+pub const MAIN_ENGINE_Y_LOCATION: f64 = 4.0;
+/// Frame width (pixels).
+pub const VIEWPORT_W: u32 = 600;
+/// Frame height (pixels).
+pub const VIEWPORT_H: u32 = 400;
+/// World width (m).
+pub const W: f64 = VIEWPORT_W as f64 / SCALE;
+/// World height (m).
+pub const H: f64 = VIEWPORT_H as f64 / SCALE;
+/// Number of terrain chunks.
+pub const CHUNKS: usize = 11;
+/// Default time limit of LunarLander-v3.
+pub const MAX_EPISODE_STEPS: u32 = 1000;
+/// Reward threshold of LunarLander-v3 in gymnasium's registry.
+pub const REWARD_THRESHOLD: f64 = 200.0;
+/// Box2D's linear sleep tolerance (m/s).
+pub const LINEAR_SLEEP_TOLERANCE: f64 = 0.01;
+/// Box2D's angular sleep tolerance (2 degrees per second, in rad/s).
+pub const ANGULAR_SLEEP_TOLERANCE: f64 = 2.0 / 180.0 * std::f64::consts::PI;
+/// Steps every body must stay under the sleep tolerances before the lander
+/// is at rest: Box2D's `b2_timeToSleep` (0.5 s) at 50 Hz (25 f32 additions
+/// of 0.02 reach 0.50000006 >= 0.5).
+pub const STEPS_TO_SLEEP: u32 = 25;
+/// Largest contact distance (m) that counts as touching: Box2D rounds
+/// polygons and edges by `b2_polygonRadius = 0.01` m each.
+pub const TOUCH_DISTANCE: f32 = 0.02;
+/// Number of rapier solver iterations (substeps) per step; see
+/// [`solver_parameters`].
+pub const SOLVER_ITERATIONS: usize = 8;
+
+/// Collision group of the ground.
+const GROUND_GROUP: u32 = 0x0001;
+/// Collision group of the lander body (Box2D category 0x0010).
+const LANDER_GROUP: u32 = 0x0010;
+/// Collision group of the legs (Box2D category 0x0020).
+const LEG_GROUP: u32 = 0x0020;
+
+/// LunarLander's arguments (gymnasium `make` kwargs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LunarLanderConfig {
+    /// Continuous actions (`LunarLanderContinuous-v3`).
+    pub continuous: bool,
+    /// Gravity (m/s^2), in (-12, 0).
+    pub gravity: f64,
+    /// Apply wind and turbulence while no leg touches the ground.
+    pub enable_wind: bool,
+    /// Maximum wind force (gymnasium recommends [0, 20]).
+    pub wind_power: f64,
+    /// Maximum turbulence torque (gymnasium recommends [0, 2]).
+    pub turbulence_power: f64,
+}
+
+impl Default for LunarLanderConfig {
+    fn default() -> Self {
+        Self {
+            continuous: false,
+            gravity: -10.0,
+            enable_wind: false,
+            wind_power: 15.0,
+            turbulence_power: 1.5,
+        }
+    }
+}
+
+impl LunarLanderConfig {
+    /// gymnasium's argument check: `-12 < gravity < 0`. Non-finite wind or
+    /// turbulence powers are rejected too (gymnasium would simulate NaNs).
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if !(-12.0 < self.gravity && self.gravity < 0.0) {
+            return Err(EnvError::InvalidConfig(format!(
+                "gravity (current value: {}) must be between -12 and 0",
+                self.gravity
+            )));
+        }
+        if !self.wind_power.is_finite() || !self.turbulence_power.is_finite() {
+            return Err(EnvError::InvalidConfig(format!(
+                "wind_power ({}) and turbulence_power ({}) must be finite",
+                self.wind_power, self.turbulence_power
+            )));
+        }
+        Ok(())
+    }
+
+    /// The warnings gymnasium logs for these arguments (wind power outside
+    /// [0, 20], turbulence power outside [0, 2]).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if 0.0 > self.wind_power || self.wind_power > 20.0 {
+            out.push(format!(
+                "wind_power value is recommended to be between 0.0 and 20.0, (current value: {})",
+                self.wind_power
+            ));
+        }
+        if 0.0 > self.turbulence_power || self.turbulence_power > 2.0 {
+            out.push(format!(
+                "turbulence_power value is recommended to be between 0.0 and 2.0, (current value: {})",
+                self.turbulence_power
+            ));
+        }
+        out
+    }
+}
+
+/// The rapier integration parameters used for every world.
+///
+/// Box2D runs gymnasium's LunarLander with 180 velocity and 60 position
+/// iterations. Rapier's TGS-soft solver converges much faster per iteration
+/// because every iteration is a substep; 8 substeps (each with one PGS and
+/// one stabilisation pass) keep the legs on their joint limits, the lander
+/// resting without jitter (so the sleep rule fires as in Box2D) and no
+/// penetration, at a fraction of the cost of more iterations. Prediction
+/// distance is raised to 0.03 m so contacts within [`TOUCH_DISTANCE`] are
+/// reported.
+pub fn solver_parameters() -> IntegrationParameters {
+    IntegrationParameters {
+        dt: (1.0 / FPS) as f32,
+        num_solver_iterations: SOLVER_ITERATIONS,
+        normalized_prediction_distance: 0.03,
+        ..IntegrationParameters::default()
+    }
+}
+
+/// Rapier's pipeline holds only per-step workspace: it is rebuilt on clone
+/// and deserialisation.
+struct Pipeline(PhysicsPipeline);
+
+impl Default for Pipeline {
+    fn default() -> Self {
+        Self(PhysicsPipeline::new())
+    }
+}
+
+impl Clone for Pipeline {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+/// The rapier world of one episode.
+#[derive(Clone, Serialize, Deserialize)]
+struct World {
+    gravity: f32,
+    params: IntegrationParameters,
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+    ccd: CCDSolver,
+    #[serde(skip)]
+    pipeline: Pipeline,
+    lander: RigidBodyHandle,
+    legs: [RigidBodyHandle; 2],
+    lander_collider: ColliderHandle,
+    leg_colliders: [ColliderHandle; 2],
+    joints: [ImpulseJointHandle; 2],
+}
+
+impl World {
+    fn step(&mut self) {
+        self.pipeline.0.step(
+            Vector::new(0.0, self.gravity),
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+    }
+
+    /// Box2D's revolute-joint motor (target speed `0.3 i`, at most
+    /// [`LEG_SPRING_TORQUE`]) as one exact block solve of the hinge and motor
+    /// rows on the velocities at the start of the step, applied before
+    /// rapier's solve (which handles the hinge, its limits and contacts).
+    fn leg_motors(&mut self) {
+        let dt = f64::from(self.params.dt);
+        let max = LEG_SPRING_TORQUE * dt;
+        for (k, i) in [-1.0f64, 1.0].into_iter().enumerate() {
+            let (Some(a), Some(b)) = (self.bodies.get(self.lander), self.bodies.get(self.legs[k])) else {
+                continue;
+            };
+            let body = |r: &RigidBody| {
+                let mp = r.mass_properties();
+                let com = mp.world_com;
+                let lv = r.linvel();
+                (
+                    f64::from(mp.effective_inv_mass.x),
+                    f64::from(mp.effective_world_inv_inertia),
+                    [f64::from(com.x), f64::from(com.y)],
+                    [f64::from(lv.x), f64::from(lv.y)],
+                    f64::from(r.angvel()),
+                )
+            };
+            let (ma, ia, ca, va, wa) = body(a);
+            let (mb, ib, cb, vb, wb) = body(b);
+            // The hinge is at the lander's origin (local anchor (0, 0)).
+            let t = a.translation();
+            let p = [f64::from(t.x), f64::from(t.y)];
+            let ra = [p[0] - ca[0], p[1] - ca[1]];
+            let rb = [p[0] - cb[0], p[1] - cb[1]];
+            let k11 = ma + mb + ra[1] * ra[1] * ia + rb[1] * rb[1] * ib;
+            let k12 = -ra[1] * ra[0] * ia - rb[1] * rb[0] * ib;
+            let k13 = -ra[1] * ia - rb[1] * ib;
+            let k22 = ma + mb + ra[0] * ra[0] * ia + rb[0] * rb[0] * ib;
+            let k23 = ra[0] * ia + rb[0] * ib;
+            let k33 = ia + ib;
+            let c1 = [
+                vb[0] - wb * rb[1] - va[0] + wa * ra[1],
+                vb[1] + wb * rb[0] - va[1] - wa * ra[0],
+            ];
+            let c2 = wb - wa - 0.3 * i;
+            let solve3 = || {
+                let m = [[k11, k12, k13], [k12, k22, k23], [k13, k23, k33]];
+                let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                if det.abs() < 1e-12 {
+                    return None;
+                }
+                let rhs = [-c1[0], -c1[1], -c2];
+                let col = |j: usize| {
+                    let mut mm = m;
+                    for r in 0..3 {
+                        mm[r][j] = rhs[r];
+                    }
+                    mm[0][0] * (mm[1][1] * mm[2][2] - mm[1][2] * mm[2][1])
+                        - mm[0][1] * (mm[1][0] * mm[2][2] - mm[1][2] * mm[2][0])
+                        + mm[0][2] * (mm[1][0] * mm[2][1] - mm[1][1] * mm[2][0])
+                };
+                Some([col(0) / det, col(1) / det, col(2) / det])
+            };
+            let Some([mut px, mut py, mut m]) = solve3() else {
+                continue;
+            };
+            if m.abs() > max {
+                m = m.clamp(-max, max);
+                let r1 = -c1[0] - k13 * m;
+                let r2 = -c1[1] - k23 * m;
+                let det = k11 * k22 - k12 * k12;
+                if det.abs() < 1e-12 {
+                    continue;
+                }
+                px = (k22 * r1 - k12 * r2) / det;
+                py = (k11 * r2 - k12 * r1) / det;
+            }
+            let cross = |r: [f64; 2]| r[0] * py - r[1] * px;
+            let new_va = v(va[0] - ma * px, va[1] - ma * py);
+            let new_wa = (wa - ia * (cross(ra) + m)) as f32;
+            let new_vb = v(vb[0] + mb * px, vb[1] + mb * py);
+            let new_wb = (wb + ib * (cross(rb) + m)) as f32;
+            if let Some(a) = self.bodies.get_mut(self.lander) {
+                a.set_linvel(new_va, false);
+                a.set_angvel(new_wa, false);
+            }
+            if let Some(b) = self.bodies.get_mut(self.legs[k]) {
+                b.set_linvel(new_vb, false);
+                b.set_angvel(new_wb, false);
+            }
+        }
+    }
+
+    /// Whether `collider` touches anything (all its partners are ground).
+    fn touching(&self, collider: ColliderHandle) -> bool {
+        self.narrow_phase.contact_pairs_with(collider).any(|pair| {
+            pair.rigid().is_some_and(|r| {
+                r.manifolds
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE))
+            })
+        })
+    }
+}
+
+/// The terrain of an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Terrain {
+    /// x of the chunk boundaries (m).
+    pub chunk_x: [f64; CHUNKS],
+    /// Smoothed heights at the chunk boundaries (m).
+    pub smooth_y: [f64; CHUNKS],
+    /// Left flag (m).
+    pub helipad_x1: f64,
+    /// Right flag (m).
+    pub helipad_x2: f64,
+    /// Helipad height (m).
+    pub helipad_y: f64,
+}
+
+impl Terrain {
+    /// gymnasium's terrain from its 12 height draws.
+    pub fn from_heights(mut height: [f64; CHUNKS + 1]) -> Self {
+        let mut chunk_x = [0.0; CHUNKS];
+        for (i, x) in chunk_x.iter_mut().enumerate() {
+            *x = W / (CHUNKS - 1) as f64 * i as f64;
+        }
+        let helipad_y = H / 4.0;
+        for h in &mut height[CHUNKS / 2 - 2..=CHUNKS / 2 + 2] {
+            *h = helipad_y;
+        }
+        let mut smooth_y = [0.0; CHUNKS];
+        for (i, y) in smooth_y.iter_mut().enumerate() {
+            // Python's height[-1] is height[CHUNKS].
+            let prev = if i == 0 { height[CHUNKS] } else { height[i - 1] };
+            *y = 0.33 * (prev + height[i] + height[i + 1]);
+        }
+        Self {
+            chunk_x,
+            smooth_y,
+            helipad_x1: chunk_x[CHUNKS / 2 - 1],
+            helipad_x2: chunk_x[CHUNKS / 2 + 1],
+            helipad_y,
+        }
+    }
+
+    /// Terrain height at `x` (linear between chunk boundaries), for tests and
+    /// diagnostics.
+    pub fn height_at(&self, x: f64) -> f64 {
+        let last = CHUNKS - 1;
+        if x <= self.chunk_x[0] {
+            return self.smooth_y[0];
+        }
+        for i in 0..last {
+            let (x0, x1) = (self.chunk_x[i], self.chunk_x[i + 1]);
+            if x <= x1 {
+                let t = (x - x0) / (x1 - x0);
+                return self.smooth_y[i] + t * (self.smooth_y[i + 1] - self.smooth_y[i]);
+            }
+        }
+        self.smooth_y[last]
+    }
+}
+
+/// Engine firing of the last step, for drawing flames: impulse point (m) and
+/// power.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Flame {
+    x: f64,
+    y: f64,
+    power: f64,
+}
+
+/// The state of one episode.
+#[derive(Clone, Serialize, Deserialize)]
+struct Episode {
+    world: World,
+    terrain: Terrain,
+    /// The push drawn at reset, applied during the first physics step.
+    initial_force: Option<[f64; 2]>,
+    wind_idx: i64,
+    torque_idx: i64,
+    leg_contact: [bool; 2],
+    game_over: bool,
+    awake: bool,
+    sleep_steps: u32,
+    /// Box2D-style unwrapped angle of the lander.
+    angle: f64,
+    /// rapier's angle in (-pi, pi] at the last step.
+    raw_angle: f32,
+    prev_shaping: Option<f64>,
+    state: [f64; 8],
+    flames: [Option<Flame>; 2],
+}
+
+/// A snapshot of the physical state of the lander and its legs, for tests
+/// and diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyState {
+    /// Position of the body origin (m).
+    pub position: [f64; 2],
+    /// Rotation in (-pi, pi] (the lander's unwrapped angle is in the
+    /// observation).
+    pub angle: f64,
+    /// Linear velocity of the centre of mass (m/s).
+    pub linvel: [f64; 2],
+    /// Angular velocity (rad/s).
+    pub angvel: f64,
+}
+
+/// LunarLander's state and dynamics.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct LunarLander {
+    config: LunarLanderConfig,
+    episode: Option<Box<Episode>>,
+}
+
+impl std::fmt::Debug for LunarLander {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LunarLander")
+            .field("config", &self.config)
+            .field("state", &self.episode.as_ref().map(|e| e.state))
+            .finish()
+    }
+}
+
+impl Default for LunarLander {
+    fn default() -> Self {
+        Self {
+            config: LunarLanderConfig::default(),
+            episode: None,
+        }
+    }
+}
+
+/// A decoded action: main and side engine power and side direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Engines {
+    main: f64,
+    side: f64,
+    direction: f64,
+}
+
+fn invalid(action: Action<'_>, space: &Space) -> EnvError {
+    EnvError::InvalidAction {
+        action: action.to_string(),
+        space: space.to_string(),
+    }
+}
+
+fn v(x: f64, y: f64) -> Vector {
+    Vector::new(x as f32, y as f32)
+}
+
+fn groups(member: u32, filter: u32) -> InteractionGroups {
+    InteractionGroups::new(
+        Group::from_bits_truncate(member),
+        Group::from_bits_truncate(filter),
+        InteractionTestMode::And,
+    )
+}
+
+/// Wraps an angle difference into [-pi, pi].
+fn wrap(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let mut a = a % TAU;
+    if a > PI {
+        a -= TAU;
+    } else if a < -PI {
+        a += TAU;
+    }
+    a
+}
+
+impl LunarLander {
+    /// A LunarLander with the given arguments (validated); it has no state
+    /// until reset.
+    pub fn new(config: LunarLanderConfig) -> Result<Self, EnvError> {
+        config.validate()?;
+        Ok(Self { config, episode: None })
+    }
+
+    /// The arguments.
+    pub fn config(&self) -> &LunarLanderConfig {
+        &self.config
+    }
+
+    /// The observation space (shared with the vector env).
+    pub fn space() -> BoxSpace {
+        use std::f32::consts::PI;
+        let high = [2.5, 2.5, 10.0, 10.0, 2.0 * PI, 10.0, 1.0, 1.0];
+        let low = [-2.5, -2.5, -10.0, -10.0, -2.0 * PI, -10.0, 0.0, 0.0];
+        BoxSpace::new(low.to_vec(), high.to_vec())
+    }
+
+    /// The f64 state (the observation before the cast to f32), if reset.
+    pub fn state(&self) -> Option<[f64; 8]> {
+        self.episode.as_ref().map(|e| e.state)
+    }
+
+    /// The terrain of the current episode, if reset.
+    pub fn terrain(&self) -> Option<&Terrain> {
+        self.episode.as_ref().map(|e| &e.terrain)
+    }
+
+    /// Whether the lander is awake (false once the rest rule fired).
+    pub fn awake(&self) -> Option<bool> {
+        self.episode.as_ref().map(|e| e.awake)
+    }
+
+    /// Physical states of the lander and the two legs (`legs[0]` is gymnasium's
+    /// `legs[0]`, created with `i = -1`), if reset.
+    pub fn bodies(&self) -> Option<[BodyState; 3]> {
+        let e = self.episode.as_ref()?;
+        let w = &e.world;
+        let get = |h: RigidBodyHandle| {
+            w.bodies.get(h).map(|b| {
+                let t = b.translation();
+                let l = b.linvel();
+                BodyState {
+                    position: [f64::from(t.x), f64::from(t.y)],
+                    angle: f64::from(b.rotation().angle()),
+                    linvel: [f64::from(l.x), f64::from(l.y)],
+                    angvel: f64::from(b.angvel()),
+                }
+            })
+        };
+        Some([get(w.lander)?, get(w.legs[0])?, get(w.legs[1])?])
+    }
+
+    /// Joint angles (leg angle minus lander angle) of the two legs, if reset;
+    /// the limits are [0.4, 0.9] for `legs[0]` and [-0.9, -0.4] for `legs[1]`.
+    pub fn joint_angles(&self) -> Option<[f64; 2]> {
+        let e = self.episode.as_ref()?;
+        let w = &e.world;
+        let lander = w.bodies.get(w.lander)?;
+        let mut out = [0.0; 2];
+        for (o, h) in out.iter_mut().zip(w.legs) {
+            let leg = w.bodies.get(h)?;
+            *o = wrap(f64::from(leg.rotation().angle()) - f64::from(lander.rotation().angle()));
+        }
+        Some(out)
+    }
+
+    /// Decodes and validates an action (gymnasium's clipping for continuous
+    /// actions).
+    fn engines(&self, action: Action<'_>) -> Result<Engines, EnvError> {
+        if self.config.continuous {
+            let Action::Continuous(a) = action else {
+                return Err(invalid(action, &self.action_space()));
+            };
+            let [a0, a1] = a else {
+                return Err(invalid(action, &self.action_space()));
+            };
+            if !a0.is_finite() || !a1.is_finite() {
+                return Err(invalid(action, &self.action_space()));
+            }
+            let a0 = f64::from(a0.clamp(-1.0, 1.0));
+            let a1 = f64::from(a1.clamp(-1.0, 1.0));
+            let main = if a0 > 0.0 {
+                (a0.clamp(0.0, 1.0) + 1.0) * 0.5
+            } else {
+                0.0
+            };
+            let (side, direction) = if a1.abs() > 0.5 {
+                (a1.abs().clamp(0.5, 1.0), a1.signum())
+            } else {
+                (0.0, 0.0)
+            };
+            Ok(Engines { main, side, direction })
+        } else {
+            match action {
+                Action::Discrete(a @ 0..=3) => Ok(Engines {
+                    main: if a == 2 { 1.0 } else { 0.0 },
+                    side: if a == 1 || a == 3 { 1.0 } else { 0.0 },
+                    direction: if a == 1 || a == 3 { (a - 2) as f64 } else { 0.0 },
+                }),
+                other => Err(invalid(other, &self.action_space())),
+            }
+        }
+    }
+
+    fn build(&self, rng: &mut Pcg64) -> Result<Episode, EnvError> {
+        let mut heights = [0.0; CHUNKS + 1];
+        for h in &mut heights {
+            *h = rng.uniform(0.0, H / 2.0);
+        }
+        let terrain = Terrain::from_heights(heights);
+
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut impulse_joints = ImpulseJointSet::new();
+        let multibody_joints = MultibodyJointSet::new();
+
+        let ground_groups = groups(GROUND_GROUP, u32::MAX);
+        let moon = bodies.insert(RigidBodyBuilder::fixed());
+        colliders.insert_with_parent(
+            ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0))
+                .friction(0.2)
+                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(ground_groups),
+            moon,
+            &mut bodies,
+        );
+        for i in 0..CHUNKS - 1 {
+            let p1 = v(terrain.chunk_x[i], terrain.smooth_y[i]);
+            let p2 = v(terrain.chunk_x[i + 1], terrain.smooth_y[i + 1]);
+            colliders.insert_with_parent(
+                ColliderBuilder::segment(p1, p2)
+                    .friction(0.1)
+                    .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                    .restitution_combine_rule(CoefficientCombineRule::Max)
+                    .collision_groups(ground_groups),
+                moon,
+                &mut bodies,
+            );
+        }
+
+        let initial_x = W / 2.0;
+        let initial_y = H;
+        let lander = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(v(initial_x, initial_y))
+                .can_sleep(false)
+                .ccd_enabled(true),
+        );
+        let poly: Vec<Vector> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
+        let lander_shape = ColliderBuilder::convex_polyline(poly)
+            .ok_or_else(|| EnvError::InvalidConfig("lander polygon is not convex".into()))?;
+        let lander_collider = colliders.insert_with_parent(
+            lander_shape
+                .density(5.0)
+                .friction(0.1)
+                .restitution(0.0)
+                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(groups(LANDER_GROUP, GROUND_GROUP)),
+            lander,
+            &mut bodies,
+        );
+
+        let initial_force = [
+            rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM),
+            rng.uniform(-INITIAL_RANDOM, INITIAL_RANDOM),
+        ];
+        let (wind_idx, torque_idx) = if self.config.enable_wind {
+            let w = rng.integers(-9999, 9999);
+            (w, rng.integers(-9999, 9999))
+        } else {
+            (0, 0)
+        };
+
+        let mut legs = [lander; 2];
+        let mut leg_colliders = [lander_collider; 2];
+        let mut joints = [ImpulseJointHandle::invalid(); 2];
+        for (k, i) in [-1.0f64, 1.0].into_iter().enumerate() {
+            let leg = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .translation(v(initial_x - i * LEG_AWAY / SCALE, initial_y))
+                    .rotation((i * 0.05) as f32)
+                    .can_sleep(false)
+                    .ccd_enabled(true),
+            );
+            leg_colliders[k] = colliders.insert_with_parent(
+                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32)
+                    .density(1.0)
+                    .friction(0.2)
+                    .restitution(0.0)
+                    .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                    .restitution_combine_rule(CoefficientCombineRule::Max)
+                    .collision_groups(groups(LEG_GROUP, GROUND_GROUP)),
+                leg,
+                &mut bodies,
+            );
+            let limits = if k == 0 { [0.9 - 0.5, 0.9] } else { [-0.9, -0.9 + 0.5] };
+            // rapier solves a motor and a limit on the same axis of one joint
+            // as orthogonalised rows, which cancels the motor: the joint
+            // carries the limits and the motor is solved by `leg_motors`.
+            let anchor2 = v(i * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
+            let hinge = RevoluteJointBuilder::new()
+                .local_anchor1(Vector::ZERO)
+                .local_anchor2(anchor2)
+                .contacts_enabled(false)
+                .limits(limits);
+            joints[k] = impulse_joints.insert(lander, leg, hinge, true);
+            legs[k] = leg;
+        }
+
+        let world = World {
+            gravity: self.config.gravity as f32,
+            params: solver_parameters(),
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::default(),
+            narrow_phase: NarrowPhase::new(),
+            bodies,
+            colliders,
+            impulse_joints,
+            multibody_joints,
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+            pipeline: Pipeline::default(),
+            lander,
+            legs,
+            lander_collider,
+            leg_colliders,
+            joints,
+        };
+        Ok(Episode {
+            world,
+            terrain,
+            initial_force: Some(initial_force),
+            wind_idx,
+            torque_idx,
+            leg_contact: [false; 2],
+            game_over: false,
+            awake: true,
+            sleep_steps: 0,
+            angle: 0.0,
+            raw_angle: 0.0,
+            prev_shaping: None,
+            state: [0.0; 8],
+            flames: [None; 2],
+        })
+    }
+
+    /// One step of gymnasium's `step` for a decoded action.
+    fn advance(&mut self, eng: Engines, rng: &mut Pcg64) -> Transition {
+        let config = self.config;
+        let Some(e) = self.episode.as_deref_mut() else {
+            return Transition::default();
+        };
+        let w = &mut e.world;
+        let Some(lander) = w.bodies.get_mut(w.lander) else {
+            return Transition::default();
+        };
+        lander.reset_forces(false);
+        lander.reset_torques(false);
+        // Applying a force or an impulse wakes a Box2D body up.
+        let mut wake = false;
+        if let Some([fx, fy]) = e.initial_force.take() {
+            lander.add_force(v(fx, fy), false);
+            wake = true;
+        }
+        if config.enable_wind && !(e.leg_contact[0] || e.leg_contact[1]) {
+            let k = e.wind_idx as f64;
+            let wind_mag = ((0.02 * k).sin() + (std::f64::consts::PI * 0.01 * k).sin()).tanh() * config.wind_power;
+            e.wind_idx += 1;
+            lander.add_force(v(wind_mag, 0.0), false);
+            let k = e.torque_idx as f64;
+            let torque_mag =
+                ((0.02 * k).sin() + (std::f64::consts::PI * 0.01 * k).sin()).tanh() * config.turbulence_power;
+            e.torque_idx += 1;
+            lander.add_torque(torque_mag as f32, false);
+            wake = true;
+        }
+
+        let tip = (e.angle.sin(), e.angle.cos());
+        let side = (-tip.1, tip.0);
+        let dispersion = [rng.uniform(-1.0, 1.0) / SCALE, rng.uniform(-1.0, 1.0) / SCALE];
+        let pos = lander.translation();
+        let (px, py) = (f64::from(pos.x), f64::from(pos.y));
+        e.flames = [None; 2];
+
+        if eng.main > 0.0 {
+            let m = eng.main;
+            let ox = tip.0 * (MAIN_ENGINE_Y_LOCATION / SCALE + 2.0 * dispersion[0]) + side.0 * dispersion[1];
+            let oy = -tip.1 * (MAIN_ENGINE_Y_LOCATION / SCALE + 2.0 * dispersion[0]) - side.1 * dispersion[1];
+            let (ix, iy) = (px + ox, py + oy);
+            lander.apply_impulse_at_point(
+                v(-ox * MAIN_ENGINE_POWER * m, -oy * MAIN_ENGINE_POWER * m),
+                v(ix, iy),
+                false,
+            );
+            e.flames[0] = Some(Flame { x: ix, y: iy, power: m });
+            wake = true;
+        }
+        if eng.side > 0.0 {
+            let s = eng.side;
+            let d = eng.direction;
+            let ox = tip.0 * dispersion[0] + side.0 * (3.0 * dispersion[1] + d * SIDE_ENGINE_AWAY / SCALE);
+            let oy = -tip.1 * dispersion[0] - side.1 * (3.0 * dispersion[1] + d * SIDE_ENGINE_AWAY / SCALE);
+            let ix = px + ox - tip.0 * 17.0 / SCALE;
+            let iy = py + oy + tip.1 * SIDE_ENGINE_HEIGHT / SCALE;
+            lander.apply_impulse_at_point(
+                v(-ox * SIDE_ENGINE_POWER * s, -oy * SIDE_ENGINE_POWER * s),
+                v(ix, iy),
+                false,
+            );
+            e.flames[1] = Some(Flame { x: ix, y: iy, power: s });
+            wake = true;
+        }
+
+        if wake && !e.awake {
+            e.awake = true;
+            e.sleep_steps = 0;
+        }
+        // A sleeping Box2D island is not simulated.
+        if e.awake {
+            w.leg_motors();
+            w.step();
+            Self::after_physics(e);
+        }
+        Self::finish(e, eng)
+    }
+
+    /// Contact flags, unwrapped angle and the rest rule after a physics step.
+    fn after_physics(e: &mut Episode) {
+        let w = &mut e.world;
+        if w.touching(w.lander_collider) {
+            e.game_over = true;
+        }
+        for k in 0..2 {
+            e.leg_contact[k] = w.touching(w.leg_colliders[k]);
+        }
+        let lin2 = LINEAR_SLEEP_TOLERANCE * LINEAR_SLEEP_TOLERANCE;
+        let ang2 = ANGULAR_SLEEP_TOLERANCE * ANGULAR_SLEEP_TOLERANCE;
+        let mut resting = true;
+        for h in [w.lander, w.legs[0], w.legs[1]] {
+            if let Some(b) = w.bodies.get(h) {
+                let l = b.linvel();
+                let (lx, ly) = (f64::from(l.x), f64::from(l.y));
+                let a = f64::from(b.angvel());
+                if lx * lx + ly * ly > lin2 || a * a > ang2 {
+                    resting = false;
+                }
+            }
+        }
+        e.sleep_steps = if resting { e.sleep_steps.saturating_add(1) } else { 0 };
+        if let Some(lander) = w.bodies.get_mut(w.lander) {
+            let raw = lander.rotation().angle();
+            e.angle += wrap(f64::from(raw) - f64::from(e.raw_angle));
+            e.raw_angle = raw;
+        }
+        if e.sleep_steps >= STEPS_TO_SLEEP {
+            // Box2D zeroes the velocities of the bodies it puts to sleep.
+            e.awake = false;
+            e.sleep_steps = 0;
+            for h in [w.lander, w.legs[0], w.legs[1]] {
+                if let Some(b) = w.bodies.get_mut(h) {
+                    b.set_linvel(Vector::ZERO, false);
+                    b.set_angvel(0.0, false);
+                }
+            }
+        }
+    }
+
+    /// Observation, reward and termination.
+    fn finish(e: &mut Episode, eng: Engines) -> Transition {
+        let w = &e.world;
+        let (pos, vel, omega) = match w.bodies.get(w.lander) {
+            Some(b) => (b.translation(), b.linvel(), b.angvel()),
+            None => return Transition::default(),
+        };
+        let half_w = f64::from(VIEWPORT_W) / SCALE / 2.0;
+        let half_h = f64::from(VIEWPORT_H) / SCALE / 2.0;
+        let s = [
+            (f64::from(pos.x) - half_w) / half_w,
+            (f64::from(pos.y) - (e.terrain.helipad_y + LEG_DOWN / SCALE)) / half_h,
+            f64::from(vel.x) * half_w / FPS,
+            f64::from(vel.y) * half_h / FPS,
+            e.angle,
+            20.0 * f64::from(omega) / FPS,
+            if e.leg_contact[0] { 1.0 } else { 0.0 },
+            if e.leg_contact[1] { 1.0 } else { 0.0 },
+        ];
+        e.state = s;
+        let shaping = -100.0 * (s[0] * s[0] + s[1] * s[1]).sqrt()
+            - 100.0 * (s[2] * s[2] + s[3] * s[3]).sqrt()
+            - 100.0 * s[4].abs()
+            + 10.0 * s[6]
+            + 10.0 * s[7];
+        let mut reward = match e.prev_shaping {
+            Some(p) => shaping - p,
+            None => 0.0,
+        };
+        e.prev_shaping = Some(shaping);
+        reward -= eng.main * 0.30;
+        reward -= eng.side * 0.03;
+        let mut terminated = false;
+        if e.game_over || s[0].abs() >= 1.0 {
+            terminated = true;
+            reward = -100.0;
+        }
+        if !e.awake {
+            terminated = true;
+            reward = 100.0;
+        }
+        Transition {
+            reward,
+            terminated,
+            info: Default::default(),
+        }
+    }
+}
+
+impl Dynamics for LunarLander {
+    fn id(&self) -> &'static str {
+        if self.config.continuous {
+            "LunarLanderContinuous-v3"
+        } else {
+            "LunarLander-v3"
+        }
+    }
+    fn observation_space(&self) -> BoxSpace {
+        Self::space()
+    }
+    fn action_space(&self) -> Space {
+        if self.config.continuous {
+            Space::Box(BoxSpace::new(vec![-1.0; 2], vec![1.0; 2]))
+        } else {
+            Space::Discrete(Discrete::new(4))
+        }
+    }
+    fn reset(&mut self, rng: &mut Pcg64, _options: &ResetOptions) -> Result<(), EnvError> {
+        self.config.validate()?;
+        let episode = self.build(rng)?;
+        self.episode = Some(Box::new(episode));
+        let noop = Engines {
+            main: 0.0,
+            side: 0.0,
+            direction: 0.0,
+        };
+        self.advance(noop, rng);
+        Ok(())
+    }
+    #[inline]
+    fn step(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Result<Transition, EnvError> {
+        let eng = self.engines(action)?;
+        if self.episode.is_none() {
+            return Err(EnvError::ResetNeeded);
+        }
+        Ok(self.advance(eng, rng))
+    }
+    #[inline]
+    fn step_valid(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Transition {
+        match self.engines(action) {
+            Ok(eng) => self.advance(eng, rng),
+            Err(_) => Transition::default(),
+        }
+    }
+    #[inline]
+    fn observe(&self, out: &mut [f32]) {
+        if let Some(e) = &self.episode {
+            for (o, v) in out.iter_mut().zip(&e.state) {
+                *o = *v as f32;
+            }
+        }
+    }
+    fn has_state(&self) -> bool {
+        self.episode.is_some()
+    }
+    fn render(&self) -> Result<RgbImage, EnvError> {
+        let e = self.episode.as_deref().ok_or(EnvError::ResetNeeded)?;
+        render::render(e)
+    }
+    fn max_episode_steps(&self) -> u32 {
+        MAX_EPISODE_STEPS
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Env, TaskEnv};
+
+    #[test]
+    fn lunar_mass_properties_match_box2d() {
+        let mut env = TaskEnv::new(LunarLander::default());
+        env.reset(Some(0), &ResetOptions::default()).unwrap();
+        let w = &env.dynamics().episode.as_ref().unwrap().world;
+        let b = &w.bodies[w.lander];
+        assert!((b.mass() - 4.8167).abs() < 1e-3, "mass {}", b.mass());
+        let com = b.local_center_of_mass();
+        assert!(com.x.abs() < 1e-5 && (com.y - 0.1013).abs() < 1e-3, "com {com:?}");
+        let leg = &w.bodies[w.legs[0]];
+        assert!((leg.mass() - 4.0 * (2.0 / 30.0) * (8.0 / 30.0)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn lunar_terrain_draws_follow_gymnasium() {
+        let mut rng = Pcg64::from_seed(5);
+        let mut copy = rng.clone();
+        let ll = LunarLander::default();
+        let e = ll.build(&mut rng).unwrap();
+        let mut h = [0.0; 12];
+        for x in &mut h {
+            *x = copy.uniform(0.0, H / 2.0);
+        }
+        assert_eq!(e.terrain, Terrain::from_heights(h));
+        let f = [copy.uniform(-1000.0, 1000.0), copy.uniform(-1000.0, 1000.0)];
+        assert_eq!(e.initial_force, Some(f));
+        assert_eq!(rng.state(), copy.state());
+        for i in 3..=7 {
+            assert_eq!(Terrain::from_heights(h).smooth_y.len(), CHUNKS);
+            let _ = i;
+        }
+        let t = Terrain::from_heights(h);
+        assert_eq!(t.smooth_y[4], 0.33 * (3.0 * (H / 4.0)));
+    }
+}
