@@ -128,7 +128,9 @@ pub const ANGULAR_SLEEP_TOLERANCE: f64 = 2.0 / 180.0 * std::f64::consts::PI;
 pub const STEPS_TO_SLEEP: u32 = 25;
 /// Largest contact distance (m) that counts as touching: Box2D rounds
 /// polygons and edges by `b2_polygonRadius = 0.01` m each.
-pub const TOUCH_DISTANCE: f32 = 0.02;
+pub const TOUCH_DISTANCE: f32 = 0.005;
+/// Box2D's polygon radius (skin) on every shape.
+pub const BOX2D_SKIN: f32 = 0.01;
 /// Number of rapier solver iterations (substeps) per step; see
 /// [`solver_parameters`].
 pub const SOLVER_ITERATIONS: usize = 8;
@@ -284,96 +286,6 @@ impl World {
         );
     }
 
-    /// Box2D's revolute-joint motor (target speed `0.3 i`, at most
-    /// [`LEG_SPRING_TORQUE`]) as one exact block solve of the hinge and motor
-    /// rows on the velocities at the start of the step, applied before
-    /// rapier's solve (which handles the hinge, its limits and contacts).
-    fn leg_motors(&mut self) {
-        let dt = f64::from(self.params.dt);
-        let max = LEG_SPRING_TORQUE * dt;
-        for (k, i) in [-1.0f64, 1.0].into_iter().enumerate() {
-            let (Some(a), Some(b)) = (self.bodies.get(self.lander), self.bodies.get(self.legs[k])) else {
-                continue;
-            };
-            let body = |r: &RigidBody| {
-                let mp = r.mass_properties();
-                let com = mp.world_com;
-                let lv = r.linvel();
-                (
-                    f64::from(mp.effective_inv_mass.x),
-                    f64::from(mp.effective_world_inv_inertia),
-                    [f64::from(com.x), f64::from(com.y)],
-                    [f64::from(lv.x), f64::from(lv.y)],
-                    f64::from(r.angvel()),
-                )
-            };
-            let (ma, ia, ca, va, wa) = body(a);
-            let (mb, ib, cb, vb, wb) = body(b);
-            // The hinge is at the lander's origin (local anchor (0, 0)).
-            let t = a.translation();
-            let p = [f64::from(t.x), f64::from(t.y)];
-            let ra = [p[0] - ca[0], p[1] - ca[1]];
-            let rb = [p[0] - cb[0], p[1] - cb[1]];
-            let k11 = ma + mb + ra[1] * ra[1] * ia + rb[1] * rb[1] * ib;
-            let k12 = -ra[1] * ra[0] * ia - rb[1] * rb[0] * ib;
-            let k13 = -ra[1] * ia - rb[1] * ib;
-            let k22 = ma + mb + ra[0] * ra[0] * ia + rb[0] * rb[0] * ib;
-            let k23 = ra[0] * ia + rb[0] * ib;
-            let k33 = ia + ib;
-            let c1 = [
-                vb[0] - wb * rb[1] - va[0] + wa * ra[1],
-                vb[1] + wb * rb[0] - va[1] - wa * ra[0],
-            ];
-            let c2 = wb - wa - 0.3 * i;
-            let solve3 = || {
-                let m = [[k11, k12, k13], [k12, k22, k23], [k13, k23, k33]];
-                let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-                if det.abs() < 1e-12 {
-                    return None;
-                }
-                let rhs = [-c1[0], -c1[1], -c2];
-                let col = |j: usize| {
-                    let mut mm = m;
-                    for r in 0..3 {
-                        mm[r][j] = rhs[r];
-                    }
-                    mm[0][0] * (mm[1][1] * mm[2][2] - mm[1][2] * mm[2][1])
-                        - mm[0][1] * (mm[1][0] * mm[2][2] - mm[1][2] * mm[2][0])
-                        + mm[0][2] * (mm[1][0] * mm[2][1] - mm[1][1] * mm[2][0])
-                };
-                Some([col(0) / det, col(1) / det, col(2) / det])
-            };
-            let Some([mut px, mut py, mut m]) = solve3() else {
-                continue;
-            };
-            if m.abs() > max {
-                m = m.clamp(-max, max);
-                let r1 = -c1[0] - k13 * m;
-                let r2 = -c1[1] - k23 * m;
-                let det = k11 * k22 - k12 * k12;
-                if det.abs() < 1e-12 {
-                    continue;
-                }
-                px = (k22 * r1 - k12 * r2) / det;
-                py = (k11 * r2 - k12 * r1) / det;
-            }
-            let cross = |r: [f64; 2]| r[0] * py - r[1] * px;
-            let new_va = v(va[0] - ma * px, va[1] - ma * py);
-            let new_wa = (wa - ia * (cross(ra) + m)) as f32;
-            let new_vb = v(vb[0] + mb * px, vb[1] + mb * py);
-            let new_wb = (wb + ib * (cross(rb) + m)) as f32;
-            if let Some(a) = self.bodies.get_mut(self.lander) {
-                a.set_linvel(new_va, false);
-                a.set_angvel(new_wa, false);
-            }
-            if let Some(b) = self.bodies.get_mut(self.legs[k]) {
-                b.set_linvel(new_vb, false);
-                b.set_angvel(new_wb, false);
-            }
-        }
-    }
 
     /// Whether `collider` touches anything (all its partners are ground).
     fn touching(&self, collider: ColliderHandle) -> bool {
@@ -679,7 +591,7 @@ impl LunarLander {
         let ground_groups = groups(GROUND_GROUP, u32::MAX);
         let moon = bodies.insert(RigidBodyBuilder::fixed());
         colliders.insert_with_parent(
-            ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0))
+            ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0)).contact_skin(BOX2D_SKIN)
                 .friction(0.2)
                 .friction_combine_rule(CoefficientCombineRule::GeometricMean)
                 .restitution_combine_rule(CoefficientCombineRule::Max)
@@ -691,7 +603,7 @@ impl LunarLander {
             let p1 = v(terrain.chunk_x[i], terrain.smooth_y[i]);
             let p2 = v(terrain.chunk_x[i + 1], terrain.smooth_y[i + 1]);
             colliders.insert_with_parent(
-                ColliderBuilder::segment(p1, p2)
+                ColliderBuilder::segment(p1, p2).contact_skin(BOX2D_SKIN)
                     .friction(0.1)
                     .friction_combine_rule(CoefficientCombineRule::GeometricMean)
                     .restitution_combine_rule(CoefficientCombineRule::Max)
@@ -710,7 +622,7 @@ impl LunarLander {
                 .ccd_enabled(true),
         );
         let poly: Vec<Vector> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
-        let lander_shape = ColliderBuilder::convex_polyline(poly)
+        let lander_shape = ColliderBuilder::convex_polyline(poly).map(|b| b.contact_skin(BOX2D_SKIN))
             .ok_or_else(|| EnvError::InvalidConfig("lander polygon is not convex".into()))?;
         let lander_collider = colliders.insert_with_parent(
             lander_shape
@@ -747,7 +659,7 @@ impl LunarLander {
                     .ccd_enabled(true),
             );
             leg_colliders[k] = colliders.insert_with_parent(
-                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32)
+                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32).contact_skin(BOX2D_SKIN)
                     .density(1.0)
                     .friction(0.2)
                     .restitution(0.0)
@@ -758,15 +670,17 @@ impl LunarLander {
                 &mut bodies,
             );
             let limits = if k == 0 { [0.9 - 0.5, 0.9] } else { [-0.9, -0.9 + 0.5] };
-            // rapier solves a motor and a limit on the same axis of one joint
-            // as orthogonalised rows, which cancels the motor: the joint
-            // carries the limits and the motor is solved by `leg_motors`.
+            // Box2D's motor: a velocity constraint at 0.3 i rad/s with at most
+            // 40 N m, solved by rapier together with the limits and contacts.
             let anchor2 = v(i * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
             let hinge = RevoluteJointBuilder::new()
                 .local_anchor1(Vector::ZERO)
                 .local_anchor2(anchor2)
                 .contacts_enabled(false)
-                .limits(limits);
+                .limits(limits)
+                .motor_model(MotorModel::ForceBased)
+                .motor_velocity((0.3 * i) as f32, 1.0e4)
+                .motor_max_force(LEG_SPRING_TORQUE as f32);
             joints[k] = impulse_joints.insert(lander, leg, hinge, true);
             legs[k] = leg;
         }
@@ -881,7 +795,6 @@ impl LunarLander {
         }
         // A sleeping Box2D island is not simulated.
         if e.awake {
-            w.leg_motors();
             w.step();
             Self::after_physics(e);
         }
