@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """Side-by-side throughput of ibc_gym vs gymnasium vs envpool, on ONE core.
 
-Measures env steps per second (num_envs x calls / s) for CartPole-v1 and
-Acrobot-v1:
+Measures env steps per second (num_envs x calls / s) for CartPole-v1,
+Acrobot-v1 and LunarLander-v3 (random actions keep the lander awake until it
+crashes, so resets are included at that rate; envpool only has
+LunarLander-v2, the same rules before v3's fixes):
 
 1. single env: ibc_gym unwrapped ``env.step(a)``, ibc_gym through
    ``gymnasium.make`` (TimeLimit/OrderEnforcing/PassiveEnvChecker),
@@ -11,7 +13,7 @@ Acrobot-v1:
    the loop.
 2. vector env at num_envs 1, 16, 256: ibc_gym ``make_vec`` (num_threads=1,
    plus num_threads=2 at 256 on cores {0,1}), gymnasium's ``make_vec``
-   (CartPole: its CartPoleVectorEnv; Acrobot: SyncVectorEnv) and envpool
+   (CartPole: its CartPoleVectorEnv; others: SyncVectorEnv) and envpool
    (num_threads=1). Precomputed numpy int64 action arrays.
 3. Per-call overhead of the Python single env over the Rust step, given the
    criterion numbers: ``--rust-ns-cartpole X --rust-ns-acrobot Y``.
@@ -61,7 +63,9 @@ except Exception as e:  # pragma: no cover - depends on the machine
 
 perf_counter = time.perf_counter
 
-TASKS = [("CartPole-v1", 2), ("Acrobot-v1", 3)]
+TASKS = [("CartPole-v1", 2), ("Acrobot-v1", 3), ("LunarLander-v3", 4)]
+# envpool's id for each task.
+ENVPOOL_IDS = {"CartPole-v1": "CartPole-v1", "Acrobot-v1": "Acrobot-v1", "LunarLander-v3": "LunarLander-v2"}
 BATCH_SIZES = [1, 16, 256]
 N_ACTIONS_SINGLE = 1 << 16  # precomputed python-int actions, cycled
 N_ACTIONS_VEC = 64  # precomputed action arrays, cycled
@@ -133,15 +137,21 @@ def vec_actions(n_act, num_envs, seed=0):
     return [rng.integers(0, n_act, num_envs).astype(np.int64) for _ in range(N_ACTIONS_VEC)]
 
 
+def _gym_make(task):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Box2D's SWIG module warns on import
+        return gym.make(task)
+
+
 def make_single(impl, task):
     if impl == "ibc_gym unwrapped":
         env = gym.make(f"ibc_gym/{task}").unwrapped
     elif impl == "ibc_gym make":
         env = gym.make(f"ibc_gym/{task}")
     elif impl == "gymnasium unwrapped":
-        env = gym.make(task).unwrapped
+        env = _gym_make(task).unwrapped
     elif impl == "gymnasium make":
-        env = gym.make(task)
+        env = _gym_make(task)
     else:
         raise ValueError(impl)
     env.reset(seed=0)
@@ -155,7 +165,9 @@ def make_vec(impl, task, n):
                            num_threads=threads)
     elif impl.startswith("gymnasium make_vec"):
         mode = "vector_entry_point" if task == "CartPole-v1" else "sync"
-        env = gym.make_vec(task, num_envs=n, vectorization_mode=mode)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # Box2D's SWIG module warns on import
+            env = gym.make_vec(task, num_envs=n, vectorization_mode=mode)
     elif impl == "envpool":
         if envpool is None:
             raise RuntimeError(f"envpool import failed: {ENVPOOL_ERR}")
@@ -163,7 +175,7 @@ def make_vec(impl, task, n):
         # warning) and casts its float64 Box bounds to float32 (another warning).
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            env = envpool.make_gymnasium(task, num_envs=n, batch_size=n, num_threads=1, seed=0)
+            env = envpool.make_gymnasium(ENVPOOL_IDS[task], num_envs=n, batch_size=n, num_threads=1, seed=0)
             env.reset()
         return env
     else:
@@ -230,9 +242,14 @@ def main(argv=None):
                    help="criterion ns/step of the Rust-native single CartPole env")
     p.add_argument("--rust-ns-acrobot", type=float, default=None,
                    help="criterion ns/step of the Rust-native single Acrobot env")
+    p.add_argument("--tasks", nargs="+", default=[t for t, _ in TASKS], choices=[t for t, _ in TASKS],
+                   help="tasks to measure (default: all)")
+    p.add_argument("--rust-ns-lunar-lander", type=float, default=None,
+                   help="criterion ns/step of the Rust-native single LunarLander env")
     args = p.parse_args(argv)
     repeats, min_time = (2, 0.1) if args.quick else (5, 0.3)
-    rust_ns = {"CartPole-v1": args.rust_ns_cartpole, "Acrobot-v1": args.rust_ns_acrobot}
+    rust_ns = {"CartPole-v1": args.rust_ns_cartpole, "Acrobot-v1": args.rust_ns_acrobot,
+               "LunarLander-v3": args.rust_ns_lunar_lander}
 
     t_start = perf_counter()
     for line in machine_info():
@@ -268,6 +285,8 @@ def main(argv=None):
 
     single_impls = ["ibc_gym unwrapped", "ibc_gym make", "gymnasium unwrapped", "gymnasium make"]
     for task, n_act in TASKS:
+        if task not in args.tasks:
+            continue
         acts = single_actions(n_act)
         for impl in single_impls:
             run(task, impl, 1, lambda: make_single(impl, task), _time_single, acts, note="single")

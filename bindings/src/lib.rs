@@ -8,7 +8,9 @@
 use ibc_envs::registry::BatchEnv;
 use ibc_envs::seeding::Pcg64State;
 use ibc_envs::vector::{AutoresetMode, BatchAction, RngMode, VectorConfig};
-use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, RgbImage, Seed, Space, SpuriousConfig, Task};
+use ibc_envs::{
+    Action, Env, EnvError, EnvSpec, LunarLanderConfig, ResetOptions, RgbImage, Seed, Space, SpuriousConfig, Task,
+};
 use numpy::{
     Element, IxDyn, PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods,
     PyUntypedArrayMethods,
@@ -76,6 +78,7 @@ fn parse_spec(
     env_index: Option<i64>,
     spurious: Option<&str>,
     sutton_barto_reward: bool,
+    lunar_lander: Option<&str>,
     max_episode_steps: Option<u32>,
 ) -> PyResult<EnvSpec> {
     let task: Task = task
@@ -83,6 +86,10 @@ fn parse_spec(
         .map_err(|e: EnvError| PyValueError::new_err(e.to_string()))?;
     let mut spec = EnvSpec::new(task);
     spec.cartpole.sutton_barto_reward = sutton_barto_reward;
+    if let Some(json) = lunar_lander {
+        spec.lunar_lander = serde_json::from_str::<LunarLanderConfig>(json)
+            .map_err(|e| PyValueError::new_err(format!("invalid LunarLander arguments: {e}")))?;
+    }
     spec.max_episode_steps = max_episode_steps;
     if let Some(e) = env_index {
         if e < 0 {
@@ -105,6 +112,19 @@ fn parse_spec(
 fn frame<'py>(py: Python<'py>, img: &RgbImage) -> PyResult<Bound<'py, PyArray3<u8>>> {
     let flat = PyArray1::from_slice(py, &img.pixels);
     flat.reshape([img.height as usize, img.width as usize, 3])
+}
+
+/// `("discrete", n, start)` or `("box", low, high)` of an action space.
+fn space_info<'py>(py: Python<'py>, space: &Space) -> PyResult<Bound<'py, PyTuple>> {
+    match space {
+        Space::Discrete(d) => ("discrete", d.n, d.start).into_pyobject(py),
+        Space::Box(b) => (
+            "box",
+            PyArray1::from_slice(py, &b.low),
+            PyArray1::from_slice(py, &b.high),
+        )
+            .into_pyobject(py),
+    }
 }
 
 fn rng_tuple(s: Pcg64State) -> (u128, u128, bool, u32) {
@@ -223,9 +243,15 @@ struct PyEnv {
 #[pymethods]
 impl PyEnv {
     #[new]
-    #[pyo3(signature = (task, env_index=None, spurious=None, sutton_barto_reward=false))]
-    fn new(task: &str, env_index: Option<i64>, spurious: Option<&str>, sutton_barto_reward: bool) -> PyResult<Self> {
-        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, Some(0))?;
+    #[pyo3(signature = (task, env_index=None, spurious=None, sutton_barto_reward=false, lunar_lander=None))]
+    fn new(
+        task: &str,
+        env_index: Option<i64>,
+        spurious: Option<&str>,
+        sutton_barto_reward: bool,
+        lunar_lander: Option<&str>,
+    ) -> PyResult<Self> {
+        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, lunar_lander, Some(0))?;
         let env = ibc_envs::make(&spec).map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(Self {
             env,
@@ -326,15 +352,7 @@ impl PyEnv {
 
     /// `("discrete", n, start)` or `("box", low, high)`.
     fn action_space_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        match self.env.action_space() {
-            Space::Discrete(d) => ("discrete", d.n, d.start).into_pyobject(py),
-            Space::Box(b) => (
-                "box",
-                PyArray1::from_slice(py, &b.low),
-                PyArray1::from_slice(py, &b.high),
-            )
-                .into_pyobject(py),
-        }
+        space_info(py, self.env.action_space())
     }
 
     /// `(state, inc, has_uint32, uinteger)` of the PCG64 generator.
@@ -486,7 +504,8 @@ struct PyVectorEnv {
 impl PyVectorEnv {
     #[new]
     #[pyo3(signature = (task, num_envs, env_index=None, spurious=None, sutton_barto_reward=false,
-        autoreset_mode="next_step", rng_mode="per_env", max_episode_steps=500, num_threads=1, reward_f32=false))]
+        autoreset_mode="next_step", rng_mode="per_env", max_episode_steps=500, num_threads=1, reward_f32=false,
+        lunar_lander=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         task: &str,
@@ -499,13 +518,14 @@ impl PyVectorEnv {
         max_episode_steps: u32,
         num_threads: usize,
         reward_f32: bool,
+        lunar_lander: Option<&str>,
     ) -> PyResult<Self> {
         if num_threads > MAX_THREADS {
             return Err(PyValueError::new_err(format!(
                 "num_threads must be at most {MAX_THREADS}, got {num_threads}"
             )));
         }
-        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, None)?;
+        let spec = parse_spec(task, env_index, spurious, sutton_barto_reward, lunar_lander, None)?;
         let config = VectorConfig {
             num_envs,
             autoreset_mode: parse_mode(autoreset_mode)?,
@@ -588,7 +608,11 @@ impl PyVectorEnv {
             Space::Box(b) => {
                 continuous = continuous_batch(actions, n, b.dim())?;
                 // SAFETY: as above.
-                BatchAction::Continuous(unsafe { continuous.as_slice() }.map_err(|_| invalid_action(actions))?)
+                let values = unsafe { continuous.as_slice() }.map_err(|_| invalid_action(actions))?;
+                if values.iter().any(|v| !v.is_finite()) {
+                    return Err(PyValueError::new_err("actions contain NaN or infinity"));
+                }
+                BatchAction::Continuous(values)
             }
         };
         let out = self.obs_pool.acquire(py, &[n, dim]);
@@ -643,6 +667,11 @@ impl PyVectorEnv {
 
     fn obs_high<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
         PyArray1::from_slice(py, &self.env.single_observation_space().high)
+    }
+
+    /// `("discrete", n, start)` or `("box", low, high)` of one copy.
+    fn action_space_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        space_info(py, self.env.single_action_space())
     }
 
     fn rng_state(&self) -> (u128, u128, bool, u32) {

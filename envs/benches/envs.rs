@@ -8,7 +8,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ibc_envs::vector::{BatchAction, RngMode, VectorConfig, VectorEnv};
-use ibc_envs::{Acrobot, Action, CartPole, Dynamics, Env, Pcg64, ResetOptions, TaskEnv};
+use ibc_envs::{Acrobot, Action, CartPole, Dynamics, Env, LunarLander, Pcg64, ResetOptions, TaskEnv};
 
 const STEPS: usize = 10_000;
 
@@ -92,6 +92,10 @@ fn benches(c: &mut Criterion) {
     bench_single(c, "Acrobot-v1", Acrobot::default(), 3);
     bench_vector(c, "CartPole-v1", CartPole::default(), 2, RngMode::Shared);
     bench_vector(c, "Acrobot-v1", Acrobot::default(), 3, RngMode::PerEnv);
+    // Random actions keep the lander awake until it crashes (about 100
+    // steps), so resets (building the world) are included at that rate.
+    bench_single(c, "LunarLander-v3", LunarLander::default(), 4);
+    bench_vector(c, "LunarLander-v3", LunarLander::default(), 4, RngMode::PerEnv);
 }
 
 criterion_group! {

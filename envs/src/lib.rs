@@ -2,7 +2,9 @@
 //!
 //! Gymnasium-compatible control tasks for research on causal confusion in
 //! imitation learning: CartPole-v1 and Acrobot-v1 bit for bit with
-//! gymnasium 1.4, multi-environment versions of any task with spurious
+//! gymnasium 1.4, LunarLander-v3 (and its continuous variant) on rapier2d
+//! following every rule of gymnasium's Box2D version ([`lunar_lander`]),
+//! multi-environment versions of any task with spurious
 //! correlates injected into the observation ([`spurious`]), numpy-exact
 //! seeding ([`seeding`]), and a native vector env ([`vector`]).
 //!
@@ -36,6 +38,7 @@ pub use acrobot::{Acrobot, AcrobotConfig};
 pub use cartpole::{CartPole, CartPoleConfig};
 pub use env::{Action, Dynamics, Env, Info, ResetOptions, Step, TaskEnv, TimeLimit, Transition};
 pub use error::EnvError;
+pub use lunar_lander::{LunarLander, LunarLanderConfig};
 pub use registry::{BatchEnv, EnvSpec, Task, make, make_vec};
 pub use render::RgbImage;
 pub use seeding::{Pcg64, Seed, SeedSequence};

@@ -9,6 +9,7 @@ use crate::acrobot::{self, Acrobot};
 use crate::cartpole::{self, CartPole, CartPoleConfig};
 use crate::env::{Dynamics, Env, ResetOptions, TaskEnv, TimeLimit};
 use crate::error::EnvError;
+use crate::lunar_lander::{self, LunarLander, LunarLanderConfig};
 use crate::render::RgbImage;
 use crate::seeding::{Pcg64, Seed};
 use crate::spaces::{BoxSpace, Space};
@@ -24,17 +25,39 @@ pub enum Task {
     /// Acrobot-v1.
     #[serde(rename = "Acrobot-v1")]
     Acrobot,
+    /// LunarLander-v3 (discrete actions unless its config says continuous).
+    #[serde(rename = "LunarLander-v3")]
+    LunarLander,
+    /// LunarLanderContinuous-v3: LunarLander with continuous actions.
+    #[serde(rename = "LunarLanderContinuous-v3")]
+    LunarLanderContinuous,
 }
 
 impl Task {
     /// Every task.
-    pub const ALL: [Task; 2] = [Task::CartPole, Task::Acrobot];
+    pub const ALL: [Task; 4] = [
+        Task::CartPole,
+        Task::Acrobot,
+        Task::LunarLander,
+        Task::LunarLanderContinuous,
+    ];
 
     /// The gymnasium id, e.g. `CartPole-v1`.
     pub fn id(self) -> &'static str {
         match self {
             Task::CartPole => "CartPole-v1",
             Task::Acrobot => "Acrobot-v1",
+            Task::LunarLander => "LunarLander-v3",
+            Task::LunarLanderContinuous => "LunarLanderContinuous-v3",
+        }
+    }
+
+    /// The dimension of the task's own observation `s`.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            Task::CartPole => 4,
+            Task::Acrobot => 6,
+            Task::LunarLander | Task::LunarLanderContinuous => 8,
         }
     }
 
@@ -43,6 +66,7 @@ impl Task {
         match self {
             Task::CartPole => cartpole::MAX_EPISODE_STEPS,
             Task::Acrobot => acrobot::MAX_EPISODE_STEPS,
+            Task::LunarLander | Task::LunarLanderContinuous => lunar_lander::MAX_EPISODE_STEPS,
         }
     }
 
@@ -51,6 +75,7 @@ impl Task {
         match self {
             Task::CartPole => cartpole::REWARD_THRESHOLD,
             Task::Acrobot => acrobot::REWARD_THRESHOLD,
+            Task::LunarLander | Task::LunarLanderContinuous => lunar_lander::REWARD_THRESHOLD,
         }
     }
 }
@@ -64,14 +89,18 @@ impl std::fmt::Display for Task {
 impl FromStr for Task {
     type Err = EnvError;
     /// Accepts the gymnasium id (with or without the `ibc_gym/` namespace)
-    /// or a short name (`cartpole`, `acrobot`), case-insensitively.
+    /// or a short name (`cartpole`, `acrobot`, `lunarlander`,
+    /// `lunarlandercontinuous`), case-insensitively.
     fn from_str(s: &str) -> Result<Self, EnvError> {
         let name = s.strip_prefix("ibc_gym/").unwrap_or(s).to_ascii_lowercase();
         match name.as_str() {
             "cartpole" | "cartpole-v1" => Ok(Task::CartPole),
             "acrobot" | "acrobot-v1" => Ok(Task::Acrobot),
+            "lunarlander" | "lunarlander-v3" => Ok(Task::LunarLander),
+            "lunarlandercontinuous" | "lunarlandercontinuous-v3" => Ok(Task::LunarLanderContinuous),
             _ => Err(EnvError::InvalidConfig(format!(
-                "unknown task {s:?}: expected one of CartPole-v1, Acrobot-v1"
+                "unknown task {s:?}: expected one of CartPole-v1, Acrobot-v1, LunarLander-v3, \
+                 LunarLanderContinuous-v3"
             ))),
         }
     }
@@ -94,6 +123,10 @@ pub struct EnvSpec {
     /// CartPole's arguments (ignored by other tasks).
     #[serde(default)]
     pub cartpole: CartPoleConfig,
+    /// LunarLander's arguments (ignored by other tasks; `continuous` is
+    /// forced on for `LunarLanderContinuous-v3`).
+    #[serde(default)]
+    pub lunar_lander: LunarLanderConfig,
     /// Time limit; `None` uses the task's default, `Some(0)` disables it.
     #[serde(default)]
     pub max_episode_steps: Option<u32>,
@@ -107,7 +140,16 @@ impl EnvSpec {
             env_index: None,
             spurious: SpuriousConfig::default(),
             cartpole: CartPoleConfig::default(),
+            lunar_lander: LunarLanderConfig::default(),
             max_episode_steps: None,
+        }
+    }
+
+    /// LunarLander's effective arguments.
+    pub fn lunar_lander_config(&self) -> LunarLanderConfig {
+        LunarLanderConfig {
+            continuous: self.lunar_lander.continuous || self.task == Task::LunarLanderContinuous,
+            ..self.lunar_lander
         }
     }
 
@@ -125,11 +167,7 @@ impl EnvSpec {
     /// The injection of this spec's environment, if any.
     pub fn injection(&self) -> Result<Option<SpuriousInjection>, EnvError> {
         let Some(e) = self.env_index else { return Ok(None) };
-        let base_dim = match self.task {
-            Task::CartPole => 4,
-            Task::Acrobot => 6,
-        };
-        SpuriousInjection::new(self.task.id(), base_dim, e, &self.spurious).map(Some)
+        SpuriousInjection::new(self.task.id(), self.task.obs_dim(), e, &self.spurious).map(Some)
     }
 }
 
@@ -153,6 +191,9 @@ pub fn make(spec: &EnvSpec) -> Result<Box<dyn Env>, EnvError> {
     match spec.task {
         Task::CartPole => wrap_env(CartPole::new(spec.cartpole), spec),
         Task::Acrobot => wrap_env(Acrobot::default(), spec),
+        Task::LunarLander | Task::LunarLanderContinuous => {
+            wrap_env(LunarLander::new(spec.lunar_lander_config())?, spec)
+        }
     }
 }
 
@@ -273,5 +314,10 @@ pub fn make_vec(spec: &EnvSpec, mut config: VectorConfig) -> Result<Box<dyn Batc
     Ok(match spec.task {
         Task::CartPole => Box::new(VectorEnv::new(CartPole::new(spec.cartpole), config, inj)?),
         Task::Acrobot => Box::new(VectorEnv::new(Acrobot::default(), config, inj)?),
+        Task::LunarLander | Task::LunarLanderContinuous => Box::new(VectorEnv::new(
+            LunarLander::new(spec.lunar_lander_config())?,
+            config,
+            inj,
+        )?),
     })
 }

@@ -4,6 +4,8 @@ Importing the package registers, in gymnasium's registry:
 
 - ``ibc_gym/CartPole-v1`` (500 steps, threshold 475)
 - ``ibc_gym/Acrobot-v1`` (500 steps, threshold -100)
+- ``ibc_gym/LunarLander-v3`` and ``ibc_gym/LunarLanderContinuous-v3`` (1000
+  steps, threshold 200; rapier2d physics following gymnasium's Box2D rules)
 
 each with a native ``vector_entry_point``. ``gymnasium.make(id)`` is the
 plain task, bit for bit with gymnasium's; ``gymnasium.make(id, env_index=e)``
@@ -17,8 +19,14 @@ from __future__ import annotations
 import gymnasium as gym
 
 from . import _core
-from .envs import AcrobotEnv, CartPoleEnv, RustEnv
-from .vector import AcrobotVectorEnv, CartPoleVectorEnv, RustVectorEnv
+from .envs import AcrobotEnv, CartPoleEnv, LunarLanderContinuousEnv, LunarLanderEnv, RustEnv
+from .vector import (
+    AcrobotVectorEnv,
+    CartPoleVectorEnv,
+    LunarLanderContinuousVectorEnv,
+    LunarLanderVectorEnv,
+    RustVectorEnv,
+)
 
 __version__ = _core.__version__
 
@@ -27,6 +35,10 @@ __all__ = [
     "AcrobotVectorEnv",
     "CartPoleEnv",
     "CartPoleVectorEnv",
+    "LunarLanderContinuousEnv",
+    "LunarLanderContinuousVectorEnv",
+    "LunarLanderEnv",
+    "LunarLanderVectorEnv",
     "RustEnv",
     "RustVectorEnv",
     "unseen_mixing",
@@ -35,6 +47,9 @@ __all__ = [
 _REGISTRATIONS = [
     ("ibc_gym/CartPole-v1", "ibc_gym.envs:CartPoleEnv", "ibc_gym.vector:CartPoleVectorEnv", 500, 475.0),
     ("ibc_gym/Acrobot-v1", "ibc_gym.envs:AcrobotEnv", "ibc_gym.vector:AcrobotVectorEnv", 500, -100.0),
+    ("ibc_gym/LunarLander-v3", "ibc_gym.envs:LunarLanderEnv", "ibc_gym.vector:LunarLanderVectorEnv", 1000, 200.0),
+    ("ibc_gym/LunarLanderContinuous-v3", "ibc_gym.envs:LunarLanderContinuousEnv",
+     "ibc_gym.vector:LunarLanderContinuousVectorEnv", 1000, 200.0),
 ]
 
 

@@ -337,3 +337,88 @@ class AcrobotEnv(RustEnv):
     def __init__(self, render_mode: str | None = None, env_index: int | None = None, **injection: Any) -> None:
         """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
         super().__init__(render_mode, env_index, **injection)
+
+
+def lunar_lander_args(
+    continuous: Any, gravity: Any, enable_wind: Any, wind_power: Any, turbulence_power: Any
+) -> tuple[str, dict[str, Any]]:
+    """LunarLander's arguments, checked as gymnasium checks them: the core's JSON and the kwargs to pickle."""
+    kwargs = dict(continuous=continuous, gravity=gravity, enable_wind=enable_wind, wind_power=wind_power,
+                  turbulence_power=turbulence_power)
+    gravity, wind_power, turbulence_power = float(gravity), float(wind_power), float(turbulence_power)
+    assert -12.0 < gravity and gravity < 0.0, f"gravity (current value: {gravity}) must be between -12 and 0"
+    if not (np.isfinite(wind_power) and np.isfinite(turbulence_power)):
+        raise ValueError(f"wind_power ({wind_power}) and turbulence_power ({turbulence_power}) must be finite")
+    if 0.0 > wind_power or wind_power > 20.0:
+        gym.logger.warn(
+            f"wind_power value is recommended to be between 0.0 and 20.0, (current value: {wind_power})"
+        )
+    if 0.0 > turbulence_power or turbulence_power > 2.0:
+        gym.logger.warn(
+            f"turbulence_power value is recommended to be between 0.0 and 2.0, (current value: {turbulence_power})"
+        )
+    core = json.dumps({"continuous": bool(continuous), "gravity": gravity, "enable_wind": bool(enable_wind),
+                       "wind_power": wind_power, "turbulence_power": turbulence_power})
+    return core, kwargs
+
+
+def with_task_kwargs(init_kwargs: dict[str, Any], task_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """An env's constructor kwargs with the core's ``lunar_lander`` JSON replaced by the user's kwargs."""
+    out = {k: v for k, v in init_kwargs.items() if k != "lunar_lander"}
+    out.update(task_kwargs)
+    return out
+
+
+class LunarLanderEnv(RustEnv):
+    """LunarLander-v3 on rapier2d, following every rule of gymnasium's Box2D version, plus spurious injection.
+
+    Observation: ``[x, y, vx, vy, angle, angular velocity, leg 0 contact, leg 1 contact]``,
+    bounds ``±2.5, ±2.5, ±10, ±10, ±2pi, ±10, [0, 1], [0, 1]`` (with ``env_index``: 3
+    spurious dims and the indicator after them). Action: ``Discrete(4)`` (no-op, left
+    engine, main engine, right engine) or, with ``continuous=True``, ``Box(-1, 1, (2,))``
+    (main throttle, lateral throttle; clipped to [-1, 1], NaN or infinity raises
+    ValueError). Reward: the change of the shaping (distance, speed, tilt, leg contacts)
+    minus fuel; -100 on a crash or leaving the screen, +100 at rest. Start: random
+    terrain and a random push; ``reset`` returns the state after one no-op step.
+    ``gymnasium.make`` adds the 1000-step limit. Arguments as gymnasium's: ``continuous``,
+    ``gravity`` (in (-12, 0)), ``enable_wind``, ``wind_power``, ``turbulence_power``.
+    Trajectories differ from Box2D's (another physics engine); the rules do not.
+    """
+
+    _task = "LunarLander-v3"
+    _continuous_default: ClassVar[bool] = False
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        continuous: bool | None = None,
+        gravity: float = -10.0,
+        enable_wind: bool = False,
+        wind_power: float = 15.0,
+        turbulence_power: float = 1.5,
+        **injection: Any,
+    ) -> None:
+        """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
+        continuous = self._continuous_default if continuous is None else continuous
+        core, own = lunar_lander_args(continuous, gravity, enable_wind, wind_power, turbulence_power)
+        super().__init__(render_mode, env_index, lunar_lander=core, **injection)
+        self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
+        self.continuous = bool(continuous)
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The float64 observation before its cast to float32 (no raw state vector exists)."""
+        snap = json.loads(self._core.snapshot())
+        while "dynamics" not in snap:
+            snap = snap["inner"]
+        episode = snap["dynamics"]["episode"]
+        return None if episode is None else np.asarray(episode["state"], dtype=np.float64)
+
+
+class LunarLanderContinuousEnv(LunarLanderEnv):
+    """LunarLanderContinuous-v3: :class:`LunarLanderEnv` with ``continuous=True``."""
+
+    _task = "LunarLanderContinuous-v3"
+    _continuous_default = True

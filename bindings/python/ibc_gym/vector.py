@@ -21,7 +21,15 @@ from gymnasium.vector.utils import batch_space
 
 from . import _core
 from ._spurious import check_env_index, spurious_json
-from .envs import _generator_from_state, _state_of, check_seed, parse_reset_options, seed_words
+from .envs import (
+    _generator_from_state,
+    _state_of,
+    check_seed,
+    lunar_lander_args,
+    parse_reset_options,
+    seed_words,
+    with_task_kwargs,
+)
 
 
 def same_step_infos(final_obs: np.ndarray, final_mask: np.ndarray) -> dict[str, Any]:
@@ -130,13 +138,15 @@ class RustVectorEnv(VectorEnv):
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.single_observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self.single_action_space = spaces.Discrete(self._n_actions)
+        info = self._core.action_space_info()
+        if info[0] == "discrete":
+            self.single_action_space = spaces.Discrete(int(info[1]), start=int(info[2]))
+        else:
+            self.single_action_space = spaces.Box(info[1], info[2], dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._ibc_gen: np.random.Generator | None = None
         self._ibc_seeded = False
         self._closed = False
-
-    _n_actions: ClassVar[int]
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         if self._closed:
@@ -218,7 +228,6 @@ class CartPoleVectorEnv(RustVectorEnv):
 
     _task = "CartPole-v1"
     _default_rng_mode = "shared"
-    _n_actions = 2
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
                                           "autoreset_mode": AutoresetMode.NEXT_STEP}
 
@@ -240,7 +249,6 @@ class AcrobotVectorEnv(RustVectorEnv):
 
     _task = "Acrobot-v1"
     _default_rng_mode = "per_env"
-    _n_actions = 3
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 15,
                                           "autoreset_mode": AutoresetMode.NEXT_STEP}
 
@@ -253,3 +261,50 @@ class AcrobotVectorEnv(RustVectorEnv):
         **kwargs: Any,
     ) -> None:
         super().__init__(num_envs, max_episode_steps, render_mode, env_index, **kwargs)
+
+
+class LunarLanderVectorEnv(RustVectorEnv):
+    """LunarLander-v3 batch with ``SyncVectorEnv`` semantics (copy ``i`` seeded ``seed + i``).
+
+    Takes :class:`ibc_gym.envs.LunarLanderEnv`'s arguments; ``num_threads``
+    steps the copies on that many threads (results do not depend on it).
+    """
+
+    _task = "LunarLander-v3"
+    _default_rng_mode = "per_env"
+    _continuous_default: ClassVar[bool] = False
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 1000,
+        render_mode: str | None = None,
+        env_index: int | None = None,
+        continuous: bool | None = None,
+        gravity: float = -10.0,
+        enable_wind: bool = False,
+        wind_power: float = 15.0,
+        turbulence_power: float = 1.5,
+        **kwargs: Any,
+    ) -> None:
+        continuous = self._continuous_default if continuous is None else continuous
+        core, own = lunar_lander_args(continuous, gravity, enable_wind, wind_power, turbulence_power)
+        super().__init__(num_envs, max_episode_steps, render_mode, env_index, lunar_lander=core, **kwargs)
+        self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        LunarLanderVectorEnv.__init__(self, **state["kwargs"])
+        self._core.restore(state["core"])
+        self._ibc_seeded = state["seeded"]
+        self._np_random_seed = state["np_random_seed"]
+        self.spec = state["spec"]
+        self._closed = state["closed"]
+
+
+class LunarLanderContinuousVectorEnv(LunarLanderVectorEnv):
+    """LunarLanderContinuous-v3 batch: :class:`LunarLanderVectorEnv` with continuous actions."""
+
+    _task = "LunarLanderContinuous-v3"
+    _continuous_default = True

@@ -16,8 +16,9 @@
 //!   [2.5, 2.5, 10, 10, 2pi, 10, 1, 1], float32)`: `(x - 10) / 10`,
 //!   `(y - (H/4 + 18/30)) / (H/2)`, `vx * 10 / 50`, `vy * (H/2) / 50`, the
 //!   (unwrapped) angle, `20 * omega / 50`, and the two leg-contact flags.
-//! - **Reward**: the change of the shaping `-100 |(s0, s1)| - 100 |(s2, s3)|
-//!   - 100 |s4| + 10 s6 + 10 s7`, minus 0.3 per step at full main-engine power
+//! - **Reward**: the change of the shaping
+//!   `-100 |(s0, s1)| - 100 |(s2, s3)| - 100 |s4| + 10 s6 + 10 s7`, minus 0.3
+//!   per step at full main-engine power
 //!   and 0.03 at full side-engine power; -100 on a crash or on leaving the
 //!   screen, +100 when the lander comes to rest.
 //! - **Start state**: terrain from 12 `uniform(0, H/2)` draws, an initial
@@ -42,14 +43,20 @@
 //! joints with limits, ground edges), friction is combined by geometric mean
 //! and restitution by maximum as in Box2D, and continuous collision detection
 //! is enabled on the lander and legs (Box2D always sweeps dynamic bodies
-//! against static ones). Forces (the initial push, wind) are cleared after
-//! every step, since rapier keeps them and Box2D does not; engine impulses
-//! are applied at world points. Box2D's island sleeping is replaced by an
+//! against static ones). Every shape carries Box2D's 0.01 m polygon skin.
+//! The legs hang on multibody (joint-space) revolute joints with the
+//! reference angle pybox2d gives them, so the 40 N m motors act with the
+//! legs' real inertia about the joint (see `World::set_leg_motors`).
+//! Forces (the initial push, wind) are cleared after every step, since
+//! rapier keeps them and Box2D does not. Engine impulses act at world
+//! points; on a multibody they are applied as the force that gives the same
+//! velocity change over the step. Box2D's island sleeping is replaced by an
 //! explicit rest rule (rapier's own sleeping is disabled) and the unwrapped
-//! Box2D angle by summing wrapped per-step rotations. Contacts count as
-//! touching when the distance is at most [`TOUCH_DISTANCE`] (Box2D's polygon
-//! skins, `2 * b2_polygonRadius`). See [`solver_parameters`] for the solver
-//! settings.
+//! Box2D angle by summing wrapped per-step rotations. A shape touches the
+//! ground when the distance is at most [`TOUCH_DISTANCE`], and the legs'
+//! contact flags follow gymnasium's contact listener (set when a contact
+//! with a ground edge begins, cleared when one ends). See
+//! [`solver_parameters`] for the solver settings.
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
@@ -126,14 +133,37 @@ pub const ANGULAR_SLEEP_TOLERANCE: f64 = 2.0 / 180.0 * std::f64::consts::PI;
 /// is at rest: Box2D's `b2_timeToSleep` (0.5 s) at 50 Hz (25 f32 additions
 /// of 0.02 reach 0.50000006 >= 0.5).
 pub const STEPS_TO_SLEEP: u32 = 25;
-/// Largest contact distance (m) that counts as touching: Box2D rounds
-/// polygons and edges by `b2_polygonRadius = 0.01` m each.
-pub const TOUCH_DISTANCE: f32 = 0.005;
+/// Box2D's linear slop (m): its solver lets resting contacts sink this far
+/// into the shapes' skins.
+pub const BOX2D_LINEAR_SLOP: f32 = 0.005;
+/// Largest contact distance (m, between the shapes without their skins)
+/// that counts as touching. Box2D reports a contact while the distance is
+/// under the two skins (`2 * b2_polygonRadius`) and rests contacts one slop
+/// below that; rapier rests them at the skins, so the threshold sits one
+/// slop above, keeping the same margin between resting and touching.
+pub const TOUCH_DISTANCE: f32 = 2.0 * BOX2D_SKIN + BOX2D_LINEAR_SLOP;
 /// Box2D's polygon radius (skin) on every shape.
 pub const BOX2D_SKIN: f32 = 0.01;
 /// Number of rapier solver iterations (substeps) per step; see
 /// [`solver_parameters`].
 pub const SOLVER_ITERATIONS: usize = 8;
+/// Gain of the leg motors' velocity constraint (N m s/rad): large, so the
+/// motor holds its speed until it saturates at [`LEG_SPRING_TORQUE`], like
+/// Box2D's rigid motor.
+const MOTOR_DAMPING: f32 = 1.0e4;
+/// How far ahead (m) rapier predicts contacts of the lander and legs when
+/// they move fast (soft CCD). Box2D sweeps every dynamic body against the
+/// ground; without this a leg of a lander spinning at 20-30 rad/s can sink
+/// into a steep terrain face (seen in 1% of random-action steps).
+const SOFT_CCD_PREDICTION: f32 = 0.5;
+/// Distance (rad) from a leg's inner joint limit within which the motor
+/// holds the leg instead of driving it (see `World::set_leg_motors`).
+const LIMIT_TOLERANCE: f64 = 0.005;
+/// Stiffness (N m/rad) of the motor's hold near the inner limit: full torque
+/// at [`LIMIT_TOLERANCE`] from it.
+const HOLD_STIFFNESS: f32 = (LEG_SPRING_TORQUE / LIMIT_TOLERANCE) as f32;
+/// Damping (N m s/rad) of the hold.
+const HOLD_DAMPING: f32 = 50.0;
 
 /// Collision group of the ground.
 const GROUND_GROUP: u32 = 0x0001;
@@ -213,16 +243,20 @@ impl LunarLanderConfig {
 ///
 /// Box2D runs gymnasium's LunarLander with 180 velocity and 60 position
 /// iterations. Rapier's TGS-soft solver converges much faster per iteration
-/// because every iteration is a substep; 8 substeps (each with one PGS and
-/// one stabilisation pass) keep the legs on their joint limits, the lander
-/// resting without jitter (so the sleep rule fires as in Box2D) and no
-/// penetration, at a fraction of the cost of more iterations. Prediction
-/// distance is raised to 0.03 m so contacts within [`TOUCH_DISTANCE`] are
-/// reported.
+/// because every iteration is a substep. Measured with the heuristic
+/// controller over seeds 0-99: with 4 substeps the landed lander jitters and
+/// the rest rule fires in only 60% of episodes; 6 to 16 substeps all land
+/// and rest in about 90% of episodes. 8 (each with one PGS and one
+/// stabilisation pass) leaves a margin above 6 at a fraction of the cost of
+/// more. Prediction distance is raised to 0.03 m so contacts within
+/// [`TOUCH_DISTANCE`] are reported.
 pub fn solver_parameters() -> IntegrationParameters {
     IntegrationParameters {
         dt: (1.0 / FPS) as f32,
         num_solver_iterations: SOLVER_ITERATIONS,
+        // Recycled contacts keep stale distances (up to 5 cm), and the
+        // contact flags are read from the distances.
+        contact_recycling: false,
         normalized_prediction_distance: 0.03,
         ..IntegrationParameters::default()
     }
@@ -264,7 +298,11 @@ struct World {
     legs: [RigidBodyHandle; 2],
     lander_collider: ColliderHandle,
     leg_colliders: [ColliderHandle; 2],
-    joints: [ImpulseJointHandle; 2],
+    /// The ground edges: the bottom line, then the terrain chunks left to
+    /// right (bit `i` of a contact mask).
+    ground: Vec<ColliderHandle>,
+    /// The legs' joints.
+    joints: [MultibodyJointHandle; 2],
 }
 
 impl World {
@@ -286,16 +324,74 @@ impl World {
         );
     }
 
+    /// The smallest contact distance of `collider` to the ground (negative
+    /// when penetrating), if any contact point is within the prediction
+    /// distance. The skins are not included.
+    fn contact_distance(&self, collider: ColliderHandle) -> Option<f32> {
+        self.narrow_phase
+            .contact_pairs_with(collider)
+            .filter_map(|pair| pair.rigid())
+            .flat_map(|r| r.manifolds.iter())
+            .flat_map(|m| m.points.iter())
+            .map(|p| p.dist)
+            .reduce(f32::min)
+    }
 
-    /// Whether `collider` touches anything (all its partners are ground).
-    fn touching(&self, collider: ColliderHandle) -> bool {
-        self.narrow_phase.contact_pairs_with(collider).any(|pair| {
-            pair.rigid().is_some_and(|r| {
-                r.manifolds
-                    .iter()
-                    .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE))
-            })
-        })
+    /// Box2D's joint angle of leg `k` (see [`LunarLander::joint_angles`]).
+    fn joint_angle(&self, k: usize) -> Option<f64> {
+        let lander = self.bodies.get(self.lander)?;
+        let leg = self.bodies.get(self.legs[k])?;
+        let relative = f64::from(leg.rotation().angle()) - f64::from(lander.rotation().angle());
+        Some(wrap(relative) - leg_reference_angle(k))
+    }
+
+    /// Sets the leg motors for the coming step. Box2D's motor drives each
+    /// leg towards its inner limit at 0.3 rad/s and, at the limit, presses
+    /// into it with up to 40 N m, so the leg yields only to a load above
+    /// 40 N m. Pressing a rigid motor into rapier's limit (which acts only
+    /// once the joint is past it) makes the leg chatter, and a velocity
+    /// motor holding still lets it creep; so near the limit the motor is a
+    /// stiff, damped spring to the limit, still capped at 40 N m.
+    fn set_leg_motors(&mut self) {
+        for k in 0..2 {
+            let Some(q) = self.joint_angle(k) else { continue };
+            let (inner, speed) = if k == 0 { (0.4, -0.3) } else { (-0.4, 0.3) };
+            let near = (q - inner).abs() <= LIMIT_TOLERANCE || (q - inner) * speed > 0.0;
+            if let Some((mb, link)) = self.multibody_joints.get_mut(self.joints[k])
+                && let Some(link) = mb.link_mut(link)
+            {
+                let data = &mut link.joint.data;
+                if near {
+                    data.set_motor(JointAxis::AngX, inner as f32, 0.0, HOLD_STIFFNESS, HOLD_DAMPING);
+                } else {
+                    data.set_motor(JointAxis::AngX, 0.0, speed as f32, 0.0, MOTOR_DAMPING);
+                }
+            }
+        }
+    }
+
+    /// The ground edges `collider` touches, as a bit mask over
+    /// [`World::ground`].
+    fn touching(&self, collider: ColliderHandle) -> u16 {
+        let mut mask = 0;
+        for pair in self.narrow_phase.contact_pairs_with(collider) {
+            let Some(r) = pair.rigid() else { continue };
+            let (other, first) = if pair.collider1 == collider {
+                (pair.collider2, false)
+            } else {
+                (pair.collider1, true)
+            };
+            let Some(i) = self.ground.iter().position(|&g| g == other) else {
+                continue;
+            };
+            for m in &r.manifolds {
+                if m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE) {
+                    let sub = if first { m.subshape1 } else { m.subshape2 };
+                    mask |= 1 << (i + sub as usize);
+                }
+            }
+        }
+        mask
     }
 }
 
@@ -376,7 +472,10 @@ struct Episode {
     initial_force: Option<[f64; 2]>,
     wind_idx: i64,
     torque_idx: i64,
+    /// gymnasium's `ground_contact` flags of the legs.
     leg_contact: [bool; 2],
+    /// The ground edges each leg touched after the last step (bit masks).
+    leg_touch: [u16; 2],
     game_over: bool,
     awake: bool,
     sleep_steps: u32,
@@ -405,7 +504,7 @@ pub struct BodyState {
 }
 
 /// LunarLander's state and dynamics.
-#[derive(Clone, Serialize, Deserialize)]
+#[derive(Clone, Default, Serialize, Deserialize)]
 pub struct LunarLander {
     config: LunarLanderConfig,
     episode: Option<Box<Episode>>,
@@ -417,15 +516,6 @@ impl std::fmt::Debug for LunarLander {
             .field("config", &self.config)
             .field("state", &self.episode.as_ref().map(|e| e.state))
             .finish()
-    }
-}
-
-impl Default for LunarLander {
-    fn default() -> Self {
-        Self {
-            config: LunarLanderConfig::default(),
-            episode: None,
-        }
     }
 }
 
@@ -454,6 +544,13 @@ fn groups(member: u32, filter: u32) -> InteractionGroups {
         Group::from_bits_truncate(filter),
         InteractionTestMode::And,
     )
+}
+
+/// The reference angle of leg `k`'s joint: its initial angle relative to the
+/// lander, `0.05 i` with `i = -1` for `legs[0]` and `+1` for `legs[1]`
+/// (pybox2d's `revoluteJointDef` sets `referenceAngle` from the bodies).
+fn leg_reference_angle(k: usize) -> f64 {
+    if k == 0 { -0.05 } else { 0.05 }
 }
 
 /// Wraps an angle difference into [-pi, pi].
@@ -524,18 +621,24 @@ impl LunarLander {
         Some([get(w.lander)?, get(w.legs[0])?, get(w.legs[1])?])
     }
 
-    /// Joint angles (leg angle minus lander angle) of the two legs, if reset;
-    /// the limits are [0.4, 0.9] for `legs[0]` and [-0.9, -0.4] for `legs[1]`.
+    /// The smallest distance (m, skins not included) between the ground and
+    /// the lander body, `legs[0]` and `legs[1]`, for each that has a contact
+    /// point within the prediction distance, if reset.
+    pub fn contact_distances(&self) -> Option<[Option<f32>; 3]> {
+        let w = &self.episode.as_ref()?.world;
+        Some([
+            w.contact_distance(w.lander_collider),
+            w.contact_distance(w.leg_colliders[0]),
+            w.contact_distance(w.leg_colliders[1]),
+        ])
+    }
+
+    /// Box2D joint angles of the two legs (leg angle minus lander angle minus
+    /// the joint's reference angle `0.05 i`), if reset; the limits are
+    /// [0.4, 0.9] for `legs[0]` and [-0.9, -0.4] for `legs[1]`.
     pub fn joint_angles(&self) -> Option<[f64; 2]> {
-        let e = self.episode.as_ref()?;
-        let w = &e.world;
-        let lander = w.bodies.get(w.lander)?;
-        let mut out = [0.0; 2];
-        for (o, h) in out.iter_mut().zip(w.legs) {
-            let leg = w.bodies.get(h)?;
-            *o = wrap(f64::from(leg.rotation().angle()) - f64::from(lander.rotation().angle()));
-        }
-        Some(out)
+        let w = &self.episode.as_ref()?.world;
+        Some([w.joint_angle(0)?, w.joint_angle(1)?])
     }
 
     /// Decodes and validates an action (gymnasium's clipping for continuous
@@ -585,33 +688,28 @@ impl LunarLander {
 
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
-        let mut impulse_joints = ImpulseJointSet::new();
-        let multibody_joints = MultibodyJointSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
 
         let ground_groups = groups(GROUND_GROUP, u32::MAX);
         let moon = bodies.insert(RigidBodyBuilder::fixed());
-        colliders.insert_with_parent(
-            ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0)).contact_skin(BOX2D_SKIN)
-                .friction(0.2)
+        let mut add_ground = |shape: ColliderBuilder, friction: f32| {
+            let edge = shape
+                .contact_skin(BOX2D_SKIN)
+                .friction(friction)
                 .friction_combine_rule(CoefficientCombineRule::GeometricMean)
                 .restitution_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(ground_groups),
-            moon,
-            &mut bodies,
-        );
-        for i in 0..CHUNKS - 1 {
-            let p1 = v(terrain.chunk_x[i], terrain.smooth_y[i]);
-            let p2 = v(terrain.chunk_x[i + 1], terrain.smooth_y[i + 1]);
-            colliders.insert_with_parent(
-                ColliderBuilder::segment(p1, p2).contact_skin(BOX2D_SKIN)
-                    .friction(0.1)
-                    .friction_combine_rule(CoefficientCombineRule::GeometricMean)
-                    .restitution_combine_rule(CoefficientCombineRule::Max)
-                    .collision_groups(ground_groups),
-                moon,
-                &mut bodies,
-            );
-        }
+                .collision_groups(ground_groups);
+            colliders.insert_with_parent(edge, moon, &mut bodies)
+        };
+        let mut ground = Vec::with_capacity(2);
+        ground.push(add_ground(ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0)), 0.2));
+        // One polyline for the terrain so rapier treats the chunk joints as
+        // internal edges; Box2D's separate edge fixtures are its segments
+        // (bit `1 + segment` of a contact mask).
+        let points: Vec<Vector> = (0..CHUNKS)
+            .map(|i| v(terrain.chunk_x[i], terrain.smooth_y[i]))
+            .collect();
+        ground.push(add_ground(ColliderBuilder::polyline(points, None), 0.1));
 
         let initial_x = W / 2.0;
         let initial_y = H;
@@ -619,10 +717,12 @@ impl LunarLander {
             RigidBodyBuilder::dynamic()
                 .translation(v(initial_x, initial_y))
                 .can_sleep(false)
-                .ccd_enabled(true),
+                .ccd_enabled(true)
+                .soft_ccd_prediction(SOFT_CCD_PREDICTION),
         );
         let poly: Vec<Vector> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
-        let lander_shape = ColliderBuilder::convex_polyline(poly).map(|b| b.contact_skin(BOX2D_SKIN))
+        let lander_shape = ColliderBuilder::convex_polyline(poly)
+            .map(|b| b.contact_skin(BOX2D_SKIN))
             .ok_or_else(|| EnvError::InvalidConfig("lander polygon is not convex".into()))?;
         let lander_collider = colliders.insert_with_parent(
             lander_shape
@@ -649,17 +749,19 @@ impl LunarLander {
 
         let mut legs = [lander; 2];
         let mut leg_colliders = [lander_collider; 2];
-        let mut joints = [ImpulseJointHandle::invalid(); 2];
+        let mut joints = [MultibodyJointHandle::invalid(); 2];
         for (k, i) in [-1.0f64, 1.0].into_iter().enumerate() {
             let leg = bodies.insert(
                 RigidBodyBuilder::dynamic()
                     .translation(v(initial_x - i * LEG_AWAY / SCALE, initial_y))
                     .rotation((i * 0.05) as f32)
                     .can_sleep(false)
-                    .ccd_enabled(true),
+                    .ccd_enabled(true)
+                    .soft_ccd_prediction(SOFT_CCD_PREDICTION),
             );
             leg_colliders[k] = colliders.insert_with_parent(
-                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32).contact_skin(BOX2D_SKIN)
+                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32)
+                    .contact_skin(BOX2D_SKIN)
                     .density(1.0)
                     .friction(0.2)
                     .restitution(0.0)
@@ -669,19 +771,29 @@ impl LunarLander {
                 leg,
                 &mut bodies,
             );
+            // Box2D's revolute joint: pybox2d sets its reference angle to
+            // the leg's initial angle relative to the lander (0.05 i) and
+            // measures the limits from there; the motor drives the joint at
+            // 0.3 i rad/s with at most 40 N m. Impulse joints cannot give
+            // rapier's solver that torque (each iteration sees only the leg's
+            // own small inertia, not its inertia about the joint, so the
+            // motor delivers a few N m and the legs fold under the lander);
+            // a multibody joint solves the motor in joint space with the
+            // articulated inertia, as Box2D's 180 velocity iterations do.
             let limits = if k == 0 { [0.9 - 0.5, 0.9] } else { [-0.9, -0.9 + 0.5] };
-            // Box2D's motor: a velocity constraint at 0.3 i rad/s with at most
-            // 40 N m, solved by rapier together with the limits and contacts.
-            let anchor2 = v(i * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
-            let hinge = RevoluteJointBuilder::new()
+            let mut hinge: GenericJoint = RevoluteJointBuilder::new()
                 .local_anchor1(Vector::ZERO)
-                .local_anchor2(anchor2)
+                .local_anchor2(v(i * LEG_AWAY / SCALE, LEG_DOWN / SCALE))
                 .contacts_enabled(false)
                 .limits(limits)
                 .motor_model(MotorModel::ForceBased)
-                .motor_velocity((0.3 * i) as f32, 1.0e4)
-                .motor_max_force(LEG_SPRING_TORQUE as f32);
-            joints[k] = impulse_joints.insert(lander, leg, hinge, true);
+                .motor_velocity((0.3 * i) as f32, MOTOR_DAMPING)
+                .motor_max_force(LEG_SPRING_TORQUE as f32)
+                .into();
+            hinge.local_frame1 = Pose::rotation(leg_reference_angle(k) as f32);
+            joints[k] = multibody_joints
+                .insert(lander, leg, hinge, true)
+                .ok_or_else(|| EnvError::InvalidConfig("the leg joint could not be created".into()))?;
             legs[k] = leg;
         }
 
@@ -693,7 +805,7 @@ impl LunarLander {
             narrow_phase: NarrowPhase::new(),
             bodies,
             colliders,
-            impulse_joints,
+            impulse_joints: ImpulseJointSet::new(),
             multibody_joints,
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
@@ -702,6 +814,7 @@ impl LunarLander {
             legs,
             lander_collider,
             leg_colliders,
+            ground,
             joints,
         };
         Ok(Episode {
@@ -711,6 +824,7 @@ impl LunarLander {
             wind_idx,
             torque_idx,
             leg_contact: [false; 2],
+            leg_touch: [0; 2],
             game_over: false,
             awake: true,
             sleep_steps: 0,
@@ -765,11 +879,10 @@ impl LunarLander {
             let ox = tip.0 * (MAIN_ENGINE_Y_LOCATION / SCALE + 2.0 * dispersion[0]) + side.0 * dispersion[1];
             let oy = -tip.1 * (MAIN_ENGINE_Y_LOCATION / SCALE + 2.0 * dispersion[0]) - side.1 * dispersion[1];
             let (ix, iy) = (px + ox, py + oy);
-            lander.apply_impulse_at_point(
-                v(-ox * MAIN_ENGINE_POWER * m, -oy * MAIN_ENGINE_POWER * m),
-                v(ix, iy),
-                false,
-            );
+            let impulse = (-ox * MAIN_ENGINE_POWER * m, -oy * MAIN_ENGINE_POWER * m);
+            // A multibody's velocities live in joint space, so the impulse
+            // is applied as the force giving the same change over the step.
+            lander.add_force_at_point(v(impulse.0 * FPS, impulse.1 * FPS), v(ix, iy), false);
             e.flames[0] = Some(Flame { x: ix, y: iy, power: m });
             wake = true;
         }
@@ -780,11 +893,8 @@ impl LunarLander {
             let oy = -tip.1 * dispersion[0] - side.1 * (3.0 * dispersion[1] + d * SIDE_ENGINE_AWAY / SCALE);
             let ix = px + ox - tip.0 * 17.0 / SCALE;
             let iy = py + oy + tip.1 * SIDE_ENGINE_HEIGHT / SCALE;
-            lander.apply_impulse_at_point(
-                v(-ox * SIDE_ENGINE_POWER * s, -oy * SIDE_ENGINE_POWER * s),
-                v(ix, iy),
-                false,
-            );
+            let impulse = (-ox * SIDE_ENGINE_POWER * s, -oy * SIDE_ENGINE_POWER * s);
+            lander.add_force_at_point(v(impulse.0 * FPS, impulse.1 * FPS), v(ix, iy), false);
             e.flames[1] = Some(Flame { x: ix, y: iy, power: s });
             wake = true;
         }
@@ -795,6 +905,7 @@ impl LunarLander {
         }
         // A sleeping Box2D island is not simulated.
         if e.awake {
+            w.set_leg_motors();
             w.step();
             Self::after_physics(e);
         }
@@ -804,11 +915,24 @@ impl LunarLander {
     /// Contact flags, unwrapped angle and the rest rule after a physics step.
     fn after_physics(e: &mut Episode) {
         let w = &mut e.world;
-        if w.touching(w.lander_collider) {
+        if w.touching(w.lander_collider) != 0 {
             e.game_over = true;
         }
+        // gymnasium's contact listener sets a leg's flag when a contact with
+        // a ground edge begins and clears it when any such contact ends, so
+        // a leg that slides from one terrain chunk onto the next reads 0
+        // while it still stands on the ground. Box2D reports the begin of
+        // the newer contact first, so a step with both ends with 0.
         for k in 0..2 {
-            e.leg_contact[k] = w.touching(w.leg_colliders[k]);
+            let now = w.touching(w.leg_colliders[k]);
+            let (began, ended) = (now & !e.leg_touch[k], e.leg_touch[k] & !now);
+            if began != 0 {
+                e.leg_contact[k] = true;
+            }
+            if ended != 0 {
+                e.leg_contact[k] = false;
+            }
+            e.leg_touch[k] = now;
         }
         let lin2 = LINEAR_SLEEP_TOLERANCE * LINEAR_SLEEP_TOLERANCE;
         let ang2 = ANGULAR_SLEEP_TOLERANCE * ANGULAR_SLEEP_TOLERANCE;
@@ -830,7 +954,8 @@ impl LunarLander {
             e.raw_angle = raw;
         }
         if e.sleep_steps >= STEPS_TO_SLEEP {
-            // Box2D zeroes the velocities of the bodies it puts to sleep.
+            // Box2D zeroes the velocities of the bodies it puts to sleep; the
+            // multibody's joint-space velocities drive the bodies' ones.
             e.awake = false;
             e.sleep_steps = 0;
             for h in [w.lander, w.legs[0], w.legs[1]] {
@@ -838,6 +963,11 @@ impl LunarLander {
                     b.set_linvel(Vector::ZERO, false);
                     b.set_angvel(0.0, false);
                 }
+            }
+            if let Some(link) = w.multibody_joints.rigid_body_link(w.lander).copied()
+                && let Some(mb) = w.multibody_joints.get_multibody_mut(link.multibody)
+            {
+                mb.generalized_velocity_mut().fill(0.0);
             }
         }
     }
@@ -953,6 +1083,10 @@ impl Dynamics for LunarLander {
     }
     fn max_episode_steps(&self) -> u32 {
         MAX_EPISODE_STEPS
+    }
+    fn step_cost_hint_ns(&self) -> u32 {
+        // Measured by `cargo bench -p ibc-envs` (BENCHMARKS.md).
+        10_000
     }
 }
 
