@@ -284,10 +284,10 @@ impl<'a> Columns<'a> {
     }
 }
 
-/// Reads and validates the Arrow file of an episode of `total_steps` steps.
+/// Reads and validates the Arrow file of an episode of `rows - 1` steps.
 pub(crate) fn read_episode_file(
     path: &Path,
-    total_steps: usize,
+    rows: usize,
     observation_space: &BoxSpace,
     action_space: &Space,
 ) -> Result<EpisodeColumns, DatasetError> {
@@ -295,7 +295,7 @@ pub(crate) fn read_episode_file(
     let cols = Columns {
         path,
         batch: &batch,
-        rows: total_steps + 1,
+        rows: rows.max(1),
     };
     let (observations, width) = cols.f32_rows(OBSERVATIONS, observation_space.dim())?;
     if width != observation_space.dim() {

@@ -49,6 +49,25 @@
 //!
 //! [`collect`] rolls out a policy on the true state once and writes the same
 //! trajectories for several environment indices of the spurious injection.
+//!
+//! ```
+//! use ibc_agent::dataset::{collect, CollectConfig, Dataset, PolicyAction, WriteOptions};
+//! use ibc_agent::envs::Task;
+//!
+//! let root = std::env::temp_dir().join(format!("ibc-dataset-doc-{}", std::process::id()));
+//! let mut config = CollectConfig::new(Task::CartPole, "expert", 3);
+//! config.env_indices = vec![0, 1];
+//! // A policy acting on the true state s (pole angle and angular velocity).
+//! let mut policy = |s: &[f32]| PolicyAction::Discrete(i64::from(s[2] + 0.5 * s[3] > 0.0));
+//! for ds in collect(&config, &mut policy)? {
+//!     ds.write(&root, WriteOptions::default())?;
+//! }
+//! let ds = Dataset::read(&root, "ibc_gym/cartpole/expert-e1-v0")?;
+//! assert_eq!(ds.total_episodes(), 3);
+//! assert_eq!(ds.obs_dim(), 8);
+//! # std::fs::remove_dir_all(&root)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 mod arrow_file;
 pub mod collect;

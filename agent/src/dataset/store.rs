@@ -297,12 +297,15 @@ fn read_episode(data: &Path, id: u64, metadata: &DatasetMetadata) -> Result<Epis
             reason: format!("the episode in folder {id} has id {}", meta.id),
         });
     }
-    let steps = usize::try_from(meta.total_steps).map_err(|_| DatasetError::InvalidMetadata {
-        path: meta_path.clone(),
-        reason: format!("total_steps {} is too large", meta.total_steps),
-    })?;
+    let rows = usize::try_from(meta.total_steps)
+        .ok()
+        .and_then(|n| n.checked_add(1))
+        .ok_or_else(|| DatasetError::InvalidMetadata {
+            path: meta_path.clone(),
+            reason: format!("total_steps {} is too large", meta.total_steps),
+        })?;
     let file = episode_data_file(&dir)?;
-    let cols = read_episode_file(&file, steps, &metadata.observation_space, &metadata.action_space)?;
+    let cols = read_episode_file(&file, rows, &metadata.observation_space, &metadata.action_space)?;
     let ep = Episode::new(
         id,
         meta.seed,
@@ -319,8 +322,18 @@ fn read_episode(data: &Path, id: u64, metadata: &DatasetMetadata) -> Result<Epis
 impl Dataset {
     /// Reads dataset `dataset_id` from under `root` (Minari's
     /// `MINARI_DATASETS_PATH`).
+    /// The dataset's folder must match its `dataset_id`, as Minari's
+    /// listing requires.
     pub fn read(root: &Path, dataset_id: &str) -> Result<Self, DatasetError> {
-        Self::read_data_dir(&dataset_dir(root, dataset_id)?.join(DATA_DIR))
+        let data = dataset_dir(root, dataset_id)?.join(DATA_DIR);
+        let ds = Self::read_data_dir(&data)?;
+        if ds.id() != dataset_id {
+            return Err(DatasetError::InvalidMetadata {
+                path: data.join(METADATA_FILE),
+                reason: format!("the dataset in the folder of {dataset_id:?} has id {:?}", ds.id()),
+            });
+        }
+        Ok(ds)
     }
 
     /// Reads the dataset whose `data` folder is `data` (what
@@ -437,6 +450,7 @@ pub(crate) fn write_dataset(
     }
     let parent = target.parent().unwrap_or(root).to_path_buf();
     fs::create_dir_all(&parent).map_err(|e| io_error(&parent, e))?;
+    write_namespace_metadata(root, ds.id())?;
 
     let tmp = TempDir {
         path: sibling(&target, "tmp"),
@@ -494,6 +508,5 @@ pub(crate) fn write_dataset(
     }
     let mut tmp = tmp;
     tmp.armed = false;
-    write_namespace_metadata(root, ds.id())?;
     Ok(target)
 }

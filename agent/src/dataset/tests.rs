@@ -314,6 +314,20 @@ fn missing_files_are_named() {
 }
 
 #[test]
+fn a_dataset_in_the_wrong_folder_is_named() {
+    let root = TempRoot::new("moved");
+    let ds = continuous_dataset();
+    let dir = ds.write(root.path(), WriteOptions::default()).expect("write");
+    fs::rename(&dir, root.path().join("tests/moved-v0")).expect("move");
+    let err = Dataset::read(root.path(), "tests/moved-v0");
+    assert!(matches!(err, Err(DatasetError::InvalidMetadata { .. })), "{err:?}");
+    let (_root, data) = written("huge-steps");
+    edit_json(&data.join("0/metadata.json"), |v| v["total_steps"] = json!(u64::MAX));
+    let err = read_back(&data);
+    assert!(matches!(err, Err(DatasetError::InvalidMetadata { .. })), "{err:?}");
+}
+
+#[test]
 fn truncated_arrow_file_is_reported() {
     let (_root, data) = written("truncated");
     let file = data.join("0/part-0.arrow");
