@@ -1,9 +1,14 @@
 //! # ibc-agent
 //!
-//! Offline imitation learners evaluated in unseen environments. This crate
-//! currently re-exports the environment layer; the learners land with their
-//! own issues.
+//! Offline imitation learners evaluated in unseen environments, the DQN
+//! experts that generate their demonstrations, and the `ibc` command-line
+//! tool.
 
 #![warn(missing_docs)]
 
 pub use ibc_envs as envs;
+
+pub mod dqn;
+pub mod nn;
+pub mod policy;
+pub mod rollout;

@@ -1,0 +1,169 @@
+//! Running a [`Policy`] in an environment: single episodes (with a per-step
+//! hook for rendering) and seeded evaluations.
+//!
+//! Seeds: evaluation episode `i` resets with `seed + i`. Reported scores use
+//! [`EVAL_SEED`] (seeds 0, 1, ...); checkpoint selection during training uses
+//! [`SELECTION_SEED`] and up, so the two never share a start state unless an
+//! evaluation runs a million episodes.
+
+use ibc_envs::{Env, EnvError, ResetOptions};
+use serde::{Deserialize, Serialize};
+
+use crate::policy::{ObsView, Policy};
+
+/// First seed of reported evaluations.
+pub const EVAL_SEED: u64 = 0;
+
+/// First seed of the episodes that select checkpoints during training.
+pub const SELECTION_SEED: u64 = 1_000_000;
+
+/// The outcome of one episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// Sum of rewards.
+    pub ret: f64,
+    /// Steps taken.
+    pub length: u32,
+    /// Whether it ended in a terminal state (else by the time limit).
+    pub terminated: bool,
+}
+
+/// Returns of an evaluation with their mean and (population) standard
+/// deviation, as `numpy.mean` / `numpy.std` report them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// The first reset seed (episode `i` used `seed + i`).
+    pub seed: u64,
+    /// Every episode.
+    pub episodes: Vec<Episode>,
+    /// Mean return.
+    pub mean: f64,
+    /// Standard deviation of the returns (ddof 0).
+    pub std: f64,
+}
+
+impl EvalSummary {
+    /// Summarizes `episodes` that started at `seed`.
+    pub fn new(seed: u64, episodes: Vec<Episode>) -> Self {
+        let n = episodes.len().max(1) as f64;
+        let mean = episodes.iter().map(|e| e.ret).sum::<f64>() / n;
+        let var = episodes.iter().map(|e| (e.ret - mean).powi(2)).sum::<f64>() / n;
+        Self {
+            seed,
+            episodes,
+            mean,
+            std: var.sqrt(),
+        }
+    }
+
+    /// The returns in episode order.
+    pub fn returns(&self) -> Vec<f64> {
+        self.episodes.iter().map(|e| e.ret).collect()
+    }
+}
+
+/// How many leading dims of `env`'s observation are the true state `s`
+/// (the injection puts `s` first: `x = [s, spurious, e]`).
+pub fn true_state_dim(env: &dyn Env) -> usize {
+    env.true_cause_mask().iter().take_while(|&&c| c).count()
+}
+
+/// Runs one episode of `policy` from `env.reset(seed)`. `on_step` sees the
+/// environment after the reset and after every step (for rendering).
+pub fn run_episode<E, F>(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    seed: Option<u64>,
+    mut on_step: F,
+) -> Result<Episode, E>
+where
+    E: From<EnvError>,
+    F: FnMut(&dyn Env) -> Result<(), E>,
+{
+    let width = match policy.view() {
+        ObsView::Full => env.observation_space().dim(),
+        ObsView::TrueState => true_state_dim(env),
+    };
+    let mut obs = vec![0.0f32; env.observation_space().dim()];
+    let (first, _) = env.reset(seed, &ResetOptions::default())?;
+    obs.copy_from_slice(first);
+    policy.reset();
+    on_step(env)?;
+    let mut episode = Episode {
+        ret: 0.0,
+        length: 0,
+        terminated: false,
+    };
+    loop {
+        let step = env.step(policy.act(&obs[..width]))?;
+        obs.copy_from_slice(step.obs);
+        episode.ret += step.reward;
+        episode.length += 1;
+        let (terminated, truncated) = (step.terminated, step.truncated);
+        on_step(env)?;
+        if terminated || truncated {
+            episode.terminated = terminated;
+            return Ok(episode);
+        }
+    }
+}
+
+/// `episodes` episodes of `policy`, episode `i` reset with seed `seed + i`.
+pub fn evaluate(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalSummary, EnvError> {
+    let eps = (0..episodes)
+        .map(|i| run_episode(env, policy, Some(seed + i as u64), |_| Ok::<(), EnvError>(())))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EvalSummary::new(seed, eps))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::RandomPolicy;
+    use ibc_envs::{EnvSpec, Task, make};
+
+    #[test]
+    fn summary_uses_population_std() {
+        let ep = |ret| Episode {
+            ret,
+            length: 1,
+            terminated: true,
+        };
+        let s = EvalSummary::new(0, vec![ep(1.0), ep(3.0)]);
+        assert_eq!((s.mean, s.std), (2.0, 1.0));
+        assert_eq!(s.returns(), vec![1.0, 3.0]);
+    }
+
+    #[test]
+    fn evaluation_is_seeded_and_counts_steps() {
+        let spec = EnvSpec::new(Task::CartPole);
+        let mut env = make(&spec).unwrap();
+        let space = env.action_space().clone();
+        let mut run = |seed| {
+            let mut p = RandomPolicy::new(space.clone(), 1);
+            evaluate(&mut env, &mut p, 5, seed).unwrap()
+        };
+        let a = run(3);
+        assert_eq!(a, run(3));
+        assert_ne!(a.returns(), run(4).returns());
+        // CartPole pays 1 per step.
+        for e in &a.episodes {
+            assert_eq!(e.ret, f64::from(e.length));
+            assert!(e.terminated);
+        }
+    }
+
+    #[test]
+    fn true_state_is_the_leading_block() {
+        let plain = make(&EnvSpec::new(Task::Acrobot)).unwrap();
+        let injected = make(&EnvSpec::new(Task::Acrobot).with_env_index(1)).unwrap();
+        assert_eq!(true_state_dim(plain.as_ref()), 6);
+        assert_eq!(true_state_dim(injected.as_ref()), 6);
+        assert_eq!(injected.observation_space().dim(), 10);
+    }
+}
