@@ -17,9 +17,9 @@
 //! Two deliberate differences from the reference code: bootstrapping is cut
 //! only on termination, not on time-limit truncation (gymnasium's API
 //! separates the two; the reference's old gym API did not), and an optional
-//! checkpoint selection ([`SelectionConfig`], off by default) can keep
-//! training after the stop rule and keep the network with the best greedy
-//! score on dedicated selection seeds.
+//! checkpoint selection ([`SelectionConfig`], off by default) evaluates the
+//! greedy policy on dedicated selection seeds during training, keeps the
+//! best network and may train on past the stop rule.
 //!
 //! Everything random comes from [`DqnConfig::seed`] through separate
 //! numpy-style `SeedSequence` streams (environment, initial weights,
@@ -55,21 +55,26 @@ pub enum DqnError {
     Config(String),
 }
 
-/// Checkpoint selection: optional extra training after the stop rule,
-/// keeping the network with the best greedy score on selection seeds
-/// (disjoint from the evaluation seeds, see [`rollout::EVAL_SEED`]).
+/// Checkpoint selection: evaluate the greedy policy on dedicated
+/// selection seeds (disjoint from the evaluation seeds, see
+/// [`rollout::SELECTION_SEED`]) every few training episodes, keep the best
+/// network, and optionally train on past the stop rule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SelectionConfig {
     /// Greedy episodes per checkpoint evaluation; 0 turns selection off
-    /// (the network at the stop rule is returned).
+    /// (training stops at the stop rule and returns the last network).
     pub episodes: usize,
     /// Selection episode `i` resets with seed `seed + i`.
     pub seed: u64,
     /// Training episodes between checkpoint evaluations.
     pub every: usize,
-    /// Training episodes allowed after the stop rule fired.
-    pub extra_episodes: usize,
+    /// Evaluate only once the moving-average training return reaches this
+    /// (`None`: from the start).
+    pub min_avg_return: Option<f64>,
+    /// Training episodes allowed after the stop rule fired (`None`: up to
+    /// `max_episodes`).
+    pub extra_episodes: Option<usize>,
     /// Stop as soon as a checkpoint's mean greedy return reaches this.
     pub good_enough: Option<f64>,
 }
@@ -80,7 +85,8 @@ impl Default for SelectionConfig {
             episodes: 0,
             seed: rollout::SELECTION_SEED,
             every: 10,
-            extra_episodes: 0,
+            min_avg_return: None,
+            extra_episodes: None,
             good_enough: None,
         }
     }
@@ -185,6 +191,16 @@ pub fn default_target_return(task: Task) -> f64 {
     match task {
         Task::CartPole => 495.0,
         Task::Acrobot => -90.0,
+    }
+}
+
+/// The width of the task's true state and its number of actions (DQN
+/// needs a discrete action space).
+pub fn task_dims(task: Task) -> Result<(usize, usize), DqnError> {
+    let env = make(&EnvSpec::new(task))?;
+    match env.action_space() {
+        Space::Discrete(d) => Ok((env.observation_space().dim(), d.n as usize)),
+        Space::Box(_) => Err(DqnError::Config(format!("{task} has a continuous action space"))),
     }
 }
 
@@ -307,10 +323,13 @@ pub struct TrainOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopReason {
-    /// The moving average reached the target (and selection, if on, ran
-    /// its course).
+    /// The moving average reached the target (selection off).
     Target,
-    /// The episode budget ran out first.
+    /// A checkpoint reached the selection's `good_enough` score.
+    GoodEnough,
+    /// The selection's `extra_episodes` after the stop rule ran out.
+    ExtraEpisodes,
+    /// The episode budget ran out.
     MaxEpisodes,
 }
 
@@ -372,11 +391,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
     let target_return = config.target_return.unwrap_or_else(|| default_target_return(task));
     let spec = EnvSpec::new(task);
     let mut env = make(&spec)?;
-    let obs_dim = env.observation_space().dim();
-    let n_actions = match env.action_space() {
-        Space::Discrete(d) => d.n as usize,
-        Space::Box(_) => return Err(DqnError::Config(format!("{task} has a continuous action space"))),
-    };
+    let (obs_dim, n_actions) = task_dims(task)?;
 
     // Independent random streams from the one seed.
     *env.np_random_mut() = stream(config.seed, STREAM_ENV);
@@ -404,6 +419,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
     let mut epsilon = config.eps_start;
     let (mut steps, mut updates) = (0u64, 0u64);
     let mut target_reached_at = None;
+    let mut stop = StopReason::MaxEpisodes;
     let mut checkpoints = Vec::new();
     let mut best: Option<(Checkpoint, DenseMlp)> = None;
 
@@ -453,40 +469,38 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
             config.window
         ));
 
+        let selecting = config.selection.episodes > 0;
         if target_reached_at.is_none() && returns.len() >= config.window && avg >= target_return {
             target_reached_at = Some(episode);
-            if config.selection.episodes == 0 {
+            if !selecting {
+                stop = StopReason::Target;
                 break;
             }
         }
-        // Checkpoint selection: evaluate the greedy policy on the selection
-        // seeds at the stop rule and every `every` episodes after it.
-        if let Some(at) = target_reached_at {
-            let sel = &config.selection;
-            let since = episode - at;
-            if since.is_multiple_of(sel.every) {
-                let net = q_net.valid().to_dense()?;
-                let summary = evaluate_greedy(&spec, &net, sel.episodes, sel.seed)?;
-                let cp = Checkpoint {
-                    episode,
-                    mean: summary.mean,
-                    std: summary.std,
-                };
-                progress.println(format!(
-                    "checkpoint at episode {episode}: {:.2} ± {:.2}",
-                    cp.mean, cp.std
-                ));
-                checkpoints.push(cp.clone());
-                if best.as_ref().is_none_or(|(b, _)| cp.mean > b.mean) {
-                    best = Some((cp.clone(), net));
-                }
-                if sel.good_enough.is_some_and(|g| cp.mean >= g) {
-                    break;
-                }
+        // Checkpoint selection: greedy evaluation on the selection seeds.
+        let sel = &config.selection;
+        if selecting && episode.is_multiple_of(sel.every) && sel.min_avg_return.is_none_or(|m| avg >= m) {
+            let net = q_net.valid().to_dense()?;
+            let summary = evaluate_greedy(&spec, &net, sel.episodes, sel.seed)?;
+            let cp = Checkpoint {
+                episode,
+                mean: summary.mean,
+                std: summary.std,
+            };
+            checkpoints.push(cp.clone());
+            if best.as_ref().is_none_or(|(b, _)| cp.mean > b.mean) {
+                best = Some((cp.clone(), net));
             }
-            if since >= sel.extra_episodes {
+            if sel.good_enough.is_some_and(|g| cp.mean >= g) {
+                stop = StopReason::GoodEnough;
                 break;
             }
+        }
+        if let (true, Some(at), Some(extra)) = (selecting, target_reached_at, sel.extra_episodes)
+            && episode - at >= extra
+        {
+            stop = StopReason::ExtraEpisodes;
+            break;
         }
     }
     progress.finish_and_clear();
@@ -503,11 +517,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
         updates,
         final_avg_return,
         target_reached_at,
-        stop: if target_reached_at.is_some() {
-            StopReason::Target
-        } else {
-            StopReason::MaxEpisodes
-        },
+        stop,
         wall_seconds: start.elapsed().as_secs_f64(),
         checkpoints,
         selected,

@@ -8,7 +8,10 @@
 
 pub use ibc_envs as envs;
 
+pub mod atomic;
 pub mod dqn;
+pub mod expert;
+pub mod gif;
 pub mod nn;
 pub mod policy;
 pub mod rollout;

@@ -338,6 +338,14 @@ impl DenseMlp {
         self.layers[self.layers.len() - 1].output
     }
 
+    /// Every weight and bias, layer by layer (weights then biases).
+    pub fn parameters(&self) -> impl Iterator<Item = f32> + '_ {
+        self.layers
+            .iter()
+            .flat_map(|l| l.weights.iter().chain(&l.bias))
+            .copied()
+    }
+
     /// Scratch space for [`DenseMlp::forward`].
     pub fn scratch(&self) -> Scratch {
         Scratch {
