@@ -1,0 +1,191 @@
+//! `ibc expert train` and `ibc expert eval`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+use ibc_agent::dqn::{DqnConfig, TrainOptions, evaluate_greedy, train};
+use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::expert::{Evaluation, Expert, recipe, shipped};
+use ibc_agent::rollout::EVAL_SEED;
+
+use crate::{CliError, command_line, parse_task};
+
+/// `ibc expert ...`.
+#[derive(Debug, Subcommand)]
+pub enum ExpertCommand {
+    /// Train a DQN expert on the plain task and write its weights file.
+    /// Without options this reproduces the shipped expert.
+    Train(TrainArgs),
+    /// Evaluate an expert greedily on the plain task: per-episode returns
+    /// and mean ± std.
+    Eval(EvalArgs),
+}
+
+/// Arguments of `ibc expert train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Task: cartpole or acrobot.
+    #[arg(long, value_parser = parse_task)]
+    task: Task,
+    /// Where to write the expert file [default: experts/<task>.json, the
+    /// shipped file's path relative to the current directory].
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Seed of the run (environment, initial weights, exploration and
+    /// minibatches all derive from it) [default: 0, or the --config file's].
+    #[arg(long, value_name = "S")]
+    seed: Option<u64>,
+    /// Double DQN: the online network picks the bootstrap action.
+    #[arg(long)]
+    double: bool,
+    /// The reference algorithm alone: stop at the moving-average target and
+    /// keep the last network (no checkpoint selection).
+    #[arg(long)]
+    reference: bool,
+    /// A JSON DqnConfig replacing the shipped recipe (missing fields take
+    /// the SPEC defaults; --seed, --double and --reference apply on top).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// No progress bar (it is also hidden when stderr is not a terminal).
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Arguments of `ibc expert eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Task: cartpole or acrobot.
+    #[arg(long, value_parser = parse_task)]
+    task: Task,
+    /// Expert file [default: the task's shipped expert, built into this
+    /// binary].
+    #[arg(long, value_name = "FILE")]
+    weights: Option<PathBuf>,
+    /// Number of episodes.
+    #[arg(long, value_name = "K", default_value_t = 100)]
+    episodes: usize,
+    /// Episode i resets with seed S + i.
+    #[arg(long, value_name = "S", default_value_t = EVAL_SEED)]
+    seed: u64,
+}
+
+/// Runs `ibc expert ...`.
+pub fn run(cmd: &ExpertCommand) -> Result<(), CliError> {
+    match cmd {
+        ExpertCommand::Train(a) => train_cmd(a),
+        ExpertCommand::Eval(a) => eval_cmd(a),
+    }
+}
+
+fn short_name(task: Task) -> String {
+    task.id().split('-').next().unwrap_or("expert").to_ascii_lowercase()
+}
+
+fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
+    let mut config = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            serde_json::from_str::<DqnConfig>(&text)
+                .map_err(|e| CliError::Usage(format!("{}: not a DQN configuration: {e}", path.display())))?
+        }
+        None => recipe(a.task),
+    };
+    if let Some(s) = a.seed {
+        config.seed = s;
+    }
+    config.double_dqn |= a.double;
+    if a.reference {
+        config.selection.episodes = 0;
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("experts/{}.json", short_name(a.task))));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let config_json = serde_json::to_string(&config).map_err(|e| CliError::Usage(e.to_string()))?;
+    eprintln!("training {} with {config_json}", a.task);
+
+    let trained = train(a.task, &config, &TrainOptions { quiet: a.quiet })?;
+    let r = &trained.report;
+    println!(
+        "{}: {} episodes, {} steps, {} updates in {:.1} s ({:.0} steps/s); moving average {:.2}, stop: {:?}",
+        a.task,
+        r.episodes,
+        r.steps,
+        r.updates,
+        r.wall_seconds,
+        r.steps as f64 / r.wall_seconds.max(1e-9),
+        r.final_avg_return,
+        r.stop
+    );
+    if let Some(cp) = &r.selected {
+        println!(
+            "selected the checkpoint of episode {}: {:.2} ± {:.2} on {} selection episodes",
+            cp.episode, cp.mean, cp.std, config.selection.episodes
+        );
+    }
+    let notes = if config.selection.episodes > 0 {
+        format!(
+            "SPEC §5 DQN plus checkpoint selection: every {} training episodes the greedy policy played {} \
+             episodes reset with seeds {}, {}, ...; the network with the best mean was kept (the earliest on \
+             ties). The selection seeds are disjoint from the evaluation seeds ({EVAL_SEED}, {}, ...).",
+            config.selection.every,
+            config.selection.episodes,
+            config.selection.seed,
+            config.selection.seed + 1,
+            EVAL_SEED + 1,
+        )
+    } else {
+        "SPEC §5 DQN alone: stopped at the moving-average target or max_episodes; the last network is kept.".into()
+    };
+    let mut expert = Expert::from_trained(trained, command_line(), notes);
+    let eval = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, 100, EVAL_SEED)?;
+    println!(
+        "greedy evaluation, 100 episodes, seeds {EVAL_SEED}..{}: {:.2} ± {:.2}",
+        EVAL_SEED + 99,
+        eval.mean,
+        eval.std
+    );
+    expert.training.evaluation = Some(Evaluation {
+        episodes: 100,
+        seed: EVAL_SEED,
+        mean: eval.mean,
+        std: eval.std,
+    });
+    expert.save(&out)?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn eval_cmd(a: &EvalArgs) -> Result<(), CliError> {
+    if a.episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let (expert, name) = match &a.weights {
+        Some(p) => (Expert::load(p)?.require_task(a.task)?, p.display().to_string()),
+        None => (
+            shipped::load(a.task)?,
+            format!("built-in {}", shipped::repo_path(a.task)),
+        ),
+    };
+    let summary = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, a.episodes, a.seed)?;
+    println!(
+        "{} expert {name}: greedy, {} episodes, seeds {}..{}",
+        a.task,
+        a.episodes,
+        a.seed,
+        a.seed + a.episodes as u64 - 1
+    );
+    let returns: Vec<String> = summary.returns().iter().map(|r| format!("{r}")).collect();
+    println!("returns: {}", returns.join(" "));
+    println!("mean {:.2} ± {:.2}", summary.mean, summary.std);
+    Ok(())
+}

@@ -1,0 +1,93 @@
+//! The `ibc` command: rollouts of any policy in any environment, and the
+//! DQN experts (training and evaluation).
+
+mod expert_cmd;
+mod rollout_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use ibc_agent::dqn::DqnError;
+use ibc_agent::envs::{EnvError, Task};
+use ibc_agent::expert::ExpertError;
+use thiserror::Error;
+
+/// Invariant Behavioral Cloning toolkit: experts, rollouts, evaluation.
+#[derive(Debug, Parser)]
+#[command(name = "ibc", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a policy for some episodes: per-episode returns, mean ± std,
+    /// optionally PNG frames or an animated GIF.
+    Rollout(rollout_cmd::RolloutArgs),
+    /// Train or evaluate the DQN experts.
+    #[command(subcommand)]
+    Expert(expert_cmd::ExpertCommand),
+    // `collect` (Minari demonstration datasets) is wired in with the
+    // dataset module.
+}
+
+/// Everything a subcommand can fail with.
+#[derive(Debug, Error)]
+pub enum CliError {
+    /// An environment error.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// An expert file error.
+    #[error(transparent)]
+    Expert(#[from] ExpertError),
+    /// A training error.
+    #[error(transparent)]
+    Dqn(#[from] DqnError),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Inconsistent arguments.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// Parses a task name (`cartpole`, `CartPole-v1`, `ibc_gym/Acrobot-v1`, ...).
+pub fn parse_task(s: &str) -> Result<Task, String> {
+    s.parse::<Task>().map_err(|e| e.to_string())
+}
+
+/// The command line as typed, with the program shown as `ibc` (recorded in
+/// expert files so they say how to reproduce them).
+pub fn command_line() -> String {
+    let mut parts = vec!["ibc".to_string()];
+    parts.extend(std::env::args().skip(1).map(|a| {
+        if a.is_empty() || a.contains(char::is_whitespace) {
+            format!("{a:?}")
+        } else {
+            a
+        }
+    }));
+    parts.join(" ")
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Rollout(args) => rollout_cmd::run(&args),
+        Command::Expert(cmd) => expert_cmd::run(&cmd),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

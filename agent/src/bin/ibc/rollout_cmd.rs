@@ -1,0 +1,160 @@
+//! `ibc rollout`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use ibc_agent::atomic::write_atomic;
+use ibc_agent::envs::{Env, EnvSpec, Task, make};
+use ibc_agent::expert::{Expert, shipped};
+use ibc_agent::gif::GifEncoder;
+use ibc_agent::policy::{Policy, RandomPolicy};
+use ibc_agent::rollout::{EvalSummary, run_episode};
+
+use crate::{CliError, parse_task};
+
+/// Arguments of `ibc rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// Task: cartpole or acrobot (gymnasium ids such as CartPole-v1 work too).
+    #[arg(long, value_parser = parse_task)]
+    task: Task,
+    /// Policy: `expert` (the task's shipped expert, built into this binary),
+    /// `random` (uniformly random actions), or the path of an expert file.
+    #[arg(long, default_value = "expert")]
+    policy: String,
+    /// Environment index of the spurious-correlate injection: 0 and 1 are
+    /// the training environments, 2 and up unseen ones. Omitted: the plain
+    /// task. Experts act on the true state s in every environment.
+    #[arg(long, value_name = "E")]
+    env_index: Option<u32>,
+    /// Episodes to run [default: 10, or 1 when recording with --frames or
+    /// --gif].
+    #[arg(long, value_name = "K")]
+    episodes: Option<usize>,
+    /// Episode i resets with seed S + i; the random policy draws from S too.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed: u64,
+    /// Write every frame as a PNG into DIR (created if missing), named
+    /// ep<episode>_t<step>.png. The PNGs are uncompressed: about 0.7 MB per
+    /// frame.
+    #[arg(long, value_name = "DIR")]
+    frames: Option<PathBuf>,
+    /// Write an animated GIF of every episode to FILE.
+    #[arg(long, value_name = "FILE")]
+    gif: Option<PathBuf>,
+    /// Frames per second of the GIF [default: the task's render fps,
+    /// CartPole 50, Acrobot 15].
+    #[arg(long, value_name = "N")]
+    fps: Option<u32>,
+}
+
+/// gymnasium's `metadata["render_fps"]`.
+fn render_fps(task: Task) -> u32 {
+    match task {
+        Task::CartPole => 50,
+        Task::Acrobot => 15,
+    }
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
+    move |source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Runs `ibc rollout`.
+pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
+    let recording = args.frames.is_some() || args.gif.is_some();
+    let episodes = args.episodes.unwrap_or(if recording { 1 } else { 10 });
+    if episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let fps = args.fps.unwrap_or_else(|| render_fps(args.task));
+    if fps == 0 {
+        return Err(CliError::Usage("--fps must be positive".into()));
+    }
+    let mut spec = EnvSpec::new(args.task);
+    spec.env_index = args.env_index;
+    let mut env = make(&spec)?;
+
+    let (mut policy, policy_name): (Box<dyn Policy>, String) = match args.policy.as_str() {
+        "expert" => (
+            Box::new(shipped::load(args.task)?.policy()),
+            format!("expert (built-in {})", shipped::repo_path(args.task)),
+        ),
+        "random" => (
+            Box::new(RandomPolicy::new(env.action_space().clone(), args.seed)),
+            "random".into(),
+        ),
+        path => (
+            Box::new(Expert::load(Path::new(path))?.require_task(args.task)?.policy()),
+            format!("expert {path}"),
+        ),
+    };
+    let where_ = match spec.injection()? {
+        None => "plain task".to_string(),
+        Some(inj) if inj.is_training => format!("training environment {}", inj.env_index),
+        Some(inj) => format!("unseen environment {}", inj.env_index),
+    };
+    println!(
+        "{}, {where_}, policy {policy_name}, seeds {}..{}",
+        args.task,
+        args.seed,
+        args.seed + episodes as u64 - 1
+    );
+
+    if let Some(dir) = &args.frames {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    }
+    let mut gif: Option<GifEncoder<Vec<u8>>> = None;
+    let delay_cs = (100.0 / f64::from(fps)).round().max(1.0) as u16;
+
+    let mut results = Vec::with_capacity(episodes);
+    for ep in 0..episodes {
+        let seed = args.seed + ep as u64;
+        let mut t = 0usize;
+        let mut record = |env: &dyn Env| -> Result<(), CliError> {
+            if !recording {
+                return Ok(());
+            }
+            let frame = env.render()?;
+            if let Some(dir) = &args.frames {
+                let path = dir.join(format!("ep{ep:03}_t{t:04}.png"));
+                std::fs::write(&path, frame.to_png()).map_err(io_err(&path))?;
+            }
+            if let Some(path) = &args.gif {
+                if gif.is_none() {
+                    gif = Some(GifEncoder::new(Vec::new(), frame.width, frame.height, delay_cs).map_err(io_err(path))?);
+                }
+                if let Some(g) = gif.as_mut() {
+                    g.add_frame(&frame).map_err(io_err(path))?;
+                }
+            }
+            t += 1;
+            Ok(())
+        };
+        let e = run_episode(env.as_mut(), policy.as_mut(), Some(seed), &mut record)?;
+        println!(
+            "episode {ep:3}  seed {seed:<6}  return {:9.2}  steps {:4}  {}",
+            e.ret,
+            e.length,
+            if e.terminated { "terminated" } else { "truncated" }
+        );
+        results.push(e);
+    }
+    let summary = EvalSummary::new(args.seed, results);
+    println!("mean {:.2} ± {:.2} over {episodes} episodes", summary.mean, summary.std);
+
+    if let (Some(path), Some(g)) = (&args.gif, gif) {
+        let frames = g.frames();
+        let bytes = g.finish().map_err(io_err(path))?;
+        write_atomic(path, |w| w.write_all(&bytes)).map_err(io_err(path))?;
+        println!("wrote {} ({frames} frames at {fps} fps)", path.display());
+    }
+    if let Some(dir) = &args.frames {
+        println!("wrote PNG frames to {}", dir.display());
+    }
+    Ok(())
+}

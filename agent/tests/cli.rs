@@ -1,0 +1,355 @@
+//! The `ibc` binary end to end: help, rollout output, PNG frames, GIFs,
+//! expert training and evaluation, errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn ibc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ibc")).args(args).output().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = ibc(args);
+    assert!(
+        out.status.success(),
+        "ibc {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = ibc(args);
+    assert!(!out.status.success(), "ibc {args:?} should fail");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+/// A fresh scratch folder for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ibc-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The returns of `episode` lines and the `mean a ± b` line.
+fn parse_rollout(stdout: &str) -> (Vec<f64>, f64, f64) {
+    let returns = stdout
+        .lines()
+        .filter(|l| l.starts_with("episode"))
+        .map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            let i = w.iter().position(|&x| x == "return").unwrap();
+            w[i + 1].parse().unwrap()
+        })
+        .collect();
+    let mean_line = stdout.lines().find(|l| l.starts_with("mean")).unwrap();
+    let w: Vec<&str> = mean_line.split_whitespace().collect();
+    (returns, w[1].parse().unwrap(), w[3].parse().unwrap())
+}
+
+#[test]
+fn help_explains_every_flag() {
+    let cases: [(&[&str], &[&str]); 4] = [
+        (&["--help"], &["rollout", "expert"]),
+        (
+            &["rollout", "--help"],
+            &[
+                "--task",
+                "--policy",
+                "--env-index",
+                "--episodes",
+                "--seed",
+                "--frames",
+                "--gif",
+                "--fps",
+            ],
+        ),
+        (
+            &["expert", "train", "--help"],
+            &[
+                "--task",
+                "--out",
+                "--seed",
+                "--double",
+                "--reference",
+                "--config",
+                "--quiet",
+            ],
+        ),
+        (
+            &["expert", "eval", "--help"],
+            &["--task", "--weights", "--episodes", "--seed"],
+        ),
+    ];
+    for (args, flags) in cases {
+        let text = ok(args);
+        for flag in flags {
+            // Every flag appears with an explanation on its line or the next.
+            let lines: Vec<&str> = text.lines().collect();
+            let i = lines
+                .iter()
+                .position(|l| l.trim_start().starts_with(flag) || l.contains(&format!(" {flag}")))
+                .unwrap_or_else(|| panic!("{args:?}: {flag} missing in\n{text}"));
+            let words = |l: &str| {
+                l.split_whitespace()
+                    .filter(|w| !w.starts_with('-') && !w.starts_with('<'))
+                    .count()
+            };
+            let described = words(lines[i]) >= 2 || lines.get(i + 1).is_some_and(|l| words(l) >= 2);
+            assert!(described, "{args:?}: {flag} has no explanation:\n{text}");
+        }
+    }
+}
+
+#[test]
+fn rollout_prints_returns_and_their_mean() {
+    const ARGS: [&str; 9] = [
+        "rollout",
+        "--task",
+        "cartpole",
+        "--policy",
+        "random",
+        "--episodes",
+        "4",
+        "--seed",
+        "7",
+    ];
+    let out = ok(&ARGS);
+    assert!(
+        out.starts_with("CartPole-v1, plain task, policy random, seeds 7..10"),
+        "{out}"
+    );
+    let (returns, mean, std) = parse_rollout(&out);
+    assert_eq!(returns.len(), 4);
+    let m = returns.iter().sum::<f64>() / 4.0;
+    let s = (returns.iter().map(|r| (r - m).powi(2)).sum::<f64>() / 4.0).sqrt();
+    assert!((mean - m).abs() < 0.006 && (std - s).abs() < 0.006, "{out}");
+    assert_eq!(out, ok(&ARGS), "reproducible from the seed");
+}
+
+#[test]
+fn default_rollout_runs_the_builtin_expert_even_in_unseen_environments() {
+    let out = ok(&["rollout", "--task", "cartpole"]);
+    let (returns, mean, std) = parse_rollout(&out);
+    assert_eq!(returns, vec![500.0; 10], "{out}");
+    assert_eq!((mean, std), (500.0, 0.0));
+    let out = ok(&[
+        "rollout",
+        "--task",
+        "CartPole-v1",
+        "--env-index",
+        "3",
+        "--episodes",
+        "2",
+    ]);
+    assert!(out.contains("unseen environment 3"), "{out}");
+    assert_eq!(parse_rollout(&out).0, vec![500.0; 2]);
+    let out = ok(&["rollout", "--task", "acrobot", "--env-index", "1", "--episodes", "3"]);
+    assert!(out.contains("training environment 1"), "{out}");
+    assert!(parse_rollout(&out).0.iter().all(|&r| r > -500.0), "{out}");
+}
+
+#[test]
+fn frames_and_gif_show_the_same_episode() {
+    let dir = scratch("frames");
+    let frames = dir.join("frames");
+    let gif = dir.join("ep.gif");
+    let out = ok(&[
+        "rollout",
+        "--task",
+        "cartpole",
+        "--policy",
+        "random",
+        "--seed",
+        "3",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--gif",
+        gif.to_str().unwrap(),
+    ]);
+    let (returns, _, _) = parse_rollout(&out);
+    assert_eq!(returns.len(), 1, "one episode when recording");
+    let steps = returns[0] as usize;
+    // One frame after the reset and one per step.
+    let mut pngs: Vec<PathBuf> = std::fs::read_dir(&frames).unwrap().map(|e| e.unwrap().path()).collect();
+    pngs.sort();
+    assert_eq!(pngs.len(), steps + 1);
+    assert!(pngs[0].ends_with("ep000_t0000.png"));
+    for p in &pngs {
+        let b = std::fs::read(p).unwrap();
+        assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n");
+        assert_eq!(&b[16..24], &[0, 0, 2, 88, 0, 0, 1, 144], "600x400 IHDR");
+    }
+    let bytes = std::fs::read(&gif).unwrap();
+    assert_eq!(count_gif_frames(&bytes), steps + 1);
+    check_with_pil(&gif, &pngs[0], steps + 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Walks the GIF's block structure without decoding any pixels: header,
+/// logical screen, extensions and image descriptors with their sub-blocks,
+/// trailer. Returns the number of images.
+fn count_gif_frames(b: &[u8]) -> usize {
+    assert_eq!(&b[..6], b"GIF89a");
+    assert_eq!(u16::from_le_bytes([b[6], b[7]]), 600);
+    assert_eq!(u16::from_le_bytes([b[8], b[9]]), 400);
+    let mut pos = 13 + if b[10] & 0x80 != 0 { 3 << ((b[10] & 7) + 1) } else { 0 };
+    let skip_sub_blocks = |pos: &mut usize| {
+        while b[*pos] != 0 {
+            *pos += usize::from(b[*pos]) + 1;
+        }
+        *pos += 1;
+    };
+    let mut frames = 0;
+    loop {
+        match b[pos] {
+            0x21 => {
+                pos += 2;
+                skip_sub_blocks(&mut pos);
+            }
+            0x2c => {
+                let flags = b[pos + 9];
+                pos += 10;
+                if flags & 0x80 != 0 {
+                    pos += 3 << ((flags & 7) + 1);
+                }
+                assert!((2..=12).contains(&b[pos]), "LZW minimum code size");
+                pos += 1;
+                skip_sub_blocks(&mut pos);
+                frames += 1;
+            }
+            0x3b => {
+                assert_eq!(pos, b.len() - 1, "trailer is the last byte");
+                return frames;
+            }
+            x => panic!("unexpected block 0x{x:02x} at {pos}"),
+        }
+    }
+}
+
+/// Decodes the GIF with Pillow and compares its first frame with the PNG
+/// frame of the same step. Pillow is optional locally; CI (CI=true)
+/// requires it (requirements-test.txt installs it).
+fn check_with_pil(gif: &Path, first_png: &Path, frames: usize) {
+    let have_pil = Command::new("python3")
+        .args(["-c", "import PIL"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have_pil {
+        assert!(std::env::var_os("CI").is_none(), "CI needs Pillow for the GIF check");
+        println!("Pillow not installed: GIF pixel check skipped");
+        return;
+    }
+    let script = r#"
+import sys
+from PIL import Image, ImageChops, ImageSequence
+gif = Image.open(sys.argv[1])
+n = sum(1 for _ in ImageSequence.Iterator(gif))
+assert n == int(sys.argv[3]), (n, sys.argv[3])
+assert gif.size == (600, 400), gif.size
+gif.seek(0)
+first = gif.convert("RGB")
+png = Image.open(sys.argv[2]).convert("RGB")
+diff = ImageChops.difference(first, png)
+far = sum(1 for px in diff.getdata() if max(px) > 24)
+assert far < 100, far
+print("ok", n, far)
+"#;
+    let out = Command::new("python3")
+        .args([
+            "-c",
+            script,
+            gif.to_str().unwrap(),
+            first_png.to_str().unwrap(),
+            &frames.to_string(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "Pillow check failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("ok"));
+}
+
+#[test]
+fn expert_eval_reports_the_builtin_scores() {
+    let out = ok(&["expert", "eval", "--task", "cartpole", "--episodes", "5"]);
+    assert!(out.contains("built-in experts/cartpole.json"), "{out}");
+    assert!(out.contains("returns: 500 500 500 500 500"), "{out}");
+    assert!(out.trim_end().ends_with("mean 500.00 ± 0.00"), "{out}");
+}
+
+#[test]
+fn bad_arguments_and_files_fail_clearly() {
+    let e = fails(&["rollout", "--task", "pendulum"]);
+    assert!(e.contains("unknown task"), "{e}");
+    let e = fails(&["rollout", "--task", "cartpole", "--policy", "/nonexistent/expert.json"]);
+    assert!(e.contains("/nonexistent/expert.json"), "{e}");
+    let dir = scratch("bad");
+    let cut = dir.join("cut.json");
+    let text = ibc_agent::expert::shipped::json(ibc_agent::envs::Task::Acrobot);
+    std::fs::write(&cut, &text[..text.len() / 2]).unwrap();
+    let e = fails(&[
+        "expert",
+        "eval",
+        "--task",
+        "acrobot",
+        "--weights",
+        cut.to_str().unwrap(),
+    ]);
+    assert!(e.contains("truncated expert file"), "{e}");
+    let whole = dir.join("acrobot.json");
+    std::fs::write(&whole, text).unwrap();
+    let e = fails(&["rollout", "--task", "cartpole", "--policy", whole.to_str().unwrap()]);
+    assert!(e.contains("expert is for Acrobot-v1, not CartPole-v1"), "{e}");
+    let e = fails(&["rollout", "--task", "cartpole", "--episodes", "0"]);
+    assert!(e.contains("--episodes"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `expert train` writes a loadable file, and its weights do not depend on
+/// the number of threads rayon may use (burn's Flex backend is built
+/// without threads; this guards against that changing).
+#[test]
+fn expert_train_is_independent_of_the_thread_count() {
+    let dir = scratch("train");
+    let config = dir.join("small.json");
+    std::fs::write(
+        &config,
+        r#"{"max_episodes": 30, "selection": {"episodes": 5, "every": 10}}"#,
+    )
+    .unwrap();
+    let mut layers = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.join(format!("e{threads}.json"));
+        let o = Command::new(env!("CARGO_BIN_EXE_ibc"))
+            .args(["expert", "train", "--task", "cartpole", "--quiet", "--seed", "5"])
+            .args(["--config", config.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(stdout.contains("30 episodes"), "{stdout}");
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(v["config"]["seed"], 5);
+        assert_eq!(v["training"]["checkpoints"].as_array().unwrap().len(), 3);
+        layers.push(v["layers"].clone());
+        let eval = ok(&[
+            "expert",
+            "eval",
+            "--task",
+            "cartpole",
+            "--weights",
+            out.to_str().unwrap(),
+            "--episodes",
+            "3",
+        ]);
+        assert!(eval.contains("mean"), "{eval}");
+    }
+    assert_eq!(layers[0], layers[1]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,122 @@
+//! The shipped experts reach their targets (SPEC §5, issue 4) greedily on
+//! the evaluation seeds, in every environment, and the plain f32 network
+//! that runs them picks the same actions as the burn network.
+
+use burn::tensor::{Tensor, TensorData};
+use ibc_agent::envs::{Action, EnvSpec, ResetOptions, Task, make};
+use ibc_agent::expert::shipped;
+use ibc_agent::nn::{self, Mlp, argmax};
+use ibc_agent::policy::Policy;
+use ibc_agent::rollout::{EVAL_SEED, evaluate};
+
+fn eval(task: Task, env_index: Option<u32>, episodes: usize) -> ibc_agent::rollout::EvalSummary {
+    let mut spec = EnvSpec::new(task);
+    spec.env_index = env_index;
+    let mut env = make(&spec).unwrap();
+    let mut policy = shipped::load(task).unwrap().policy();
+    evaluate(&mut env, &mut policy, episodes, EVAL_SEED).unwrap()
+}
+
+#[test]
+fn cartpole_expert_scores_500_on_every_evaluation_episode() {
+    let s = eval(Task::CartPole, None, 100);
+    println!("CartPole expert: {:.2} ± {:.2}", s.mean, s.std);
+    assert!(s.returns().iter().all(|&r| r == 500.0), "{:?}", s.returns());
+}
+
+#[test]
+fn acrobot_expert_reaches_the_paper_score() {
+    // All 100 evaluation episodes: an Acrobot episode is ~80 steps, so this
+    // is cheap. Target: mean >= -87 (paper Table 1: -87.32 ± 12.02).
+    let s = eval(Task::Acrobot, None, 100);
+    println!("Acrobot expert: {:.2} ± {:.2}", s.mean, s.std);
+    assert!(s.mean >= -87.0, "{:.2} ± {:.2}", s.mean, s.std);
+}
+
+#[test]
+fn experts_act_on_the_true_state_in_every_environment() {
+    // The injection leaves s bit-identical, so the expert's episodes are the
+    // same in training and unseen environments as in the plain task.
+    for task in Task::ALL {
+        let plain = eval(task, None, 10).returns();
+        for e in [0, 1, 3, 7] {
+            assert_eq!(eval(task, Some(e), 10).returns(), plain, "{task} env {e}");
+        }
+    }
+}
+
+#[test]
+fn plain_and_burn_networks_pick_the_same_actions() {
+    let device = nn::cpu();
+    for task in Task::ALL {
+        let expert = shipped::load(task).unwrap();
+        let mut policy = expert.policy();
+        let burn_net = Mlp::from_dense(&expert.q_net, &device).unwrap();
+        // The states the expert visits on 20 evaluation episodes.
+        let mut env = make(&EnvSpec::new(task)).unwrap();
+        let mut states: Vec<f32> = Vec::new();
+        let mut actions: Vec<usize> = Vec::new();
+        for i in 0..20 {
+            let mut obs = env
+                .reset(Some(EVAL_SEED + i), &ResetOptions::default())
+                .unwrap()
+                .0
+                .to_vec();
+            loop {
+                let a = match policy.act(&obs) {
+                    Action::Discrete(a) => a,
+                    Action::Continuous(_) => unreachable!("DQN experts are discrete"),
+                };
+                states.extend_from_slice(&obs);
+                actions.push(a as usize);
+                let step = env.step(Action::Discrete(a)).unwrap();
+                obs.copy_from_slice(step.obs);
+                if step.terminated || step.truncated {
+                    break;
+                }
+            }
+        }
+        let dim = env.observation_space().dim();
+        let n = actions.len();
+        let q = burn_net
+            .forward(Tensor::<2>::from_data(TensorData::new(states, [n, dim]), &device))
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap();
+        let k = q.len() / n;
+        let disagree = (0..n).filter(|&i| argmax(&q[i * k..(i + 1) * k]) != actions[i]).count();
+        println!("{task}: {n} states, {disagree} disagreements");
+        assert_eq!(disagree, 0, "{task}: {disagree} of {n} states");
+    }
+}
+
+#[test]
+fn shipped_files_carry_their_recipe_and_record() {
+    for task in Task::ALL {
+        let e = shipped::load(task).unwrap();
+        assert_eq!(
+            e.config,
+            ibc_agent::expert::recipe(task),
+            "{task}: the file was trained with the recipe"
+        );
+        let t = &e.training;
+        assert_eq!(
+            t.command,
+            format!(
+                "ibc expert train --task {} --quiet",
+                task.id().split('-').next().unwrap().to_lowercase()
+            )
+        );
+        assert_eq!(t.returns.len(), t.episodes);
+        let sel = t.selected.as_ref().expect("selection ran");
+        assert!(t.checkpoints.contains(sel));
+        assert!(t.checkpoints.iter().all(|c| c.mean <= sel.mean));
+        let ev = t.evaluation.as_ref().expect("evaluation recorded");
+        assert_eq!((ev.episodes, ev.seed), (100, EVAL_SEED));
+        assert_eq!(
+            ev.mean,
+            eval(task, None, 100).mean,
+            "{task}: recorded evaluation reproduces"
+        );
+    }
+}
