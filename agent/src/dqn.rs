@@ -361,6 +361,10 @@ pub struct TrainReport {
     pub stop: StopReason,
     /// Wall time in seconds.
     pub wall_seconds: f64,
+    /// Seconds spent in learning steps (minibatch, Adam, soft update).
+    pub learn_seconds: f64,
+    /// Seconds spent evaluating checkpoints.
+    pub selection_seconds: f64,
     /// Checkpoints evaluated by the selection (empty when off).
     pub checkpoints: Vec<Checkpoint>,
     /// The checkpoint returned (`None`: the last network).
@@ -420,6 +424,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
     let (mut steps, mut updates) = (0u64, 0u64);
     let mut target_reached_at = None;
     let mut stop = StopReason::MaxEpisodes;
+    let (mut learn_seconds, mut selection_seconds) = (0.0, 0.0);
     let mut checkpoints = Vec::new();
     let mut best: Option<(Checkpoint, DenseMlp)> = None;
 
@@ -443,10 +448,12 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
             steps += 1;
 
             if steps.is_multiple_of(config.update_every as u64) && buffer.len() >= config.batch_size {
+                let t = Instant::now();
                 buffer.sample(config.batch_size, &mut replay_rng, &mut batch);
                 q_net = learn(q_net, &target_net, &mut optimizer, &batch, config, &device);
                 target_net = target_net.soft_update(&q_net, config.tau);
                 updates += 1;
+                learn_seconds += t.elapsed().as_secs_f64();
             }
 
             obs.copy_from_slice(&next_obs);
@@ -480,6 +487,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
         // Checkpoint selection: greedy evaluation on the selection seeds.
         let sel = &config.selection;
         if selecting && episode.is_multiple_of(sel.every) && sel.min_avg_return.is_none_or(|m| avg >= m) {
+            let t = Instant::now();
             let net = q_net.valid().to_dense()?;
             let summary = evaluate_greedy(&spec, &net, sel.episodes, sel.seed)?;
             let cp = Checkpoint {
@@ -488,6 +496,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
                 std: summary.std,
             };
             checkpoints.push(cp.clone());
+            selection_seconds += t.elapsed().as_secs_f64();
             if best.as_ref().is_none_or(|(b, _)| cp.mean > b.mean) {
                 best = Some((cp.clone(), net));
             }
@@ -519,6 +528,8 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
         target_reached_at,
         stop,
         wall_seconds: start.elapsed().as_secs_f64(),
+        learn_seconds,
+        selection_seconds,
         checkpoints,
         selected,
         returns,

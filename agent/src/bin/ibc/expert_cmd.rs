@@ -116,13 +116,17 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     let trained = train(a.task, &config, &TrainOptions { quiet: a.quiet })?;
     let r = &trained.report;
     println!(
-        "{}: {} episodes, {} steps, {} updates in {:.1} s ({:.0} steps/s); moving average {:.2}, stop: {:?}",
+        "{}: {} episodes, {} steps, {} updates in {:.1} s ({:.0} steps/s; learning {:.1} s, {:.0} updates/s; \
+         selection {:.1} s); moving average {:.2}, stop: {:?}",
         a.task,
         r.episodes,
         r.steps,
         r.updates,
         r.wall_seconds,
         r.steps as f64 / r.wall_seconds.max(1e-9),
+        r.learn_seconds,
+        r.updates as f64 / r.learn_seconds.max(1e-9),
+        r.selection_seconds,
         r.final_avg_return,
         r.stop
     );
