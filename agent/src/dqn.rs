@@ -181,17 +181,10 @@ impl DqnConfig {
     }
 }
 
-/// The stop target of the moving-average return per task.
-///
-/// CartPole 495 and LunarLander 270 are SPEC §5's. Acrobot has none in the
-/// reference; -90 is ours: a little better than gymnasium's registered
-/// threshold of -100, so that the greedy expert lands near the paper's
-/// -87.32 (training returns include epsilon-greedy exploration).
+/// The stop target of the moving-average return per task (see
+/// [`crate::tasks::info`]).
 pub fn default_target_return(task: Task) -> f64 {
-    match task {
-        Task::CartPole => 495.0,
-        Task::Acrobot => -90.0,
-    }
+    crate::tasks::info(task).target_return
 }
 
 /// The width of the task's true state and its number of actions (DQN

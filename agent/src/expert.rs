@@ -77,6 +77,9 @@ pub enum ExpertError {
     /// The layers do not form a valid network or disagree with the header.
     #[error("invalid network in expert file: {0}")]
     Network(String),
+    /// No expert is shipped for the task yet.
+    #[error("no expert is shipped for {0} yet (train one with `ibc expert train`)")]
+    NotShipped(Task),
     /// The expert is for another task than requested.
     #[error("expert is for {found}, not {expected}")]
     TaskMismatch {
@@ -358,12 +361,9 @@ pub fn recipe(task: Task) -> DqnConfig {
         },
         ..DqnConfig::default()
     };
-    match task {
-        Task::CartPole => {
-            config.selection.good_enough = Some(500.0);
-            config.max_episodes = 4000;
-        }
-        Task::Acrobot => {}
+    if task == Task::CartPole {
+        config.selection.good_enough = Some(500.0);
+        config.max_episodes = 4000;
     }
     config
 }
@@ -372,27 +372,23 @@ pub fn recipe(task: Task) -> DqnConfig {
 /// the binary so they work from any directory.
 pub mod shipped {
     use super::{Expert, ExpertError};
+    use crate::tasks;
     use ibc_envs::Task;
 
-    /// The shipped file of a task's expert.
-    pub fn json(task: Task) -> &'static str {
-        match task {
-            Task::CartPole => include_str!("../../experts/cartpole.json"),
-            Task::Acrobot => include_str!("../../experts/acrobot.json"),
-        }
+    /// The shipped file of a task's expert, if there is one.
+    pub fn json(task: Task) -> Option<&'static str> {
+        tasks::info(task).shipped_expert
     }
 
     /// The path of the shipped file inside the repository.
-    pub fn repo_path(task: Task) -> &'static str {
-        match task {
-            Task::CartPole => "experts/cartpole.json",
-            Task::Acrobot => "experts/acrobot.json",
-        }
+    pub fn repo_path(task: Task) -> String {
+        format!("experts/{}.json", tasks::info(task).name)
     }
 
     /// The shipped expert of `task`.
     pub fn load(task: Task) -> Result<Expert, ExpertError> {
-        Expert::from_json(json(task))?.require_task(task)
+        let text = json(task).ok_or(ExpertError::NotShipped(task))?;
+        Expert::from_json(text)?.require_task(task)
     }
 }
 

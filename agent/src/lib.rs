@@ -15,3 +15,4 @@ pub mod gif;
 pub mod nn;
 pub mod policy;
 pub mod rollout;
+pub mod tasks;

@@ -108,6 +108,15 @@ where
     }
 }
 
+/// The last seed of `episodes` episodes from `seed` (`seed + episodes - 1`),
+/// or an error when it does not fit in a u64.
+pub fn last_seed(seed: u64, episodes: usize) -> Result<u64, EnvError> {
+    (episodes as u64)
+        .checked_sub(1)
+        .and_then(|n| seed.checked_add(n))
+        .ok_or_else(|| EnvError::InvalidConfig(format!("{episodes} episodes from seed {seed} do not fit in u64 seeds")))
+}
+
 /// `episodes` episodes of `policy`, episode `i` reset with seed `seed + i`.
 pub fn evaluate(
     env: &mut dyn Env,
@@ -115,6 +124,9 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalSummary, EnvError> {
+    if episodes > 0 {
+        last_seed(seed, episodes)?;
+    }
     let eps = (0..episodes)
         .map(|i| run_episode(env, policy, Some(seed + i as u64), |_| Ok::<(), EnvError>(())))
         .collect::<Result<Vec<_>, _>>()?;
@@ -156,6 +168,14 @@ mod tests {
             assert_eq!(e.ret, f64::from(e.length));
             assert!(e.terminated);
         }
+    }
+
+    #[test]
+    fn seed_ranges_must_fit() {
+        assert_eq!(last_seed(5, 3), Ok(7));
+        assert_eq!(last_seed(u64::MAX, 1), Ok(u64::MAX));
+        assert!(last_seed(u64::MAX, 2).is_err());
+        assert!(last_seed(0, 0).is_err());
     }
 
     #[test]

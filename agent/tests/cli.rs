@@ -290,7 +290,7 @@ fn bad_arguments_and_files_fail_clearly() {
     assert!(e.contains("/nonexistent/expert.json"), "{e}");
     let dir = scratch("bad");
     let cut = dir.join("cut.json");
-    let text = ibc_agent::expert::shipped::json(ibc_agent::envs::Task::Acrobot);
+    let text = ibc_agent::expert::shipped::json(ibc_agent::envs::Task::Acrobot).unwrap();
     std::fs::write(&cut, &text[..text.len() / 2]).unwrap();
     let e = fails(&[
         "expert",
@@ -307,6 +307,16 @@ fn bad_arguments_and_files_fail_clearly() {
     assert!(e.contains("expert is for Acrobot-v1, not CartPole-v1"), "{e}");
     let e = fails(&["rollout", "--task", "cartpole", "--episodes", "0"]);
     assert!(e.contains("--episodes"), "{e}");
+    let e = fails(&[
+        "rollout",
+        "--task",
+        "cartpole",
+        "--episodes",
+        "2",
+        "--seed",
+        &u64::MAX.to_string(),
+    ]);
+    assert!(e.contains("do not fit"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -6,7 +6,7 @@ use clap::{Args, Subcommand};
 use ibc_agent::dqn::{DqnConfig, TrainOptions, evaluate_greedy, train};
 use ibc_agent::envs::{EnvSpec, Task};
 use ibc_agent::expert::{Evaluation, Expert, recipe, shipped};
-use ibc_agent::rollout::EVAL_SEED;
+use ibc_agent::rollout::{EVAL_SEED, last_seed};
 
 use crate::{CliError, command_line, parse_task};
 
@@ -77,10 +77,6 @@ pub fn run(cmd: &ExpertCommand) -> Result<(), CliError> {
     }
 }
 
-fn short_name(task: Task) -> String {
-    task.id().split('-').next().unwrap_or("expert").to_ascii_lowercase()
-}
-
 fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     let mut config = match &a.config {
         Some(path) => {
@@ -103,7 +99,7 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("experts/{}.json", short_name(a.task))));
+        .unwrap_or_else(|| PathBuf::from(shipped::repo_path(a.task)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| CliError::Io {
             path: dir.to_path_buf(),
@@ -180,13 +176,11 @@ fn eval_cmd(a: &EvalArgs) -> Result<(), CliError> {
             format!("built-in {}", shipped::repo_path(a.task)),
         ),
     };
+    let last = last_seed(a.seed, a.episodes)?;
     let summary = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, a.episodes, a.seed)?;
     println!(
-        "{} expert {name}: greedy, {} episodes, seeds {}..{}",
-        a.task,
-        a.episodes,
-        a.seed,
-        a.seed + a.episodes as u64 - 1
+        "{} expert {name}: greedy, {} episodes, seeds {}..{last}",
+        a.task, a.episodes, a.seed
     );
     let returns: Vec<String> = summary.returns().iter().map(|r| format!("{r}")).collect();
     println!("returns: {}", returns.join(" "));

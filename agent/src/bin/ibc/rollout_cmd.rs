@@ -9,7 +9,8 @@ use ibc_agent::envs::{Env, EnvSpec, Task, make};
 use ibc_agent::expert::{Expert, shipped};
 use ibc_agent::gif::GifEncoder;
 use ibc_agent::policy::{Policy, RandomPolicy};
-use ibc_agent::rollout::{EvalSummary, run_episode};
+use ibc_agent::rollout::{EvalSummary, last_seed, run_episode};
+use ibc_agent::tasks;
 
 use crate::{CliError, parse_task};
 
@@ -44,17 +45,10 @@ pub struct RolloutArgs {
     #[arg(long, value_name = "FILE")]
     gif: Option<PathBuf>,
     /// Frames per second of the GIF [default: the task's render fps,
-    /// CartPole 50, Acrobot 15].
+    /// CartPole 50, Acrobot 15]. GIF delays count hundredths of a second,
+    /// so the rate is rounded to 100/round(100/N).
     #[arg(long, value_name = "N")]
     fps: Option<u32>,
-}
-
-/// gymnasium's `metadata["render_fps"]`.
-fn render_fps(task: Task) -> u32 {
-    match task {
-        Task::CartPole => 50,
-        Task::Acrobot => 15,
-    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
@@ -71,7 +65,7 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
     if episodes == 0 {
         return Err(CliError::Usage("--episodes must be at least 1".into()));
     }
-    let fps = args.fps.unwrap_or_else(|| render_fps(args.task));
+    let fps = args.fps.unwrap_or_else(|| tasks::info(args.task).render_fps);
     if fps == 0 {
         return Err(CliError::Usage("--fps must be positive".into()));
     }
@@ -98,11 +92,10 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
         Some(inj) if inj.is_training => format!("training environment {}", inj.env_index),
         Some(inj) => format!("unseen environment {}", inj.env_index),
     };
+    let last = last_seed(args.seed, episodes)?;
     println!(
-        "{}, {where_}, policy {policy_name}, seeds {}..{}",
-        args.task,
-        args.seed,
-        args.seed + episodes as u64 - 1
+        "{}, {where_}, policy {policy_name}, seeds {}..{last}",
+        args.task, args.seed
     );
 
     if let Some(dir) = &args.frames {
