@@ -27,7 +27,7 @@ pub struct TrainArgs {
     /// Task: cartpole or acrobot.
     #[arg(long, value_parser = parse_task)]
     task: Task,
-    /// Where to write the expert file [default: experts/<task>.json, the
+    /// Where to write the expert file [default: experts/TASK.json, the
     /// shipped file's path relative to the current directory].
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,

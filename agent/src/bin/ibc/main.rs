@@ -13,9 +13,10 @@ use ibc_agent::envs::{EnvError, Task};
 use ibc_agent::expert::ExpertError;
 use thiserror::Error;
 
-/// Invariant Behavioral Cloning toolkit: experts, rollouts, evaluation.
+/// The ibc toolkit: rollouts of any policy in any environment, and the DQN
+/// experts that generate the demonstrations.
 #[derive(Debug, Parser)]
-#[command(name = "ibc", version, about, long_about = None)]
+#[command(name = "ibc", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -37,7 +37,7 @@ pub struct RolloutArgs {
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
     /// Write every frame as a PNG into DIR (created if missing), named
-    /// ep<episode>_t<step>.png. The PNGs are uncompressed: about 0.7 MB per
+    /// epEEE_tTTTT.png (episode, step). The PNGs are uncompressed: about 0.7 MB per
     /// frame.
     #[arg(long, value_name = "DIR")]
     frames: Option<PathBuf>,
