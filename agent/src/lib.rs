@@ -1,12 +1,20 @@
 //! # ibc-agent
 //!
-//! Offline imitation learners evaluated in unseen environments. So far this
-//! crate holds the demonstration datasets ([`dataset`]: Minari's arrow
-//! layout, written and read in Rust, and their collection) and re-exports the
-//! environment layer; the learners land with their own issues.
+//! Offline imitation learners evaluated in unseen environments: the
+//! demonstration datasets ([`dataset`]: Minari's arrow layout, written and
+//! read in Rust, and their collection), the DQN experts that generate them,
+//! and the `ibc` command-line tool.
 
 #![warn(missing_docs)]
 
+pub mod atomic;
 pub mod dataset;
+pub mod dqn;
+pub mod expert;
+pub mod gif;
+pub mod nn;
+pub mod policy;
+pub mod rollout;
+pub mod tasks;
 
 pub use ibc_envs as envs;
