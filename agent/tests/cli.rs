@@ -363,3 +363,46 @@ fn expert_train_is_independent_of_the_thread_count() {
     assert_eq!(layers[0], layers[1]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn collect_writes_one_dataset_per_environment() {
+    use ibc_agent::dataset::{Actions, Dataset};
+    let dir = scratch("collect");
+    let root = dir.to_str().unwrap();
+    let args = [
+        "collect",
+        "--task",
+        "cartpole",
+        "--episodes",
+        "3",
+        "--env-indices",
+        "0,3",
+        "--root",
+        root,
+    ];
+    let out = ok(&args);
+    assert_eq!(out.lines().count(), 2, "{out}");
+    let e0 = Dataset::read(&dir, "ibc_gym/cartpole/expert-e0-v0").unwrap();
+    let e3 = Dataset::read(&dir, "ibc_gym/cartpole/expert-e3-v0").unwrap();
+    assert_eq!(e0.episodes().len(), 3);
+    for (a, b) in e0.episodes().iter().zip(e3.episodes()) {
+        // The same raw trajectory: the shipped expert balances 500 steps.
+        assert_eq!(a.rewards().iter().sum::<f64>(), 500.0);
+        assert_eq!(a.rewards(), b.rewards());
+        let (Actions::Discrete(x), Actions::Discrete(y)) = (a.actions(), b.actions()) else {
+            panic!("CartPole actions are discrete");
+        };
+        assert_eq!(x, y);
+        // Only the spurious dims differ: the first 4 of 8 are the true state.
+        assert_eq!(a.obs_dim(), 8);
+        assert_eq!(a.observation(10).unwrap()[..4], b.observation(10).unwrap()[..4]);
+        assert_ne!(a.observation(10).unwrap()[4..7], b.observation(10).unwrap()[4..7]);
+    }
+    // An existing dataset is never replaced unless asked.
+    let err = fails(&args);
+    assert!(err.contains("exists"), "{err}");
+    let mut again = args.to_vec();
+    again.push("--overwrite");
+    ok(&again);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

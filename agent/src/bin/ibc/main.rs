@@ -1,6 +1,7 @@
-//! The `ibc` command: rollouts of any policy in any environment, and the
-//! DQN experts (training and evaluation).
+//! The `ibc` command: rollouts of any policy in any environment, the DQN
+//! experts (training and evaluation) and demonstration datasets.
 
+mod collect_cmd;
 mod expert_cmd;
 mod rollout_cmd;
 
@@ -8,6 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use ibc_agent::dataset::DatasetError;
 use ibc_agent::dqn::DqnError;
 use ibc_agent::envs::{EnvError, Task};
 use ibc_agent::expert::ExpertError;
@@ -30,8 +32,9 @@ enum Command {
     /// Train or evaluate the DQN experts.
     #[command(subcommand)]
     Expert(expert_cmd::ExpertCommand),
-    // `collect` (Minari demonstration datasets) is wired in with the
-    // dataset module.
+    /// Roll out a policy on the true state and write the demonstrations as
+    /// Minari datasets, one per environment index.
+    Collect(collect_cmd::CollectArgs),
 }
 
 /// Everything a subcommand can fail with.
@@ -46,6 +49,9 @@ pub enum CliError {
     /// A training error.
     #[error(transparent)]
     Dqn(#[from] DqnError),
+    /// A dataset error.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
@@ -83,6 +89,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Rollout(args) => rollout_cmd::run(&args),
         Command::Expert(cmd) => expert_cmd::run(&cmd),
+        Command::Collect(args) => collect_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
