@@ -211,7 +211,8 @@ class RustVectorEnv(VectorEnv):
                 "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        RustVectorEnv.__init__(self, **state["kwargs"])
+        # Each class's constructor takes the kwargs it recorded.
+        type(self).__init__(self, **state["kwargs"])
         self._core.restore(state["core"])
         self._ibc_seeded = state["seeded"]
         self._np_random_seed = state["np_random_seed"]
@@ -293,14 +294,6 @@ class LunarLanderVectorEnv(RustVectorEnv):
         core, own = lunar_lander_args(continuous, gravity, enable_wind, wind_power, turbulence_power)
         super().__init__(num_envs, max_episode_steps, render_mode, env_index, lunar_lander=core, **kwargs)
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        LunarLanderVectorEnv.__init__(self, **state["kwargs"])
-        self._core.restore(state["core"])
-        self._ibc_seeded = state["seeded"]
-        self._np_random_seed = state["np_random_seed"]
-        self.spec = state["spec"]
-        self._closed = state["closed"]
 
 
 class LunarLanderContinuousVectorEnv(LunarLanderVectorEnv):

@@ -546,6 +546,21 @@ fn groups(member: u32, filter: u32) -> InteractionGroups {
     )
 }
 
+/// A Box2D fixture: the shape with Box2D's polygon skin, `density`,
+/// `friction`, restitution 0, Box2D's mixing rules (geometric-mean
+/// friction, maximum restitution) and its collision groups. Density 0 keeps
+/// rapier's default (static ground).
+fn fixture(shape: ColliderBuilder, density: f32, friction: f32, groups: InteractionGroups) -> ColliderBuilder {
+    let shape = if density > 0.0 { shape.density(density) } else { shape };
+    shape
+        .contact_skin(BOX2D_SKIN)
+        .friction(friction)
+        .restitution(0.0)
+        .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+        .restitution_combine_rule(CoefficientCombineRule::Max)
+        .collision_groups(groups)
+}
+
 /// The reference angle of leg `k`'s joint: its initial angle relative to the
 /// lander, `0.05 i` with `i = -1` for `legs[0]` and `+1` for `legs[1]`
 /// (pybox2d's `revoluteJointDef` sets `referenceAngle` from the bodies).
@@ -693,13 +708,7 @@ impl LunarLander {
         let ground_groups = groups(GROUND_GROUP, u32::MAX);
         let moon = bodies.insert(RigidBodyBuilder::fixed());
         let mut add_ground = |shape: ColliderBuilder, friction: f32| {
-            let edge = shape
-                .contact_skin(BOX2D_SKIN)
-                .friction(friction)
-                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
-                .restitution_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(ground_groups);
-            colliders.insert_with_parent(edge, moon, &mut bodies)
+            colliders.insert_with_parent(fixture(shape, 0.0, friction, ground_groups), moon, &mut bodies)
         };
         let mut ground = Vec::with_capacity(2);
         ground.push(add_ground(ColliderBuilder::segment(v(0.0, 0.0), v(W, 0.0)), 0.2));
@@ -722,16 +731,9 @@ impl LunarLander {
         );
         let poly: Vec<Vector> = LANDER_POLY.iter().map(|&(x, y)| v(x / SCALE, y / SCALE)).collect();
         let lander_shape = ColliderBuilder::convex_polyline(poly)
-            .map(|b| b.contact_skin(BOX2D_SKIN))
             .ok_or_else(|| EnvError::InvalidConfig("lander polygon is not convex".into()))?;
         let lander_collider = colliders.insert_with_parent(
-            lander_shape
-                .density(5.0)
-                .friction(0.1)
-                .restitution(0.0)
-                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
-                .restitution_combine_rule(CoefficientCombineRule::Max)
-                .collision_groups(groups(LANDER_GROUP, GROUND_GROUP)),
+            fixture(lander_shape, 5.0, 0.1, groups(LANDER_GROUP, GROUND_GROUP)),
             lander,
             &mut bodies,
         );
@@ -759,15 +761,9 @@ impl LunarLander {
                     .ccd_enabled(true)
                     .soft_ccd_prediction(SOFT_CCD_PREDICTION),
             );
+            let leg_shape = ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32);
             leg_colliders[k] = colliders.insert_with_parent(
-                ColliderBuilder::cuboid((LEG_W / SCALE) as f32, (LEG_H / SCALE) as f32)
-                    .contact_skin(BOX2D_SKIN)
-                    .density(1.0)
-                    .friction(0.2)
-                    .restitution(0.0)
-                    .friction_combine_rule(CoefficientCombineRule::GeometricMean)
-                    .restitution_combine_rule(CoefficientCombineRule::Max)
-                    .collision_groups(groups(LEG_GROUP, GROUND_GROUP)),
+                fixture(leg_shape, 1.0, 0.2, groups(LEG_GROUP, GROUND_GROUP)),
                 leg,
                 &mut bodies,
             );
