@@ -8,13 +8,18 @@
 #![warn(missing_docs)]
 
 pub mod atomic;
+pub mod bc;
+pub mod ccil;
+pub mod checkpoint;
 pub mod dataset;
 pub mod dqn;
 pub mod expert;
 pub mod gif;
+pub mod learner;
 pub mod nn;
 pub mod policy;
 pub mod rollout;
 pub mod tasks;
+pub mod train;
 
 pub use ibc_envs as envs;

@@ -173,6 +173,18 @@ impl Mlp {
         self.activation
     }
 
+    /// The sum of squares of every weight and bias (an L2 penalty).
+    pub fn squared_norm(&self) -> Tensor<1> {
+        let mut terms = Vec::with_capacity(2 * self.layers.len());
+        for l in &self.layers {
+            terms.push(l.weight.val().powi_scalar(2).sum());
+            if let Some(b) = &l.bias {
+                terms.push(b.val().powi_scalar(2).sum());
+            }
+        }
+        Tensor::cat(terms, 0).sum()
+    }
+
     /// Polyak averaging, `self <- tau * source + (1 - tau) * self`, layer by
     /// layer (the DQN target network update). Both networks must have the
     /// same shape; `source` may live on an autodiff device (its values are

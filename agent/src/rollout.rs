@@ -6,7 +6,8 @@
 //! [`SELECTION_SEED`] and up, so the two never share a start state unless an
 //! evaluation runs a million episodes.
 
-use ibc_envs::{Env, EnvError, ResetOptions};
+use ibc_envs::{Env, EnvError, EnvSpec, ResetOptions, make};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::policy::{ObsView, Policy};
@@ -133,6 +134,36 @@ pub fn evaluate(
     Ok(EvalSummary::new(seed, eps))
 }
 
+/// `episodes` episodes of `policy` in environments made from `spec`, run in
+/// parallel on rayon's pool, episode `i` reset with seed `seed + i`. Every
+/// worker has its own environment and every episode starts from a fresh
+/// copy of `policy`, so an episode is a function of its seed alone and the
+/// result is the same for any number of threads (for a stateless policy it
+/// equals [`evaluate`]'s).
+pub fn evaluate_parallel<P>(spec: &EnvSpec, policy: &P, episodes: usize, seed: u64) -> Result<EvalSummary, EnvError>
+where
+    P: Policy + Clone + Send + Sync,
+{
+    if episodes > 0 {
+        last_seed(seed, episodes)?;
+    }
+    make(spec)?;
+    let eps = (0..episodes as u64)
+        .into_par_iter()
+        .map_init(
+            || make(spec),
+            |env, i| match env {
+                Ok(env) => {
+                    let mut policy = policy.clone();
+                    run_episode(env.as_mut(), &mut policy, Some(seed + i), |_| Ok::<(), EnvError>(()))
+                }
+                Err(e) => Err(e.clone()),
+            },
+        )
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EvalSummary::new(seed, eps))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,6 +198,26 @@ mod tests {
         for e in &a.episodes {
             assert_eq!(e.ret, f64::from(e.length));
             assert!(e.terminated);
+        }
+    }
+
+    #[test]
+    fn parallel_evaluation_equals_sequential_for_any_thread_count() {
+        let spec = EnvSpec::new(Task::Acrobot).with_env_index(3);
+        let mut env = make(&spec).unwrap();
+        let policy = RandomPolicy::new(env.action_space().clone(), 7);
+        // RandomPolicy carries a generator: every episode starts from a
+        // fresh copy of it, whatever thread runs it.
+        let want: Vec<Episode> = (0..12)
+            .map(|i| {
+                let mut p = policy.clone();
+                run_episode(env.as_mut(), &mut p, Some(40 + i), |_| Ok::<(), EnvError>(())).unwrap()
+            })
+            .collect();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let got = pool.install(|| evaluate_parallel(&spec, &policy, 12, 40)).unwrap();
+            assert_eq!(got.episodes, want, "{threads} threads");
         }
     }
 

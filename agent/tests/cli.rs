@@ -51,7 +51,7 @@ fn parse_rollout(stdout: &str) -> (Vec<f64>, f64, f64) {
 #[test]
 fn help_explains_every_flag() {
     let cases: [(&[&str], &[&str]); 4] = [
-        (&["--help"], &["rollout", "expert"]),
+        (&["--help"], &["rollout", "expert", "collect", "train", "eval"]),
         (
             &["rollout", "--help"],
             &[
@@ -404,5 +404,139 @@ fn collect_writes_one_dataset_per_environment() {
     let mut again = args.to_vec();
     again.push("--overwrite");
     ok(&again);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn train_eval_and_rollout_a_learned_policy() {
+    let dir = scratch("train");
+    let data = dir.join("data");
+    ok(&[
+        "collect",
+        "--task",
+        "cartpole",
+        "--episodes",
+        "2",
+        "--root",
+        data.to_str().unwrap(),
+    ]);
+    let policy = dir.join("bc.json");
+    let out = ok(&[
+        "train",
+        "--method",
+        "bc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "2",
+        "--updates",
+        "200",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        policy.to_str().unwrap(),
+    ]);
+    assert!(out.contains("bc ->"), "{out}");
+    let cp = ibc_agent::checkpoint::PolicyCheckpoint::load(&policy).unwrap();
+    assert_eq!(
+        cp.report["rows"], 2000,
+        "2 expert episodes of 500 steps in each of 2 environments"
+    );
+    assert!(cp.command.starts_with("ibc train --method bc"), "{}", cp.command);
+
+    // In-memory demonstrations (seed 0) are what `ibc collect` wrote.
+    let mem = dir.join("bc-mem.json");
+    ok(&[
+        "train",
+        "--method",
+        "bc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "2",
+        "--updates",
+        "200",
+        "--out",
+        mem.to_str().unwrap(),
+    ]);
+    let cp_mem = ibc_agent::checkpoint::PolicyCheckpoint::load(&mem).unwrap();
+    assert_eq!(cp_mem.net, cp.net, "same demonstrations, same seed, same weights");
+
+    let json = dir.join("eval.json");
+    let out = ok(&[
+        "eval",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--returns",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    for label in ["env 0 (training)", "env 1 (training)", "env 3 (unseen)", "returns"] {
+        assert!(out.contains(label), "{label} missing from {out}");
+    }
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["results"].as_array().unwrap().len(), 3);
+    let one = ok(&[
+        "eval",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--env-index",
+        "3",
+        "--threads",
+        "1",
+    ]);
+    let two = ok(&[
+        "eval",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--env-index",
+        "3",
+        "--threads",
+        "2",
+    ]);
+    assert_eq!(one, two, "results do not depend on the thread count");
+
+    let (returns, _, _) = parse_rollout(&ok(&[
+        "rollout",
+        "--task",
+        "cartpole",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--env-index",
+        "3",
+        "--episodes",
+        "3",
+    ]));
+    let eval3: Vec<f64> = serde_json::from_value(v["results"][2]["summary"]["episodes"].clone())
+        .map(|e: Vec<serde_json::Value>| e.iter().map(|x| x["ret"].as_f64().unwrap()).collect())
+        .unwrap();
+    assert_eq!(returns, eval3, "rollout and eval run the same episodes");
+
+    // Errors name the problem.
+    let err = fails(&["rollout", "--task", "acrobot", "--policy", policy.to_str().unwrap()]);
+    assert!(err.contains("trained on CartPole-v1"), "{err}");
+    std::fs::write(dir.join("cut.json"), &std::fs::read_to_string(&policy).unwrap()[..200]).unwrap();
+    let err = fails(&["eval", "--policy", dir.join("cut.json").to_str().unwrap()]);
+    assert!(err.contains("truncated policy file"), "{err}");
+    let err = fails(&["train", "--method", "dagger", "--task", "cartpole"]);
+    assert!(err.contains("unknown method"), "{err}");
+    let err = fails(&[
+        "train",
+        "--method",
+        "bc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "3",
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert!(err.contains("has 2 episodes, 3 asked for"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,18 +1,23 @@
 //! The `ibc` command: rollouts of any policy in any environment, the DQN
-//! experts (training and evaluation) and demonstration datasets.
+//! experts (training and evaluation), demonstration datasets, and the
+//! offline learners (training and evaluation).
 
 mod collect_cmd;
+mod eval_cmd;
 mod expert_cmd;
 mod rollout_cmd;
+mod train_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use ibc_agent::checkpoint::CheckpointError;
 use ibc_agent::dataset::DatasetError;
 use ibc_agent::dqn::DqnError;
 use ibc_agent::envs::{EnvError, Task};
 use ibc_agent::expert::ExpertError;
+use ibc_agent::learner::LearnError;
 use thiserror::Error;
 
 /// The ibc toolkit: rollouts of any policy in any environment, and the DQN
@@ -35,6 +40,11 @@ enum Command {
     /// Roll out a policy on the true state and write the demonstrations as
     /// Minari datasets, one per environment index.
     Collect(collect_cmd::CollectArgs),
+    /// Train an offline learner (BC, BC+IRMv1, CCIL) on expert
+    /// demonstrations and write a policy file.
+    Train(train_cmd::TrainArgs),
+    /// Evaluate a policy file in training and unseen environments.
+    Eval(eval_cmd::EvalArgs),
 }
 
 /// Everything a subcommand can fail with.
@@ -52,6 +62,12 @@ pub enum CliError {
     /// A dataset error.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    /// An offline learner's error.
+    #[error(transparent)]
+    Learn(#[from] LearnError),
+    /// A policy file error.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
@@ -90,6 +106,8 @@ fn main() -> ExitCode {
         Command::Rollout(args) => rollout_cmd::run(&args),
         Command::Expert(cmd) => expert_cmd::run(&cmd),
         Command::Collect(args) => collect_cmd::run(&args),
+        Command::Train(args) => train_cmd::run(&args),
+        Command::Eval(args) => eval_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

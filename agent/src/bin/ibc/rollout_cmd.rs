@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use ibc_agent::atomic::write_atomic;
+use ibc_agent::checkpoint::PolicyCheckpoint;
 use ibc_agent::envs::{Env, EnvSpec, Task, make};
 use ibc_agent::expert::{Expert, shipped};
 use ibc_agent::gif::GifEncoder;
@@ -21,7 +22,8 @@ pub struct RolloutArgs {
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Policy: `expert` (the task's shipped expert, built into this binary),
-    /// `random` (uniformly random actions), or the path of an expert file.
+    /// `random` (uniformly random actions), or the path of an expert file or
+    /// of a policy file written by `ibc train`.
     #[arg(long, default_value = "expert")]
     policy: String,
     /// Environment index of the spurious-correlate injection: 0 and 1 are
@@ -58,6 +60,30 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
     }
 }
 
+/// An expert file or a policy file written by `ibc train` (told apart by
+/// their `format` field).
+fn load_policy_file(path: &Path, task: Task) -> Result<(Box<dyn Policy>, String), CliError> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let format = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| v.get("format").and_then(|f| f.as_str()).map(str::to_string));
+    if format.as_deref() == Some(ibc_agent::checkpoint::FORMAT) {
+        let cp = PolicyCheckpoint::from_json(&text)?;
+        if cp.task() != Some(task) {
+            return Err(CliError::Usage(format!(
+                "{} was trained on {}, not {task}",
+                path.display(),
+                cp.task()
+                    .map_or_else(|| "synthetic data".to_string(), |t| t.to_string())
+            )));
+        }
+        let name = format!("{} {}", cp.method, path.display());
+        return Ok((Box::new(cp.policy()), name));
+    }
+    let expert = Expert::from_json(&text)?.require_task(task)?;
+    Ok((Box::new(expert.policy()), format!("expert {}", path.display())))
+}
+
 /// Runs `ibc rollout`.
 pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
     let recording = args.frames.is_some() || args.gif.is_some();
@@ -82,10 +108,7 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
             Box::new(RandomPolicy::new(env.action_space().clone(), args.seed)),
             "random".into(),
         ),
-        path => (
-            Box::new(Expert::load(Path::new(path))?.require_task(args.task)?.policy()),
-            format!("expert {path}"),
-        ),
+        path => load_policy_file(Path::new(path), args.task)?,
     };
     let where_ = match spec.injection()? {
         None => "plain task".to_string(),

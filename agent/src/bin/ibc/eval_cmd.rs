@@ -1,0 +1,125 @@
+//! `ibc eval`: a trained policy in training and unseen environments.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use clap::Args;
+use ibc_agent::atomic::write_atomic;
+use ibc_agent::checkpoint::PolicyCheckpoint;
+use ibc_agent::rollout::{EVAL_SEED, EvalSummary, evaluate_parallel};
+use serde::Serialize;
+
+use crate::CliError;
+
+/// Arguments of `ibc eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A policy file written by `ibc train`.
+    #[arg(long, value_name = "FILE")]
+    policy: PathBuf,
+    /// Environments to evaluate in, comma-separated [default: the training
+    /// environments and the unseen environment 3; the plain task for a
+    /// policy trained on it].
+    #[arg(long, value_name = "E,...", value_delimiter = ',')]
+    env_index: Vec<u32>,
+    /// Episodes per environment.
+    #[arg(long, value_name = "K", default_value_t = 100)]
+    episodes: usize,
+    /// Episode i resets with seed S + i.
+    #[arg(long, value_name = "S", default_value_t = EVAL_SEED)]
+    seed: u64,
+    /// Worker threads (results do not depend on it) [default: all cores].
+    #[arg(long, value_name = "T")]
+    threads: Option<usize>,
+    /// Print every episode's return.
+    #[arg(long)]
+    returns: bool,
+    /// Also write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Debug, Serialize)]
+struct EnvResult {
+    env_index: Option<u32>,
+    training: bool,
+    summary: EvalSummary,
+}
+
+/// Runs `ibc eval`.
+pub fn run(args: &EvalArgs) -> Result<(), CliError> {
+    if args.episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let checkpoint = PolicyCheckpoint::load(&args.policy)?;
+    let Some(train_env) = checkpoint.env.clone() else {
+        return Err(CliError::Usage(format!(
+            "{} was trained on synthetic data: there is no environment to evaluate it in",
+            args.policy.display()
+        )));
+    };
+    let training_envs: Vec<u32> = checkpoint
+        .report
+        .pointer("/envs")
+        .or_else(|| checkpoint.report.pointer("/fit/envs"))
+        .and_then(|v| serde_json::from_value(v.clone()).ok())
+        .unwrap_or_default();
+    let targets: Vec<Option<u32>> = if !args.env_index.is_empty() {
+        args.env_index.iter().copied().map(Some).collect()
+    } else if train_env.env_index.is_none() {
+        vec![None]
+    } else {
+        let mut t: Vec<Option<u32>> = training_envs.iter().copied().map(Some).collect();
+        if !training_envs.contains(&3) {
+            t.push(Some(3));
+        }
+        t
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CliError::Usage(format!("cannot start {:?} threads: {e}", args.threads)))?;
+    let policy = checkpoint.policy();
+    let mut results = Vec::new();
+    println!(
+        "{} ({}), {} episodes per environment from seed {}",
+        args.policy.display(),
+        checkpoint.method,
+        args.episodes,
+        args.seed
+    );
+    for e in targets {
+        let spec = checkpoint.env_spec(e).unwrap_or_else(|| train_env.clone());
+        let summary = pool.install(|| evaluate_parallel(&spec, &policy, args.episodes, args.seed))?;
+        let training = e.is_some_and(|e| training_envs.contains(&e));
+        let label = match e {
+            None => "plain task".to_string(),
+            Some(e) => format!("env {e} ({})", if training { "training" } else { "unseen" }),
+        };
+        println!("{label:>22}: {:9.2} ± {:7.2}", summary.mean, summary.std);
+        if args.returns {
+            let r: Vec<String> = summary.returns().iter().map(|r| format!("{r:.1}")).collect();
+            println!("{:>22}  {}", "returns", r.join(" "));
+        }
+        results.push(EnvResult {
+            env_index: e,
+            training,
+            summary,
+        });
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "policy": args.policy,
+            "method": checkpoint.method,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "results": results,
+        }))
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+        write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(|source| CliError::Io {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    Ok(())
+}

@@ -1,0 +1,174 @@
+//! `ibc train`: an offline learner on expert demonstrations.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use ibc_agent::checkpoint::Method;
+use ibc_agent::dataset::{Dataset, dataset_id};
+use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::expert::shipped;
+use ibc_agent::learner::Demonstrations;
+use ibc_agent::train::{MethodConfig, demonstrations, train};
+
+use crate::{CliError, command_line, parse_task};
+
+/// Arguments of `ibc train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The learner: bc, bc-irm or ccil.
+    #[arg(long)]
+    method: Method,
+    /// Task: cartpole or acrobot (gymnasium ids such as CartPole-v1 work too).
+    #[arg(long, value_parser = parse_task)]
+    task: Task,
+    /// Trajectories per training environment (the first N episodes of each
+    /// environment's demonstrations).
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    trajectories: usize,
+    /// Training environments, comma-separated.
+    #[arg(long, value_name = "E,...", value_delimiter = ',', default_values_t = [0u32, 1])]
+    envs: Vec<u32>,
+    /// Train on the plain task (true state only, no injection): the oracle
+    /// line of the paper's figures. Ignores --envs.
+    #[arg(long)]
+    plain: bool,
+    /// Read the demonstrations from Minari datasets under DIR (ids
+    /// ibc_gym/TASK/NAME-eE-v0, as `ibc collect` writes them). Without it
+    /// they are generated in memory from the shipped expert, exactly as
+    /// `ibc collect --seed S` would write them.
+    #[arg(long, value_name = "DIR")]
+    data: Option<PathBuf>,
+    /// Dataset name under --data.
+    #[arg(long, default_value = "expert")]
+    dataset_name: String,
+    /// First reset seed of the in-memory demonstrations.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    demo_seed: u64,
+    /// A JSON file with the method's configuration (every field optional;
+    /// see the "config" of any policy file). --seed and --updates override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Seed of initialization, minibatches and masks.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of Adam updates [default: 10000].
+    #[arg(long)]
+    updates: Option<usize>,
+    /// CCIL: the environment its graph selection interacts with [default: 3,
+    /// the unseen environment, where de Haan et al. intervene].
+    #[arg(long, value_name = "E")]
+    selection_env: Option<u32>,
+    /// Output policy file [default: policies/TASK-METHOD-nN-sSEED.json].
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+}
+
+fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+    let tagged = serde_json::json!({"method": method.name(), "config": value});
+    serde_json::from_value(tagged)
+        .map_err(|e| CliError::Usage(format!("{}: not a {method} configuration: {e}", path.display())))
+}
+
+/// Runs `ibc train`.
+pub fn run(args: &TrainArgs) -> Result<(), CliError> {
+    if args.trajectories == 0 {
+        return Err(CliError::Usage("--trajectories must be at least 1".into()));
+    }
+    if !args.plain && args.envs.is_empty() {
+        return Err(CliError::Usage("--envs needs at least one environment".into()));
+    }
+    let mut config = match &args.config {
+        Some(path) => read_config(args.method, path)?,
+        None => MethodConfig::default_for(args.method),
+    };
+    if let Some(seed) = args.seed {
+        config.bc_mut().seed = seed;
+    }
+    if let Some(updates) = args.updates {
+        config.bc_mut().updates = updates;
+    }
+    let env_indices: Vec<u32> = if args.plain { Vec::new() } else { args.envs.clone() };
+    let datasets: Vec<Dataset> = match &args.data {
+        Some(root) => {
+            if args.plain {
+                return Err(CliError::Usage(
+                    "--plain trains on in-memory demonstrations of the plain task; drop --data".into(),
+                ));
+            }
+            env_indices
+                .iter()
+                .map(|&e| Dataset::read(root, &dataset_id(args.task, &args.dataset_name, e, 0)))
+                .collect::<Result<_, _>>()?
+        }
+        None => {
+            let mut expert = shipped::load(args.task)?.policy();
+            demonstrations(
+                &EnvSpec::new(args.task),
+                &env_indices,
+                args.trajectories,
+                args.demo_seed,
+                &mut expert,
+            )?
+        }
+    };
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    let demos = Demonstrations::from_datasets(&refs, Some(args.trajectories))?;
+    let mut env = EnvSpec::new(args.task);
+    env.env_index = env_indices.first().copied();
+    let selection_env = if args.plain {
+        None
+    } else {
+        Some(args.selection_env.unwrap_or(3))
+    };
+    eprintln!(
+        "training {} on {} rows ({} trajectories x environments {:?}), {} updates",
+        args.method,
+        demos.len(),
+        args.trajectories,
+        demos.env_indices(),
+        config.bc().updates
+    );
+    let checkpoint = train(&demos, &config, Some(&env), selection_env, &command_line())?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "policies/{}-{}{}-n{}-s{}.json",
+            ibc_agent::tasks::info(args.task).name,
+            args.method,
+            if args.plain { "-plain" } else { "" },
+            args.trajectories,
+            config.bc().seed
+        ))
+    });
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    checkpoint.save(&out)?;
+    if let Some(graph) = checkpoint.report.get("selection") {
+        println!(
+            "graph selection: mode {}, {} episodes in environment {}, graph {}",
+            graph["mode"], graph["episodes_used"], graph["env_index"], graph["graph"]
+        );
+    }
+    let accuracy = checkpoint
+        .report
+        .pointer("/train_accuracy")
+        .or_else(|| checkpoint.report.pointer("/fit/train_accuracy"))
+        .and_then(serde_json::Value::as_f64)
+        .unwrap_or(f64::NAN);
+    println!(
+        "{} -> {} (training accuracy {:.4})",
+        args.method,
+        out.display(),
+        accuracy
+    );
+    Ok(())
+}

@@ -1,0 +1,141 @@
+//! The offline learners on real demonstrations of the shipped experts:
+//! BC clones CartPole, spurious dims confuse it in the unseen environment,
+//! and CCIL's graph selection runs in an environment.
+//!
+//! Demonstrations come from the shipped CartPole expert, episode i reset
+//! with seed 1000 + i (disjoint from the evaluation seeds 0..). Every
+//! threshold below says where its number came from.
+
+use ibc_agent::bc::BcConfig;
+use ibc_agent::ccil::{CcilConfig, GraphSelection, PolicyExecution};
+use ibc_agent::checkpoint::{Method, PolicyCheckpoint};
+use ibc_agent::dataset::Dataset;
+use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::expert::shipped;
+use ibc_agent::learner::Demonstrations;
+use ibc_agent::rollout::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::train::{MethodConfig, demonstrations, train};
+
+const DEMO_SEED: u64 = 1000;
+
+fn cartpole_demos(env_indices: &[u32], trajectories: usize) -> Demonstrations {
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(
+        &EnvSpec::new(Task::CartPole),
+        env_indices,
+        trajectories,
+        DEMO_SEED,
+        &mut expert,
+    )
+    .unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
+}
+
+fn score(cp: &PolicyCheckpoint, env_index: Option<u32>, episodes: usize) -> f64 {
+    let spec = cp.env_spec(env_index).unwrap();
+    evaluate_parallel(&spec, &cp.policy(), episodes, EVAL_SEED)
+        .unwrap()
+        .mean
+}
+
+#[test]
+fn bc_clones_the_cartpole_expert_from_ten_trajectories() {
+    let demos = cartpole_demos(&[], 10);
+    assert_eq!(demos.dim(), 4);
+    assert_eq!(demos.len(), 5000, "the expert balances all 500 steps of every episode");
+    let cp = train(
+        &demos,
+        &MethodConfig::Bc(BcConfig::default()),
+        Some(&EnvSpec::new(Task::CartPole)),
+        None,
+        "test",
+    )
+    .unwrap();
+    assert_eq!(cp.method, Method::Bc);
+    // Issue 5's bar: >= 475 with 10 expert trajectories (measured: 500.0
+    // on seeds 0-49 with the default config and seed 0).
+    let mean = score(&cp, None, 50);
+    assert!(mean >= 475.0, "BC on plain CartPole scored {mean}");
+}
+
+#[test]
+fn spurious_dims_confuse_bc_in_the_unseen_environment() {
+    let demos = cartpole_demos(&[0, 1], 10);
+    assert_eq!((demos.dim(), demos.env_indices()), (8, &[0u32, 1][..]));
+    let cp = train(
+        &demos,
+        &MethodConfig::Bc(BcConfig::default()),
+        Some(&EnvSpec::new(Task::CartPole).with_env_index(0)),
+        None,
+        "test",
+    )
+    .unwrap();
+    // Measured with `ibc eval` (seed 0, 100 episodes): 500.00 ± 0 in both
+    // training environments, 30.23 ± 14.04 in the unseen environment 3 —
+    // the causal confusion this product exists to show.
+    for e in [0, 1] {
+        let mean = score(&cp, Some(e), 30);
+        assert!(mean >= 475.0, "BC in training environment {e}: {mean}");
+    }
+    let unseen = score(&cp, Some(3), 30);
+    assert!(unseen < 100.0, "BC in the unseen environment: {unseen}");
+}
+
+#[test]
+fn ccil_selects_its_graph_in_the_named_environment() {
+    let demos = cartpole_demos(&[0, 1], 10);
+    let selection = PolicyExecution {
+        episodes: 20,
+        ..PolicyExecution::default()
+    };
+    let config = MethodConfig::Ccil(CcilConfig {
+        selection: GraphSelection::PolicyExecution(selection),
+        ..CcilConfig::default()
+    });
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let cp = train(&demos, &config, Some(&env), Some(3), "test").unwrap();
+    let sel = &cp.report["selection"];
+    assert_eq!(sel["mode"], "policy_execution");
+    assert_eq!(sel["env_index"], 3);
+    assert_eq!(sel["episodes_used"], 20);
+    let graph: Vec<bool> = serde_json::from_value(sel["graph"].clone()).unwrap();
+    assert_eq!(graph.len(), 8);
+    // Measured (seed 0): the graph keeps the four true dims and at most one
+    // of the four nuisance dims, and scores 500 in every environment where
+    // BC scores 30 in environment 3.
+    assert!(graph[..4].iter().all(|&g| g), "true dims dropped: {graph:?}");
+    assert!(graph[4..].iter().filter(|&&g| g).count() <= 1, "{graph:?}");
+    let unseen = score(&cp, Some(3), 30);
+    assert!(unseen >= 475.0, "CCIL in the unseen environment: {unseen}");
+    // Without selection every dim is shown (the reference's input dropout).
+    let none = MethodConfig::Ccil(CcilConfig {
+        selection: GraphSelection::None,
+        bc: BcConfig {
+            updates: 200,
+            ..BcConfig::default()
+        },
+        ..CcilConfig::default()
+    });
+    let cp = train(&demos, &none, Some(&env), Some(3), "test").unwrap();
+    assert_eq!(cp.report["selection"]["mode"], "none");
+    assert_eq!(cp.report["selection"]["episodes_used"], 0);
+}
+
+#[test]
+fn a_trained_policy_survives_its_file() {
+    let demos = cartpole_demos(&[0, 1], 2);
+    let config = MethodConfig::BcIrm(BcConfig {
+        updates: 300,
+        ..BcConfig::irm()
+    });
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let cp = train(&demos, &config, Some(&env), None, "test").unwrap();
+    let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+    assert_eq!(back, cp);
+    let a = evaluate_parallel(&cp.env_spec(Some(3)).unwrap(), &cp.policy(), 5, 0).unwrap();
+    let b = evaluate_parallel(&back.env_spec(Some(3)).unwrap(), &back.policy(), 5, 0).unwrap();
+    assert_eq!(a, b);
+    let stored: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
+    assert_eq!(stored, config, "the file carries the whole configuration");
+}
