@@ -164,10 +164,22 @@ impl EnvSpec {
         self.max_episode_steps.unwrap_or_else(|| self.task.max_episode_steps())
     }
 
+    /// The action space of the task with this spec's arguments.
+    pub fn action_space(&self) -> Result<Space, EnvError> {
+        Ok(match self.task {
+            Task::CartPole => CartPole::new(self.cartpole).action_space(),
+            Task::Acrobot => Acrobot::default().action_space(),
+            Task::LunarLander | Task::LunarLanderContinuous => {
+                LunarLander::new(self.lunar_lander_config())?.action_space()
+            }
+        })
+    }
+
     /// The injection of this spec's environment, if any.
     pub fn injection(&self) -> Result<Option<SpuriousInjection>, EnvError> {
         let Some(e) = self.env_index else { return Ok(None) };
-        SpuriousInjection::new(self.task.id(), self.task.obs_dim(), e, &self.spurious).map(Some)
+        let actions = self.action_space()?;
+        SpuriousInjection::with_action_space(self.task.id(), self.task.obs_dim(), &actions, e, &self.spurious).map(Some)
     }
 }
 

@@ -19,6 +19,14 @@
 //!   through `SeedSequence(seed, spawn_key=(NOISE_STREAM,))`, so the true
 //!   dims `s` stay bit-identical to the plain task's.
 //!
+//! - Optionally ([`CopycatConfig`]), de Haan et al. (2019)'s "copycat"
+//!   nuisance: dims holding the *previous* action, between the spurious
+//!   dims and the indicator, `x = [s, spurious, previous action, e]`. An
+//!   expert's actions are autocorrelated, so the previous action predicts
+//!   the next one in the demonstrations, yet copying it is no policy. The
+//!   dims read `fill` right after reset (no previous action yet) and in the
+//!   environments that do not copy.
+//!
 //! Every part is configurable ([`SpuriousConfig`]) and serializable.
 
 use nalgebra::{DMatrix, SymmetricEigen};
@@ -29,6 +37,47 @@ use crate::error::EnvError;
 use crate::render::RgbImage;
 use crate::seeding::{Pcg64, Seed, SeedSequence};
 use crate::spaces::{BoxSpace, Space};
+
+/// de Haan et al. (2019)'s copycat case: observation dims that hold the
+/// previous action. One dim for a `Discrete` space (the action index), one
+/// per action dim for a `Box` space (the action as the task applied it,
+/// clipped to the bounds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CopycatConfig {
+    /// The environments whose dims copy the previous action; `None` means
+    /// every environment (training and unseen). In the others the dims read
+    /// `fill`.
+    pub envs: Option<Vec<u32>>,
+    /// The value of the dims right after reset (there is no previous action
+    /// yet) and in the environments that do not copy. Must be finite as an
+    /// f32.
+    pub fill: f64,
+}
+
+impl Default for CopycatConfig {
+    fn default() -> Self {
+        Self { envs: None, fill: 0.0 }
+    }
+}
+
+impl CopycatConfig {
+    /// Whether the dims of environment `e` copy the previous action.
+    pub fn copies_in(&self, e: u32) -> bool {
+        self.envs.as_ref().is_none_or(|envs| envs.contains(&e))
+    }
+
+    /// Checks `fill`.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if !(self.fill.is_finite() && (self.fill as f32).is_finite()) {
+            return Err(EnvError::InvalidConfig(format!(
+                "copycat fill must be a finite float32 value, got {}",
+                self.fill
+            )));
+        }
+        Ok(())
+    }
+}
 
 /// Spawn key of the noise generator's seed sequence ("IBC" in ASCII).
 pub const NOISE_STREAM: u128 = 0x49_4243;
@@ -60,6 +109,9 @@ pub struct SpuriousConfig {
     pub noise_std: f64,
     /// Whether to append the environment indicator `e`.
     pub indicator: bool,
+    /// Previous-action dims (de Haan's copycat case) after the spurious
+    /// dims; `None` leaves them out.
+    pub copycat: Option<CopycatConfig>,
 }
 
 impl Default for SpuriousConfig {
@@ -72,6 +124,7 @@ impl Default for SpuriousConfig {
             train_mixing: vec![identity, m1],
             noise_std: DEFAULT_NOISE_STD,
             indicator: true,
+            copycat: None,
         }
     }
 }
@@ -107,11 +160,22 @@ impl SpuriousConfig {
     }
 
     /// Checks the configuration against a task with `obs_dim` true dims.
+    ///
+    /// `num_spurious` may be 0 only with `copycat` (the previous action is
+    /// then the only nuisance besides the indicator); with no spurious dims
+    /// there is nothing to mix, and only the number of `train_mixing`
+    /// matrices is used (the number of training environments), not their
+    /// entries.
     pub fn validate(&self, obs_dim: usize) -> Result<(), EnvError> {
         let d = self.resolved_source_dims(obs_dim)?.len();
         let k = self.num_spurious;
-        if k == 0 {
-            return Err(EnvError::InvalidConfig("num_spurious must be at least 1".into()));
+        if let Some(c) = &self.copycat {
+            c.validate()?;
+        }
+        if k == 0 && self.copycat.is_none() {
+            return Err(EnvError::InvalidConfig(
+                "num_spurious must be at least 1 (0 is allowed only with copycat)".into(),
+            ));
         }
         if k > d {
             return Err(EnvError::InvalidConfig(format!(
@@ -124,7 +188,7 @@ impl SpuriousConfig {
                 self.noise_std
             )));
         }
-        for (e, m) in self.train_mixing.iter().enumerate() {
+        for (e, m) in self.train_mixing.iter().enumerate().filter(|_| k > 0) {
             if m.len() != d * k {
                 return Err(EnvError::InvalidConfig(format!(
                     "train_mixing[{e}] has {} entries, expected {d} x {k} = {}",
@@ -188,8 +252,79 @@ pub fn unseen_mixing(task_id: &str, e: u32, d: usize, k: usize) -> Vec<f64> {
     m
 }
 
+/// The previous-action dims of one environment, resolved: whether they
+/// copy, the fill value and the action space they copy from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CopycatInjection {
+    /// Whether the dims of this environment hold the previous action (else
+    /// they always read `fill`).
+    pub copies: bool,
+    /// The value of the dims right after reset and when not copying.
+    pub fill: f64,
+    /// The task's action space, whose elements the dims hold.
+    pub action_space: Space,
+}
+
+impl CopycatInjection {
+    /// Number of dims: 1 for a `Discrete` space, the action dim for a `Box`.
+    pub fn dim(&self) -> usize {
+        match &self.action_space {
+            Space::Discrete(_) => 1,
+            Space::Box(b) => b.dim(),
+        }
+    }
+
+    /// Bounds of the dims: the action space's (`Discrete`: `[start,
+    /// start + n - 1]`), widened to include `fill`.
+    pub fn bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        let (mut low, mut high) = match &self.action_space {
+            Space::Discrete(d) => (vec![d.start as f32], vec![(d.start + d.n - 1) as f32]),
+            Space::Box(b) => (b.low.clone(), b.high.clone()),
+        };
+        let fill = self.fill as f32;
+        for (lo, hi) in low.iter_mut().zip(&mut high) {
+            *lo = lo.min(fill);
+            *hi = hi.max(fill);
+        }
+        (low, high)
+    }
+
+    /// Sets the dims as right after reset: every one `fill`.
+    #[inline]
+    pub fn clear(&self, prev: &mut [f32]) {
+        prev.fill(self.fill as f32);
+    }
+
+    /// Sets the dims after a step with `action` (already accepted by the
+    /// task): the action index as f32, or the action clipped to the bounds
+    /// as the task applies it; `fill` when this environment does not copy.
+    #[inline]
+    pub fn record(&self, action: Action<'_>, prev: &mut [f32]) {
+        if !self.copies {
+            return self.clear(prev);
+        }
+        match (action, &self.action_space) {
+            (Action::Discrete(a), Space::Discrete(_)) => prev.fill(a as f32),
+            (Action::Continuous(a), Space::Box(b)) => {
+                for (((p, &v), &lo), &hi) in prev.iter_mut().zip(a).zip(&b.low).zip(&b.high) {
+                    *p = if v < lo {
+                        lo
+                    } else if v > hi {
+                        hi
+                    } else {
+                        v
+                    };
+                }
+            }
+            // Of the wrong kind: the task rejects it, nothing was applied.
+            _ => {}
+        }
+    }
+}
+
 /// The injection of one environment: the resolved source dims, mixing
-/// matrix, noise and indicator. Applying it needs only a noise generator.
+/// matrix, noise, previous-action dims and indicator. Applying it needs only
+/// a noise generator (and, with copycat, the previous-action values).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SpuriousInjection {
     /// The environment index.
@@ -208,20 +343,74 @@ pub struct SpuriousInjection {
     pub indicator: bool,
     /// Dimension of the task's own observation.
     pub base_dim: usize,
+    /// The previous-action dims, if any (absent in injections serialized
+    /// before they existed).
+    #[serde(default)]
+    pub copycat: Option<CopycatInjection>,
 }
 
 impl SpuriousInjection {
     /// The injection of environment `env_index` for task `task_id` with
-    /// `base_dim` true dims.
+    /// `base_dim` true dims. A configuration with `copycat` needs the action
+    /// space: use [`SpuriousInjection::with_action_space`].
     pub fn new(task_id: &str, base_dim: usize, env_index: u32, config: &SpuriousConfig) -> Result<Self, EnvError> {
+        Self::build(task_id, base_dim, None, env_index, config)
+    }
+
+    /// The injection of environment `env_index` for task `task_id` with
+    /// `base_dim` true dims and action space `action_space` (which the
+    /// copycat dims copy from; unused without copycat).
+    pub fn with_action_space(
+        task_id: &str,
+        base_dim: usize,
+        action_space: &Space,
+        env_index: u32,
+        config: &SpuriousConfig,
+    ) -> Result<Self, EnvError> {
+        Self::build(task_id, base_dim, Some(action_space), env_index, config)
+    }
+
+    fn build(
+        task_id: &str,
+        base_dim: usize,
+        action_space: Option<&Space>,
+        env_index: u32,
+        config: &SpuriousConfig,
+    ) -> Result<Self, EnvError> {
         config.validate(base_dim)?;
         let source_dims = config.resolved_source_dims(base_dim)?;
         let (d, k) = (source_dims.len(), config.num_spurious);
         let is_training = (env_index as usize) < config.train_mixing.len();
-        let mixing = if is_training {
+        let mixing = if k == 0 {
+            Vec::new()
+        } else if is_training {
             config.train_mixing[env_index as usize].clone()
         } else {
             unseen_mixing(task_id, env_index, d, k)
+        };
+        let copycat = match (&config.copycat, action_space) {
+            (None, _) => None,
+            (Some(c), Some(space)) => {
+                if let Space::Discrete(dd) = space
+                    && dd.n < 1
+                {
+                    return Err(EnvError::InvalidConfig(format!(
+                        "copycat needs a non-empty action space, got {dd}"
+                    )));
+                }
+                Some(CopycatInjection {
+                    copies: c.copies_in(env_index),
+                    fill: c.fill,
+                    action_space: space.clone(),
+                })
+            }
+            (Some(_), None) => {
+                return Err(EnvError::InvalidConfig(
+                    "copycat copies the previous action and needs the action space: \
+                     build the injection with SpuriousInjection::with_action_space"
+                        .into(),
+                ));
+            }
         };
         Ok(Self {
             env_index,
@@ -232,12 +421,51 @@ impl SpuriousInjection {
             noise_std: config.noise_std,
             indicator: config.indicator,
             base_dim,
+            copycat,
         })
+    }
+
+    /// Number of previous-action dims (0 without copycat).
+    pub fn copycat_dim(&self) -> usize {
+        self.copycat.as_ref().map_or(0, CopycatInjection::dim)
+    }
+
+    /// Where the previous-action dims sit in the injected observation
+    /// (empty without copycat).
+    pub fn copycat_range(&self) -> std::ops::Range<usize> {
+        let start = self.base_dim + self.num_spurious;
+        start..start + self.copycat_dim()
+    }
+
+    /// The previous-action values right after reset (`fill`), one per
+    /// previous-action dim: the buffer [`SpuriousInjection::record_action`]
+    /// updates and [`SpuriousInjection::inject_with_prev`] reads.
+    pub fn initial_prev(&self) -> Vec<f32> {
+        let mut prev = vec![0.0; self.copycat_dim()];
+        self.clear_prev(&mut prev);
+        prev
+    }
+
+    /// Sets the previous-action values as right after reset (`fill`).
+    #[inline]
+    pub fn clear_prev(&self, prev: &mut [f32]) {
+        if let Some(c) = &self.copycat {
+            c.clear(prev);
+        }
+    }
+
+    /// Sets the previous-action values after a step with `action` (see
+    /// [`CopycatInjection::record`]); nothing without copycat.
+    #[inline]
+    pub fn record_action(&self, action: Action<'_>, prev: &mut [f32]) {
+        if let Some(c) = &self.copycat {
+            c.record(action, prev);
+        }
     }
 
     /// Dimension of the injected observation.
     pub fn obs_dim(&self) -> usize {
-        self.base_dim + self.num_spurious + usize::from(self.indicator)
+        self.base_dim + self.num_spurious + self.copycat_dim() + usize::from(self.indicator)
     }
 
     /// The observation space over a base space.
@@ -259,6 +487,11 @@ impl SpuriousInjection {
             low.push(-b);
             high.push(b);
         }
+        if let Some(c) = &self.copycat {
+            let (lo, hi) = c.bounds();
+            low.extend(lo);
+            high.extend(hi);
+        }
         if self.indicator {
             low.push(0.0);
             high.push((self.env_index.max(1)) as f32);
@@ -266,9 +499,29 @@ impl SpuriousInjection {
         BoxSpace::new(low, high)
     }
 
-    /// Writes `x = [s, spurious, e]` into `out`, drawing noise from `noise`.
+    /// Writes `x = [s, spurious, e]` into `out`, drawing noise from `noise`,
+    /// as right after reset: the previous-action dims, if any, read `fill`.
     #[inline]
     pub fn inject(&self, s: &[f32], noise: &mut Pcg64, out: &mut [f32]) {
+        self.inject_spurious(s, noise, out);
+        let range = self.copycat_range();
+        self.clear_prev(&mut out[range]);
+        self.write_indicator(out);
+    }
+
+    /// Writes `x = [s, spurious, previous action, e]` into `out`, drawing
+    /// noise from `noise`; `prev` holds the previous-action values
+    /// (`copycat_dim()` of them, see [`SpuriousInjection::record_action`]).
+    #[inline]
+    pub fn inject_with_prev(&self, s: &[f32], prev: &[f32], noise: &mut Pcg64, out: &mut [f32]) {
+        self.inject_spurious(s, noise, out);
+        let range = self.copycat_range();
+        out[range].copy_from_slice(prev);
+        self.write_indicator(out);
+    }
+
+    #[inline(always)]
+    fn inject_spurious(&self, s: &[f32], noise: &mut Pcg64, out: &mut [f32]) {
         let n = self.base_dim;
         let k = self.num_spurious;
         out[..n].copy_from_slice(&s[..n]);
@@ -282,8 +535,12 @@ impl SpuriousInjection {
             }
             out[n + j] = v as f32;
         }
+    }
+
+    #[inline(always)]
+    fn write_indicator(&self, out: &mut [f32]) {
         if self.indicator {
-            out[n + k] = self.env_index as f32;
+            out[self.copycat_range().end] = self.env_index as f32;
         }
     }
 
@@ -310,16 +567,20 @@ pub struct Spurious<E: Env> {
     noise_seeded: bool,
     space: BoxSpace,
     obs: Vec<f32>,
+    /// The previous-action values (copycat; empty without).
+    prev: Vec<f32>,
 }
 
 impl<E: Env> Spurious<E> {
     /// Environment `env_index` of `inner` under `config`.
     pub fn new(inner: E, env_index: u32, config: &SpuriousConfig) -> Result<Self, EnvError> {
         let base = inner.observation_space().clone();
-        let injection = SpuriousInjection::new(inner.id(), base.dim(), env_index, config)?;
+        let injection =
+            SpuriousInjection::with_action_space(inner.id(), base.dim(), inner.action_space(), env_index, config)?;
         let space = injection.observation_space(&base);
         Ok(Self {
             obs: vec![0.0; injection.obs_dim()],
+            prev: injection.initial_prev(),
             inner,
             injection,
             noise: Pcg64::from_seed(0),
@@ -347,6 +608,12 @@ impl<E: Env> Spurious<E> {
     pub fn noise_rng(&self) -> &Pcg64 {
         &self.noise
     }
+
+    /// The values of the previous-action dims (copycat): `fill` after reset,
+    /// else what the last step's action left there. Empty without copycat.
+    pub fn prev_action(&self) -> &[f32] {
+        &self.prev
+    }
 }
 
 impl<E: Env> Env for Spurious<E> {
@@ -369,7 +636,9 @@ impl<E: Env> Env for Spurious<E> {
             None => {}
         }
         let (s, info) = self.inner.reset(None, options)?;
-        self.injection.inject(s, &mut self.noise, &mut self.obs);
+        self.injection.clear_prev(&mut self.prev);
+        self.injection
+            .inject_with_prev(s, &self.prev, &mut self.noise, &mut self.obs);
         Ok((&self.obs, info))
     }
     fn reseed(&mut self, seed: &Seed) {
@@ -380,7 +649,9 @@ impl<E: Env> Env for Spurious<E> {
     #[inline]
     fn step(&mut self, action: Action<'_>) -> Result<Step<'_>, EnvError> {
         let st = self.inner.step(action)?;
-        self.injection.inject(st.obs, &mut self.noise, &mut self.obs);
+        self.injection.record_action(action, &mut self.prev);
+        self.injection
+            .inject_with_prev(st.obs, &self.prev, &mut self.noise, &mut self.obs);
         Ok(Step {
             obs: &self.obs,
             reward: st.reward,
@@ -410,6 +681,7 @@ impl<E: Env> Env for Spurious<E> {
             "noise": crate::env::state_value(self.noise.state()),
             "noise_seeded": self.noise_seeded,
             "obs": self.obs,
+            "prev": self.prev,
         })
     }
     fn restore(&mut self, v: &serde_json::Value) -> Result<(), EnvError> {
@@ -424,10 +696,23 @@ impl<E: Env> Env for Spurious<E> {
                 self.obs.len()
             )));
         }
+        // Absent in snapshots taken before copycat existed: `fill`.
+        let prev: Vec<f32> = match v.get("prev") {
+            Some(_) => crate::env::field(v, "prev")?,
+            None => self.injection.initial_prev(),
+        };
+        if prev.len() != self.prev.len() {
+            return Err(EnvError::InvalidConfig(format!(
+                "snapshot has {} previous-action dims, expected {}",
+                prev.len(),
+                self.prev.len()
+            )));
+        }
         self.inner.restore(inner)?;
         self.noise.set_state(noise);
         self.noise_seeded = noise_seeded;
         self.obs = obs;
+        self.prev = prev;
         Ok(())
     }
 }

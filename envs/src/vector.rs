@@ -99,6 +99,8 @@ struct Slot<D> {
     rng: Pcg64,
     noise: Pcg64,
     base: Vec<f32>,
+    /// The previous-action values (copycat; empty without).
+    prev: Vec<f32>,
     steps: u32,
     done: bool,
     pending_reset: bool,
@@ -167,6 +169,7 @@ struct Batch<'a> {
 #[inline]
 fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>, p: &Params<'_>, dim: usize) {
     let next_step = p.mode == AutoresetMode::NextStep;
+    let copycat = p.inj.and_then(|inj| inj.copycat.as_ref());
     match p.actions {
         BatchAction::Discrete(a) => {
             let a = &a[start..start + slots.len()];
@@ -174,7 +177,12 @@ fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>,
                 *t = if next_step && slot.done {
                     None
                 } else {
-                    Some(slot.dynamics.step_valid(Action::Discrete(ai), &mut slot.rng))
+                    let act = Action::Discrete(ai);
+                    let tr = slot.dynamics.step_valid(act, &mut slot.rng);
+                    if let Some(c) = copycat {
+                        c.record(act, &mut slot.prev);
+                    }
+                    Some(tr)
                 };
             }
         }
@@ -185,10 +193,12 @@ fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>,
                 *t = if next_step && slot.done {
                     None
                 } else {
-                    Some(
-                        slot.dynamics
-                            .step_valid(Action::Continuous(&a[i * d..(i + 1) * d]), &mut slot.rng),
-                    )
+                    let act = Action::Continuous(&a[i * d..(i + 1) * d]);
+                    let tr = slot.dynamics.step_valid(act, &mut slot.rng);
+                    if let Some(c) = copycat {
+                        c.record(act, &mut slot.prev);
+                    }
+                    Some(tr)
                 };
             }
         }
@@ -248,6 +258,16 @@ impl<D: Dynamics> VectorEnv<D> {
                         base_space.dim()
                     )));
                 }
+                if let Some(c) = &inj.copycat
+                    && c.action_space != dynamics.action_space()
+                {
+                    return Err(EnvError::InvalidConfig(format!(
+                        "the injection copies actions of {}, {} acts in {}",
+                        c.action_space,
+                        dynamics.id(),
+                        dynamics.action_space()
+                    )));
+                }
                 inj.observation_space(&base_space)
             }
             None => base_space.clone(),
@@ -268,6 +288,9 @@ impl<D: Dynamics> VectorEnv<D> {
             rng: Pcg64::from_seed(0),
             noise: Pcg64::from_seed(0),
             base: vec![0.0; base_space.dim()],
+            prev: injection
+                .as_ref()
+                .map_or_else(Vec::new, SpuriousInjection::initial_prev),
             steps: 0,
             done: false,
             pending_reset: false,
@@ -388,6 +411,7 @@ impl<D: Dynamics> VectorEnv<D> {
                     "dynamics": serde_json::to_value(&s.dynamics).unwrap_or(serde_json::Value::Null),
                     "rng": crate::env::state_value(s.rng.state()),
                     "noise": crate::env::state_value(s.noise.state()),
+                    "prev": s.prev,
                     "steps": s.steps,
                     "done": s.done,
                 })
@@ -431,23 +455,37 @@ impl<D: Dynamics> VectorEnv<D> {
         }
         // Parse everything before changing anything.
         let mut parsed = Vec::with_capacity(n);
-        for c in copies {
+        for (c, slot) in copies.iter().zip(&self.slots) {
             let dynamics: D = field(c, "dynamics")?;
             let rng: crate::seeding::Pcg64State = field(c, "rng")?;
             let noise: crate::seeding::Pcg64State = field(c, "noise")?;
+            // Absent in snapshots taken before copycat existed: `fill`.
+            let prev: Vec<f32> = match (c.get("prev"), &self.injection) {
+                (Some(_), _) => field(c, "prev")?,
+                (None, Some(inj)) => inj.initial_prev(),
+                (None, None) => Vec::new(),
+            };
+            if prev.len() != slot.prev.len() {
+                return Err(EnvError::InvalidConfig(format!(
+                    "snapshot has {} previous-action dims, expected {}",
+                    prev.len(),
+                    slot.prev.len()
+                )));
+            }
             let steps: u32 = field(c, "steps")?;
             let done: bool = field(c, "done")?;
-            parsed.push((dynamics, rng, noise, steps, done));
+            parsed.push((dynamics, rng, noise, prev, steps, done));
         }
         let shared: crate::seeding::Pcg64State = field(v, "shared_rng")?;
         let bounds: [f64; 2] = field(v, "bounds")?;
         self.seeded = field(v, "seeded")?;
         self.reset_called = field(v, "reset_called")?;
         self.closed = field(v, "closed")?;
-        for (slot, (dynamics, rng, noise, steps, done)) in self.slots.iter_mut().zip(parsed) {
+        for (slot, (dynamics, rng, noise, prev, steps, done)) in self.slots.iter_mut().zip(parsed) {
             slot.dynamics = dynamics;
             slot.rng.set_state(rng);
             slot.noise.set_state(noise);
+            slot.prev = prev;
             slot.steps = steps;
             slot.done = done;
             slot.pending_reset = false;
@@ -547,6 +585,9 @@ impl<D: Dynamics> VectorEnv<D> {
                 }
                 None => {}
             }
+            if let Some(inj) = &self.injection {
+                inj.clear_prev(&mut slot.prev);
+            }
             slot.steps = 0;
             slot.done = false;
         }
@@ -602,6 +643,9 @@ impl<D: Dynamics> VectorEnv<D> {
             }
             let slot = &mut self.slots[i];
             slot.dynamics.reset_from_draws(&one[..n]);
+            if let Some(inj) = &self.injection {
+                inj.clear_prev(&mut slot.prev);
+            }
             slot.steps = 0;
         }
     }
@@ -796,7 +840,7 @@ fn observe<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInjection>, row
     match inj {
         Some(inj) => {
             slot.dynamics.observe(&mut slot.base);
-            inj.inject(&slot.base, &mut slot.noise, row);
+            inj.inject_with_prev(&slot.base, &slot.prev, &mut slot.noise, row);
         }
         None => slot.dynamics.observe(row),
     }
@@ -805,9 +849,12 @@ fn observe<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInjection>, row
 /// Resets one copy from its own generator with the default options, as
 /// `SyncVectorEnv` does (`env.reset()` without options).
 #[inline]
-fn reset_own<D: Dynamics>(slot: &mut Slot<D>) {
+fn reset_own<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInjection>) {
     // The default options are always valid; an error cannot occur here.
     let _ = slot.dynamics.reset(&mut slot.rng, &ResetOptions::default());
+    if let Some(inj) = inj {
+        inj.clear_prev(&mut slot.prev);
+    }
     slot.steps = 0;
 }
 
@@ -830,7 +877,7 @@ fn finish_slot<D: Dynamics>(
         if shared {
             slot.pending_reset = true;
         } else {
-            reset_own(slot);
+            reset_own(slot, inj);
             slot.done = false;
             observe(slot, inj, out.obs);
         }
@@ -854,7 +901,7 @@ fn finish_slot<D: Dynamics>(
                 if shared {
                     slot.pending_reset = true;
                 } else {
-                    reset_own(slot);
+                    reset_own(slot, inj);
                     observe(slot, inj, out.obs);
                 }
             } else {
