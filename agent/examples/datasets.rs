@@ -64,6 +64,13 @@ enum Command {
         /// Leave out the environment indicator.
         #[arg(long)]
         no_indicator: bool,
+        /// Number of spurious dims (default 3; 0 needs --copycat).
+        #[arg(long)]
+        num_spurious: Option<usize>,
+        /// Previous-action dims (copycat), as a CopycatConfig JSON, e.g.
+        /// `{}` or `{"envs": [0], "fill": -1.0}`.
+        #[arg(long, value_name = "JSON")]
+        copycat: Option<String>,
         /// CartPole's sutton_barto_reward.
         #[arg(long)]
         sutton_barto_reward: bool,
@@ -155,6 +162,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             policy_seed,
             noise_std,
             no_indicator,
+            num_spurious,
+            copycat,
             sutton_barto_reward,
             overwrite,
             dump: dump_path,
@@ -168,6 +177,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             config.env.spurious.indicator = !no_indicator;
             if let Some(std) = noise_std {
                 config.env.spurious.noise_std = std;
+            }
+            if let Some(k) = num_spurious {
+                config.env.spurious.num_spurious = k;
+            }
+            if let Some(js) = copycat {
+                config.env.spurious.copycat = Some(serde_json::from_str(&js)?);
             }
             config.info = DatasetInfo {
                 algorithm_name: Some(format!("uniform random (policy seed {policy_seed})")),

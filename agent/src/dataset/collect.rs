@@ -8,7 +8,9 @@
 //! [`SpuriousInjection::noise_rng`] of that seed, drawn in step order —
 //! exactly what the [`ibc_envs::Spurious`] wrapper of environment `e`
 //! observes when it is reset with the same seed and stepped with the same
-//! actions.
+//! actions. With copycat, the previous-action dims come from the recorded
+//! actions the same way ([`SpuriousInjection::record_action`]): `fill` in
+//! the first row, then each step's action as the task applied it.
 
 use ibc_envs::{Action, EnvSpec, ResetOptions, Seed, SpuriousInjection, Task, make};
 use serde_json::Value;
@@ -17,7 +19,7 @@ use super::env_spec::task_name;
 use super::{Actions, Dataset, DatasetError, DatasetInfo, DatasetMetadata, Episode, GymEnvSpec, validate_dataset_id};
 
 /// The metadata key under which a collected dataset stores its injection
-/// (mixing matrix, noise, indicator) as JSON.
+/// (mixing matrix, noise, previous-action dims, indicator) as JSON.
 pub const INJECTION_KEY: &str = "ibc_injection";
 
 /// An action a policy returns: an owned [`Action`].
@@ -132,7 +134,13 @@ pub fn dataset_for_env(
 ) -> Result<Dataset, DatasetError> {
     let base = make(&plain(spec))?;
     let base_space = base.observation_space();
-    let injection = SpuriousInjection::new(base.id(), base_space.dim(), env_index, &spec.spurious)?;
+    let injection = SpuriousInjection::with_action_space(
+        base.id(),
+        base_space.dim(),
+        base.action_space(),
+        env_index,
+        &spec.spurious,
+    )?;
     let dim = injection.obs_dim();
     let mut episodes = Vec::with_capacity(raw.len());
     for (i, ep) in raw.iter().enumerate() {
@@ -147,9 +155,17 @@ pub fn dataset_for_env(
             )));
         }
         let mut noise = SpuriousInjection::noise_rng(&Seed::from(seed));
+        let mut prev = injection.initial_prev();
         let mut observations = vec![0.0; (ep.len() + 1) * dim];
-        for (s, x) in ep.observations().chunks(ep.obs_dim()).zip(observations.chunks_mut(dim)) {
-            injection.inject(s, &mut noise, x);
+        let rows = ep.observations().chunks(ep.obs_dim()).zip(observations.chunks_mut(dim));
+        for (t, (s, x)) in rows.enumerate() {
+            if t > 0 {
+                let action = ep.actions().get(t - 1).ok_or_else(|| {
+                    DatasetError::InvalidDataset(format!("raw episode {i} has no action for step {}", t - 1))
+                })?;
+                injection.record_action(action, &mut prev);
+            }
+            injection.inject_with_prev(s, &prev, &mut noise, x);
         }
         episodes.push(Episode::new(
             i as u64,

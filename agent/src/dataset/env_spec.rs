@@ -10,7 +10,7 @@
 //! exactly the `make` keyword arguments that differ from the defaults. The
 //! entry point imports `ibc_gym`, so a fresh interpreter needs no import.
 
-use ibc_envs::{EnvSpec, LunarLanderConfig, SpuriousConfig, Task};
+use ibc_envs::{CopycatConfig, EnvSpec, LunarLanderConfig, SpuriousConfig, Task};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
@@ -123,7 +123,38 @@ fn spurious_kwargs(spec: &EnvSpec, kwargs: &mut Map<String, Value>) -> Result<()
     if cfg.indicator != def.indicator {
         kwargs.insert("indicator".into(), json!(cfg.indicator));
     }
+    if let Some(c) = &cfg.copycat {
+        kwargs.insert("copycat".into(), copycat_kwarg(c));
+    }
     Ok(())
+}
+
+/// The `copycat` keyword argument of `ibc_gym`: `True` for the defaults
+/// (copy in every environment, fill 0), else a dict of the fields that
+/// differ from them.
+fn copycat_kwarg(c: &CopycatConfig) -> Value {
+    let def = CopycatConfig::default();
+    if *c == def {
+        return Value::Bool(true);
+    }
+    let mut m = Map::new();
+    if let Some(envs) = &c.envs {
+        m.insert("envs".into(), json!(envs));
+    }
+    if c.fill != def.fill {
+        m.insert("fill".into(), json!(c.fill));
+    }
+    Value::Object(m)
+}
+
+/// The `copycat` keyword argument as `ibc_gym` takes it: `True`, `False`
+/// (none), `None` (none) or a dict with `envs` and `fill`.
+fn parse_copycat_kwarg(v: &Value) -> Result<Option<CopycatConfig>, serde_json::Error> {
+    match v {
+        Value::Null | Value::Bool(false) => Ok(None),
+        Value::Bool(true) => Ok(Some(CopycatConfig::default())),
+        other => serde_json::from_value(other.clone()).map(Some),
+    }
 }
 
 impl GymEnvSpec {
@@ -199,6 +230,12 @@ impl GymEnvSpec {
                 "num_spurious" | "source_dims" | "noise_std" | "indicator" => {
                     spurious.insert(key.clone(), v.clone());
                 }
+                "copycat" => {
+                    if let Some(c) = parse_copycat_kwarg(v).map_err(parse_err)? {
+                        let c = serde_json::to_value(c).map_err(parse_err)?;
+                        spurious.insert(key.clone(), c);
+                    }
+                }
                 _ => return Err(bad(format!("unknown kwarg {key:?}"))),
             }
         }
@@ -259,17 +296,49 @@ mod tests {
         lander.lunar_lander.turbulence_power = 0.5;
         let mut continuous = EnvSpec::new(Task::LunarLanderContinuous);
         continuous.lunar_lander.wind_power = 5.0;
+        let mut copycat = EnvSpec::new(Task::CartPole).with_env_index(1);
+        copycat.spurious.copycat = Some(CopycatConfig::default());
+        let mut copycat_custom = EnvSpec::new(Task::LunarLanderContinuous).with_env_index(2);
+        copycat_custom.spurious.num_spurious = 0;
+        copycat_custom.spurious.copycat = Some(CopycatConfig {
+            envs: Some(vec![0, 2]),
+            fill: -0.5,
+        });
         for spec in [
             custom,
             plain,
             EnvSpec::new(Task::Acrobot).with_env_index(0),
             lander,
             continuous,
+            copycat,
+            copycat_custom,
         ] {
             let gym = GymEnvSpec::from_env_spec(&spec).expect("spec");
             let back = GymEnvSpec::from_json(&gym.to_json()).expect("parses");
             assert_eq!(back.to_env_spec().expect("ibc spec"), spec);
         }
+    }
+
+    #[test]
+    fn copycat_kwargs_are_what_ibc_gym_takes() {
+        let mut spec = EnvSpec::new(Task::CartPole).with_env_index(0);
+        spec.spurious.copycat = Some(CopycatConfig::default());
+        let gym = GymEnvSpec::from_env_spec(&spec).expect("spec");
+        assert_eq!(gym.kwargs["copycat"], json!(true));
+        spec.spurious.copycat = Some(CopycatConfig { envs: None, fill: 2.0 });
+        let gym = GymEnvSpec::from_env_spec(&spec).expect("spec");
+        assert_eq!(gym.kwargs["copycat"], json!({"fill": 2.0}));
+        // False and None mean no copycat; unknown keys are refused.
+        let mut gym = GymEnvSpec::from_env_spec(&EnvSpec::new(Task::CartPole).with_env_index(0)).expect("spec");
+        for off in [json!(false), Value::Null] {
+            gym.kwargs.insert("copycat".into(), off);
+            assert_eq!(gym.to_env_spec().expect("spec").spurious.copycat, None);
+        }
+        gym.kwargs.insert("copycat".into(), json!({"fil": 1.0}));
+        assert!(matches!(
+            gym.to_env_spec(),
+            Err(DatasetError::UnsupportedEnvSpec { .. })
+        ));
     }
 
     #[test]

@@ -649,3 +649,66 @@ fn collection_rejects_bad_requests_before_rolling_out() {
         Err(DatasetError::InvalidDataset(_))
     ));
 }
+
+#[test]
+fn collection_with_copycat_holds_the_previous_actions_and_replays() {
+    for task in Task::ALL {
+        let mut config = CollectConfig::new(task, "copycat", 3);
+        config.base_seed = 40;
+        config.env.max_episode_steps = Some(40);
+        config.env.spurious.copycat = Some(ibc_envs::CopycatConfig {
+            envs: Some(vec![0, 3]),
+            fill: -1.0,
+        });
+        config.env_indices = vec![0, 1, 3];
+        let space = make(&config.env).expect("env").action_space().clone();
+        // (Datasets hold actions in the space only, so nothing is clipped.)
+        let datasets = collect(&config, &mut random_policy(space.clone(), 5)).expect("collect");
+        let n = task.obs_dim();
+        let m = match &space {
+            Space::Discrete(_) => 1,
+            Space::Box(b) => b.dim(),
+        };
+        for (ds, &e) in datasets.iter().zip(&config.env_indices) {
+            let spec = config.env.clone().with_env_index(e);
+            assert_eq!(ds.obs_dim(), n + 3 + m + 1);
+            assert_replays(&spec, ds);
+            let stored = collect::stored_injection(ds).expect("stored").expect("parses");
+            assert_eq!(stored, spec.injection().expect("injection").expect("some"));
+            assert_eq!(stored.copycat_range(), n + 3..n + 3 + m);
+            let gym = ds.metadata().env_spec.as_ref().expect("env spec");
+            assert_eq!(gym.to_env_spec().expect("ibc spec"), spec);
+            let copies = e != 1;
+            for ep in ds.episodes() {
+                assert_eq!(
+                    &ep.observation(0).expect("row 0")[n + 3..n + 3 + m],
+                    &vec![-1.0f32; m][..]
+                );
+                for t in 0..ep.len() {
+                    let dims = &ep.observation(t + 1).expect("row")[n + 3..n + 3 + m];
+                    let want: Vec<f32> = match ep.actions().get(t).expect("action") {
+                        _ if !copies => vec![-1.0; m],
+                        ibc_envs::Action::Discrete(a) => vec![a as f32],
+                        ibc_envs::Action::Continuous(a) => a.to_vec(),
+                    };
+                    assert_eq!(dims, &want[..], "{task} env {e} step {t}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn collection_with_copycat_and_no_spurious_dims() {
+    let mut config = CollectConfig::new(Task::Acrobot, "copycat", 2);
+    config.env.max_episode_steps = Some(20);
+    config.env.spurious.num_spurious = 0;
+    config.env.spurious.copycat = Some(ibc_envs::CopycatConfig::default());
+    config.env_indices = vec![1, 2];
+    let space = make(&config.env).expect("env").action_space().clone();
+    let datasets = collect(&config, &mut random_policy(space, 1)).expect("collect");
+    for (ds, &e) in datasets.iter().zip(&config.env_indices) {
+        assert_eq!(ds.obs_dim(), 6 + 1 + 1);
+        assert_replays(&config.env.clone().with_env_index(e), ds);
+    }
+}
