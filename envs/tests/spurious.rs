@@ -147,6 +147,7 @@ fn custom_sources_and_no_indicator() {
         train_mixing: vec![vec![1.0, -1.0]],
         noise_std: 0.0,
         indicator: false,
+        copycat: None,
     };
     let mut env = Spurious::new(TaskEnv::new(CartPole::default()), 0, &cfg).unwrap();
     let (x, _) = env.reset(Some(1), &ResetOptions::default()).unwrap();
