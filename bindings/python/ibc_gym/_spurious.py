@@ -4,13 +4,61 @@ from __future__ import annotations
 
 import json
 import numbers
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 #: The keyword arguments that configure the injection, with their meaning.
-SPURIOUS_KWARGS = ("num_spurious", "source_dims", "train_mixing", "noise_std", "indicator")
+SPURIOUS_KWARGS = ("num_spurious", "source_dims", "train_mixing", "noise_std", "indicator", "copycat")
+
+#: The keys of a ``copycat`` dict.
+COPYCAT_KEYS = ("envs", "fill")
+
+
+def copycat_config(copycat: Any) -> dict[str, Any] | None:
+    """The Rust ``CopycatConfig`` of the ``copycat`` kwarg, or None for none.
+
+    ``copycat`` is None or False (no previous-action dims), True (copy the
+    previous action in every environment, fill 0.0) or a dict with ``envs``
+    (the environment indices that copy, None for all; the others read
+    ``fill``) and ``fill`` (the value right after reset, a finite float).
+    Raises TypeError for values of the wrong type and ValueError for bad
+    values.
+    """
+    if copycat is None or copycat is False or (isinstance(copycat, np.bool_) and not copycat):
+        return None
+    if copycat is True or isinstance(copycat, np.bool_):
+        return {}
+    if not isinstance(copycat, Mapping):
+        raise TypeError(
+            f"copycat must be a bool, None or a dict with keys {list(COPYCAT_KEYS)}, got {copycat!r} ({type(copycat)})"
+        )
+    unknown = sorted(str(k) for k in copycat if k not in COPYCAT_KEYS)
+    if unknown:
+        raise TypeError(f"copycat got unknown keys {unknown}; expected some of {list(COPYCAT_KEYS)}")
+    cfg: dict[str, Any] = {}
+    envs = copycat.get("envs")
+    if envs is not None:
+        if isinstance(envs, (str, bytes, Mapping)) or not isinstance(envs, (Sequence, np.ndarray)):
+            raise TypeError(f"copycat envs must be a list of environment indices or None, got {envs!r}")
+        out = []
+        for e in envs:
+            if isinstance(e, (bool, np.bool_)) or not isinstance(e, numbers.Integral):
+                raise TypeError(f"copycat envs must hold ints, got {e!r} ({type(e)})")
+            if not 0 <= int(e) < 2**32:
+                raise ValueError(f"copycat envs must be environment indices in [0, 2**32), got {int(e)}")
+            out.append(int(e))
+        cfg["envs"] = out
+    if "fill" in copycat:
+        fill = copycat["fill"]
+        if isinstance(fill, (bool, np.bool_)) or not isinstance(fill, numbers.Real):
+            raise TypeError(f"copycat fill must be a float, got {fill!r} ({type(fill)})")
+        fill = float(fill)
+        if not (np.isfinite(fill) and abs(fill) <= float(np.finfo(np.float32).max)):
+            raise ValueError(f"copycat fill must be a finite float32 value, got {fill}")
+        cfg["fill"] = fill
+    return cfg
 
 
 def check_env_index(env_index: Any) -> int | None:
@@ -32,6 +80,7 @@ def spurious_json(
     train_mixing: Sequence[Any] | None,
     noise_std: float | None,
     indicator: bool | None,
+    copycat: Any = None,
 ) -> str | None:
     """The JSON ``SpuriousConfig`` for the Rust core, or None for defaults.
 
@@ -39,10 +88,13 @@ def spurious_json(
     ``env_index`` (they would silently do nothing) and TypeError for values
     of the wrong type.
     """
+    copy_cfg = copycat_config(copycat)
     given = {
         k: v
         for k, v in zip(
-            SPURIOUS_KWARGS, (num_spurious, source_dims, train_mixing, noise_std, indicator), strict=True
+            SPURIOUS_KWARGS,
+            (num_spurious, source_dims, train_mixing, noise_std, indicator, copy_cfg),
+            strict=True,
         )
         if v is not None
     }
@@ -56,8 +108,8 @@ def spurious_json(
     if num_spurious is not None:
         if isinstance(num_spurious, bool) or not isinstance(num_spurious, numbers.Integral):
             raise TypeError(f"num_spurious must be an int, got {num_spurious!r}")
-        if num_spurious < 1:
-            raise ValueError(f"num_spurious must be at least 1, got {num_spurious}")
+        if num_spurious < 0 or (num_spurious == 0 and copy_cfg is None):
+            raise ValueError(f"num_spurious must be at least 1 (0 only with copycat), got {num_spurious}")
         cfg["num_spurious"] = int(num_spurious)
     if source_dims is not None:
         dims = [int(d) for d in source_dims]
@@ -83,6 +135,8 @@ def spurious_json(
         if not isinstance(indicator, (bool, np.bool_)):
             raise TypeError(f"indicator must be a bool, got {indicator!r}")
         cfg["indicator"] = bool(indicator)
+    if copy_cfg is not None:
+        cfg["copycat"] = copy_cfg
     # Fields not given keep the Rust defaults (serde `default`), except the
     # mixing matrices, whose default shape follows num_spurious = 3.
     return json.dumps(cfg)

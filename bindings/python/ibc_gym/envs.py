@@ -4,7 +4,8 @@ Each class mirrors its gymnasium counterpart (spaces, reward, reset
 options, render modes, the warnings it logs) and adds the multi-environment
 injection: ``env_index=None`` is the plain task; ``env_index=e`` appends
 the spurious dims and the indicator of environment ``e`` (0 and 1 are the
-training environments, any ``e >= 2`` is unseen).
+training environments, any ``e >= 2`` is unseen), and with ``copycat`` the
+previous action between them.
 """
 
 from __future__ import annotations
@@ -78,7 +79,17 @@ def seed_words(seed: int) -> list[int]:
 
 
 class RustEnv(gym.Env[np.ndarray, Any]):
-    """Common base of the Rust-backed environments (not registered itself)."""
+    """Common base of the Rust-backed environments (not registered itself).
+
+    Injection kwargs (need ``env_index``): ``num_spurious``, ``source_dims``,
+    ``train_mixing``, ``noise_std``, ``indicator`` and ``copycat``: de Haan
+    et al.'s copycat case, dims holding the previous action between the
+    spurious dims and the indicator (one for a Discrete space, the action
+    dim for a Box, clipped to the bounds). ``copycat=True`` copies in every
+    environment; ``copycat={"envs": [0, 1], "fill": 0.0}`` copies in the
+    listed environments only, the others (and every env right after reset)
+    reading ``fill``. With copycat, ``num_spurious`` may be 0.
+    """
 
     _task: ClassVar[str]
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -93,12 +104,13 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         train_mixing: list[Any] | None = None,
         noise_std: float | None = None,
         indicator: bool | None = None,
+        copycat: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         env_index = check_env_index(env_index)
-        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat)
         self._init_kwargs = dict(
             render_mode=render_mode,
             env_index=env_index,
@@ -107,6 +119,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             train_mixing=train_mixing,
             noise_std=noise_std,
             indicator=indicator,
+            copycat=copycat,
             **task_kwargs,
         )
         self.render_mode = render_mode

@@ -85,6 +85,7 @@ class RustVectorEnv(VectorEnv):
         train_mixing: list[Any] | None = None,
         noise_std: float | None = None,
         indicator: bool | None = None,
+        copycat: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
@@ -108,12 +109,13 @@ class RustVectorEnv(VectorEnv):
             train_mixing=train_mixing,
             noise_std=noise_std,
             indicator=indicator,
+            copycat=copycat,
             **task_kwargs,
         )
         mode = _mode(autoreset_mode)
         rng_mode = rng_mode or self._default_rng_mode
         env_index = check_env_index(env_index)
-        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat)
         self._core = _core.VectorEnv(
             self._task,
             num_envs,
