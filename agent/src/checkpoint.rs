@@ -14,6 +14,7 @@
 //!   "n_actions": 2,
 //!   "input": {"kind": "full"},       // or {"kind": "graph", "mask": [true, ...]}
 //!   "activation": "elu",
+//!   "feature_activation": false,     // the activation also applied to f(x)
 //!   "encoder": [{"shape": [8, 64], "weights": [...], "bias": [...]}, ...],
 //!   "head": [...],
 //!   "config": { ... },               // the method's config, every field
@@ -188,6 +189,8 @@ struct Record {
     n_actions: usize,
     input: PolicyInput,
     activation: Activation,
+    #[serde(default)]
+    feature_activation: bool,
     encoder: Vec<LayerRecord>,
     head: Vec<LayerRecord>,
     config: Value,
@@ -242,6 +245,7 @@ impl PolicyCheckpoint {
             n_actions: self.net.n_actions(),
             input: self.input.clone(),
             activation: self.net.encoder.activation(),
+            feature_activation: self.net.feature_activation.is_some(),
             encoder: layers_of(&self.net.encoder),
             head: layers_of(&self.net.head),
             config: self.config.clone(),
@@ -270,6 +274,7 @@ impl PolicyCheckpoint {
         let net = DensePolicyNet::new(
             net_of(r.encoder, r.activation, "encoder")?,
             net_of(r.head, r.activation, "head")?,
+            r.feature_activation.then_some(r.activation),
         )
         .map_err(|e| CheckpointError::Network(e.to_string()))?;
         let want_in = r.input.input_dim(r.obs_dim);

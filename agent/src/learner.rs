@@ -326,6 +326,9 @@ pub struct PolicyNetConfig {
     pub head_hidden: Vec<usize>,
     /// Nonlinearity.
     pub activation: Activation,
+    /// Apply the nonlinearity to `f(x)` too (off in the reference, where
+    /// `f(x)` is linear; on, the network is one plain MLP).
+    pub feature_activation: bool,
 }
 
 impl Default for PolicyNetConfig {
@@ -336,6 +339,7 @@ impl Default for PolicyNetConfig {
             feature_dim: 16,
             head_hidden: vec![64, 64],
             activation: Activation::Elu,
+            feature_activation: false,
         }
     }
 }
@@ -354,6 +358,21 @@ impl PolicyNetConfig {
         }
     }
 
+    /// A plain MLP `in -> hidden... -> |A|` with `activation` after every
+    /// hidden layer (the last hidden layer is the feature).
+    pub fn mlp(hidden: &[usize], activation: Activation) -> Result<Self, LearnError> {
+        let (&last, rest) = hidden
+            .split_last()
+            .ok_or_else(|| LearnError::Config("an MLP needs at least one hidden layer".into()))?;
+        Ok(Self {
+            encoder_hidden: rest.to_vec(),
+            feature_dim: last,
+            head_hidden: Vec::new(),
+            activation,
+            feature_activation: true,
+        })
+    }
+
     /// Checks the widths.
     pub fn validate(&self) -> Result<(), LearnError> {
         if self.feature_dim == 0 || self.encoder_hidden.contains(&0) || self.head_hidden.contains(&0) {
@@ -368,6 +387,8 @@ impl PolicyNetConfig {
 pub struct PolicyNet {
     encoder: Mlp,
     head: Mlp,
+    #[module(skip)]
+    feature_activation: Option<Activation>,
 }
 
 impl PolicyNet {
@@ -376,12 +397,18 @@ impl PolicyNet {
         Ok(Self {
             encoder: Mlp::from_dense(&dense.encoder, device)?,
             head: Mlp::from_dense(&dense.head, device)?,
+            feature_activation: dense.feature_activation,
         })
     }
 
     /// Logits of a batch `[n, input] -> [n, |A|]`.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        self.head.forward(self.encoder.forward(x))
+        let f = self.encoder.forward(x);
+        let f = match self.feature_activation {
+            Some(act) => act.tensor(f),
+            None => f,
+        };
+        self.head.forward(f)
     }
 
     /// The sum of squares of every weight and bias.
@@ -394,6 +421,7 @@ impl PolicyNet {
         Ok(DensePolicyNet {
             encoder: self.encoder.to_dense()?,
             head: self.head.to_dense()?,
+            feature_activation: self.feature_activation,
         })
     }
 }
@@ -405,6 +433,8 @@ pub struct DensePolicyNet {
     pub encoder: DenseMlp,
     /// `f(x) -> logits`.
     pub head: DenseMlp,
+    /// The nonlinearity applied to `f(x)`, if any.
+    pub feature_activation: Option<Activation>,
 }
 
 impl DensePolicyNet {
@@ -414,11 +444,11 @@ impl DensePolicyNet {
         config.validate()?;
         let encoder = DenseMlp::init(input, config.feature_dim, &config.encoder(), rng)?;
         let head = DenseMlp::init(config.feature_dim, n_actions, &config.head(), rng)?;
-        Self::new(encoder, head)
+        Self::new(encoder, head, config.feature_activation.then_some(config.activation))
     }
 
     /// Checks that the head reads the encoder's output.
-    pub fn new(encoder: DenseMlp, head: DenseMlp) -> Result<Self, LearnError> {
+    pub fn new(encoder: DenseMlp, head: DenseMlp, feature_activation: Option<Activation>) -> Result<Self, LearnError> {
         if encoder.output_dim() != head.input_dim() {
             return Err(LearnError::Network(NnError::Shape(format!(
                 "the encoder gives {} features, the head reads {}",
@@ -426,7 +456,11 @@ impl DensePolicyNet {
                 head.input_dim()
             ))));
         }
-        Ok(Self { encoder, head })
+        Ok(Self {
+            encoder,
+            head,
+            feature_activation,
+        })
     }
 
     /// Input width.
@@ -444,13 +478,22 @@ impl DensePolicyNet {
         PolicyScratch {
             encoder: self.encoder.scratch(),
             head: self.head.scratch(),
+            feature: vec![0.0; self.encoder.output_dim()],
         }
     }
 
     /// The logits of one input. Allocates nothing.
     pub fn logits<'s>(&self, x: &[f32], scratch: &'s mut PolicyScratch) -> &'s [f32] {
         let f = self.encoder.forward(x, &mut scratch.encoder);
-        self.head.forward(f, &mut scratch.head)
+        match self.feature_activation {
+            None => self.head.forward(f, &mut scratch.head),
+            Some(act) => {
+                for (o, &v) in scratch.feature.iter_mut().zip(f) {
+                    *o = act.apply(v);
+                }
+                self.head.forward(&scratch.feature, &mut scratch.head)
+            }
+        }
     }
 }
 
@@ -459,6 +502,7 @@ impl DensePolicyNet {
 pub struct PolicyScratch {
     encoder: Scratch,
     head: Scratch,
+    feature: Vec<f32>,
 }
 
 /// The training rows as tensors on one device: observations `[n, d]`,
@@ -629,6 +673,36 @@ mod tests {
         let y = dense.logits(&x, &mut s);
         for (a, b) in y.iter().zip(&out) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        // A plain MLP: 5 -> 64 -> relu -> 64 -> relu -> 3.
+        let cfg = PolicyNetConfig::mlp(&[64, 64], Activation::Relu).unwrap();
+        let mlp = DensePolicyNet::init(5, 3, &cfg, &mut rng).unwrap();
+        let widths: Vec<usize> = mlp
+            .encoder
+            .layers()
+            .iter()
+            .chain(mlp.head.layers())
+            .map(|l| l.output)
+            .collect();
+        assert_eq!(widths, vec![64, 64, 3]);
+        let burn_mlp = PolicyNet::from_dense(&mlp, &device).unwrap();
+        assert_eq!(burn_mlp.to_dense().unwrap(), mlp);
+        let out = burn_mlp
+            .forward(Tensor::from_data(TensorData::new(x.clone(), [1, 5]), &device))
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap();
+        let mut s = mlp.scratch();
+        // Same function as the DenseMlp chain with the activation between.
+        let chain = DenseMlp::new(
+            mlp.encoder.layers().iter().chain(mlp.head.layers()).cloned().collect(),
+            Activation::Relu,
+        )
+        .unwrap();
+        let mut cs = chain.scratch();
+        let want = chain.forward(&x, &mut cs).to_vec();
+        for ((a, b), w) in mlp.logits(&x, &mut s).iter().zip(&out).zip(&want) {
+            assert!((a - b).abs() < 1e-5 && (a - w).abs() < 1e-6, "{a} vs {b} vs {w}");
         }
     }
 }

@@ -48,7 +48,8 @@ pub enum Activation {
 }
 
 impl Activation {
-    fn tensor<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
+    /// The activation of every element of a tensor.
+    pub fn tensor<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
         match self {
             Activation::Relu => activation::relu(x),
             Activation::Elu => activation::elu(x, 1.0),

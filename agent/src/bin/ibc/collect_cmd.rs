@@ -4,11 +4,11 @@ use std::path::PathBuf;
 
 use clap::Args;
 use ibc_agent::dataset::{CollectConfig, PolicyAction, WriteOptions, collect};
-use ibc_agent::envs::{Action, Task, make};
+use ibc_agent::envs::{Action, SpuriousConfig, Task, make};
 use ibc_agent::expert::{Expert, shipped};
 use ibc_agent::policy::{Policy, RandomPolicy};
 
-use crate::{CliError, parse_task};
+use crate::{CliError, parse_spurious, parse_task};
 
 /// Arguments of `ibc collect`.
 #[derive(Debug, Args)]
@@ -31,6 +31,11 @@ pub struct CollectArgs {
     /// train, 2 and up unseen).
     #[arg(long, value_name = "E,...", value_delimiter = ',', default_values_t = [0u32, 1])]
     env_indices: Vec<u32>,
+    /// The injection scheme (inline JSON or a JSON file; SpuriousConfig's
+    /// fields, defaults for the rest), e.g. '{"num_spurious": 0, "copycat":
+    /// {}}' for de Haan's copycat case.
+    #[arg(long, value_name = "JSON", value_parser = parse_spurious)]
+    spurious: Option<SpuriousConfig>,
     /// Root folder of the datasets (what minari reads as
     /// MINARI_DATASETS_PATH).
     #[arg(long, value_name = "DIR", default_value = "datasets")]
@@ -69,6 +74,9 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
     };
     let mut config = CollectConfig::new(args.task, args.name.as_deref().unwrap_or(kind), args.episodes);
     config.base_seed = args.seed;
+    if let Some(sp) = &args.spurious {
+        config.env.spurious = sp.clone();
+    }
     config.env_indices = args.env_indices.clone();
     config.version = args.version;
     let mut act = |s: &[f32]| match policy.act(s) {

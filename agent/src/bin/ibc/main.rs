@@ -15,7 +15,7 @@ use clap::{Parser, Subcommand};
 use ibc_agent::checkpoint::CheckpointError;
 use ibc_agent::dataset::DatasetError;
 use ibc_agent::dqn::DqnError;
-use ibc_agent::envs::{EnvError, Task};
+use ibc_agent::envs::{EnvError, SpuriousConfig, Task};
 use ibc_agent::expert::ExpertError;
 use ibc_agent::learner::LearnError;
 use thiserror::Error;
@@ -84,6 +84,18 @@ pub enum CliError {
 /// Parses a task name (`cartpole`, `CartPole-v1`, `ibc_gym/Acrobot-v1`, ...).
 pub fn parse_task(s: &str) -> Result<Task, String> {
     s.parse::<Task>().map_err(|e| e.to_string())
+}
+
+/// Parses an injection scheme given as inline JSON (`{"num_spurious": 0,
+/// "copycat": {}}`) or as the path of a JSON file; fields left out keep
+/// their defaults.
+pub fn parse_spurious(s: &str) -> Result<SpuriousConfig, String> {
+    let text = if s.trim_start().starts_with('{') {
+        s.to_string()
+    } else {
+        std::fs::read_to_string(s).map_err(|e| format!("{s}: {e}"))?
+    };
+    serde_json::from_str(&text).map_err(|e| format!("invalid injection scheme: {e}"))
 }
 
 /// The command line as typed, with the program shown as `ibc` (recorded in

@@ -5,12 +5,12 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use ibc_agent::checkpoint::Method;
 use ibc_agent::dataset::{Dataset, dataset_id};
-use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
 use ibc_agent::expert::shipped;
 use ibc_agent::learner::Demonstrations;
 use ibc_agent::train::{MethodConfig, demonstrations, train};
 
-use crate::{CliError, command_line, parse_task};
+use crate::{CliError, command_line, parse_spurious, parse_task};
 
 /// Arguments of `ibc train`.
 #[derive(Debug, Args)]
@@ -28,6 +28,12 @@ pub struct TrainArgs {
     /// Training environments, comma-separated.
     #[arg(long, value_name = "E,...", value_delimiter = ',', default_values_t = [0u32, 1])]
     envs: Vec<u32>,
+    /// The injection scheme (inline JSON or a JSON file; SpuriousConfig's
+    /// fields, defaults for the rest), e.g. '{"num_spurious": 0, "copycat":
+    /// {}}' for de Haan's copycat case: one dim holding the previous action.
+    /// In-memory demonstrations only (datasets carry their own).
+    #[arg(long, value_name = "JSON", value_parser = parse_spurious)]
+    spurious: Option<SpuriousConfig>,
     /// Train on the plain task (true state only, no injection): the oracle
     /// line of the paper's figures. Ignores --envs.
     #[arg(long)]
@@ -94,6 +100,15 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         config.bc_mut().updates = updates;
     }
     let env_indices: Vec<u32> = if args.plain { Vec::new() } else { args.envs.clone() };
+    let mut family = EnvSpec::new(args.task);
+    if let Some(sp) = &args.spurious {
+        if args.data.is_some() || args.plain {
+            return Err(CliError::Usage(
+                "--spurious shapes in-memory demonstrations; datasets and --plain carry their own".into(),
+            ));
+        }
+        family.spurious = sp.clone();
+    }
     let datasets: Vec<Dataset> = match &args.data {
         Some(root) => {
             if args.plain {
@@ -109,7 +124,7 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         None => {
             let mut expert = shipped::load(args.task)?.policy();
             demonstrations(
-                &EnvSpec::new(args.task),
+                &family,
                 &env_indices,
                 args.trajectories,
                 args.demo_seed,
@@ -119,7 +134,11 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
     };
     let refs: Vec<&Dataset> = datasets.iter().collect();
     let demos = Demonstrations::from_datasets(&refs, Some(args.trajectories))?;
-    let mut env = EnvSpec::new(args.task);
+    let mut env = match (&args.data, datasets.first().and_then(|d| d.metadata().env_spec.as_ref())) {
+        // Datasets say which injection made them.
+        (Some(_), Some(gym)) => gym.to_env_spec()?,
+        _ => family,
+    };
     env.env_index = env_indices.first().copied();
     let selection_env = if args.plain {
         None
