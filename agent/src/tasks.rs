@@ -41,8 +41,7 @@ pub fn info(task: Task) -> TaskInfo {
             name: "lunarlander",
             target_return: 270.0,
             render_fps: 50,
-            // Not trained yet (issue 4).
-            shipped_expert: None,
+            shipped_expert: Some(include_str!("../../experts/lunarlander.json")),
         },
         // DQN needs discrete actions: this task has no DQN expert.
         Task::LunarLanderContinuous => TaskInfo {

@@ -24,7 +24,7 @@ pub enum ExpertCommand {
 /// Arguments of `ibc expert train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task: cartpole or acrobot.
+    /// Task: cartpole, acrobot or lunarlander.
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Where to write the expert file [default: experts/TASK.json, the
@@ -54,7 +54,7 @@ pub struct TrainArgs {
 /// Arguments of `ibc expert eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Task: cartpole or acrobot.
+    /// Task: cartpole, acrobot or lunarlander.
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Expert file [default: the task's shipped expert, built into this
