@@ -1,6 +1,7 @@
-//! The shipped experts reach their targets (SPEC §5, issue 4) greedily on
-//! the evaluation seeds, in every environment, and the plain f32 network
-//! that runs them picks the same actions as the burn network.
+//! The shipped experts reach their targets (SPEC §5, issue 4; LunarLander:
+//! its measured score, below the paper's) greedily on the evaluation seeds,
+//! in every environment, and the plain f32 network that runs them picks the
+//! same actions as the burn network.
 
 use burn::tensor::{Tensor, TensorData};
 use ibc_agent::envs::{Action, EnvSpec, ResetOptions, Task, make};
@@ -31,6 +32,26 @@ fn acrobot_expert_reaches_the_paper_score() {
     let s = eval(Task::Acrobot, None, 100);
     println!("Acrobot expert: {:.2} ± {:.2}", s.mean, s.std);
     assert!(s.mean >= -87.0, "{:.2} ± {:.2}", s.mean, s.std);
+}
+
+#[test]
+fn lunarlander_expert_keeps_its_measured_score() {
+    // All 100 evaluation episodes (seeds 0-99, ~30k steps, ~1.5 s in the
+    // test profile). Measured for the shipped file with `ibc expert eval
+    // --task lunarlander`: 255.96 ± 31.58, every episode >= 128 (4 hit the
+    // time limit), 95 of 100 >= 200 (README, "Experts"). That is below the
+    // paper's 271.71 ± 17.88 and issue 4's 272, which this expert does not
+    // reach; the thresholds guard against a regression in the env, the file
+    // or inference, with a little room.
+    let s = eval(Task::LunarLander, None, 100);
+    let returns = s.returns();
+    let solved = returns.iter().filter(|&&r| r >= 200.0).count();
+    println!(
+        "LunarLander expert: {:.2} ± {:.2}, {solved} of 100 >= 200",
+        s.mean, s.std
+    );
+    assert!(s.mean >= 250.0, "{:.2} ± {:.2}", s.mean, s.std);
+    assert!(solved >= 90, "{solved} of 100 episodes >= 200");
 }
 
 #[test]
