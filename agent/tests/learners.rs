@@ -10,7 +10,7 @@ use ibc_agent::bc::BcConfig;
 use ibc_agent::ccil::{CcilConfig, GraphSelection, PolicyExecution};
 use ibc_agent::checkpoint::{Method, PolicyCheckpoint};
 use ibc_agent::dataset::Dataset;
-use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::envs::{CopycatConfig, EnvSpec, SpuriousConfig, Task};
 use ibc_agent::expert::shipped;
 use ibc_agent::learner::Demonstrations;
 use ibc_agent::rollout::{EVAL_SEED, evaluate_parallel};
@@ -19,15 +19,12 @@ use ibc_agent::train::{MethodConfig, demonstrations, train};
 const DEMO_SEED: u64 = 1000;
 
 fn cartpole_demos(env_indices: &[u32], trajectories: usize) -> Demonstrations {
-    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
-    let datasets = demonstrations(
-        &EnvSpec::new(Task::CartPole),
-        env_indices,
-        trajectories,
-        DEMO_SEED,
-        &mut expert,
-    )
-    .unwrap();
+    demos_in(&EnvSpec::new(Task::CartPole), env_indices, trajectories)
+}
+
+fn demos_in(family: &EnvSpec, env_indices: &[u32], trajectories: usize) -> Demonstrations {
+    let mut expert = shipped::load(family.task).unwrap().policy();
+    let datasets = demonstrations(family, env_indices, trajectories, DEMO_SEED, &mut expert).unwrap();
     let refs: Vec<&Dataset> = datasets.iter().collect();
     Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
 }
@@ -138,4 +135,61 @@ fn a_trained_policy_survives_its_file() {
     assert_eq!(a, b);
     let stored: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
     assert_eq!(stored, config, "the file carries the whole configuration");
+}
+
+/// de Haan et al.'s copycat case: x = [s, previous action, e]. With the
+/// full CartPole state the previous action alone does not confuse BC
+/// (measured: 500 in every environment, also when environment 3 reads 0 or
+/// 3 in its place), so the test uses the shift where it does: the dim
+/// copies the previous action in the training environments and reads -3 in
+/// environment 3 (a broken "brake light").
+#[test]
+fn ccil_drops_the_previous_action_when_it_misleads() {
+    let mut family = EnvSpec::new(Task::CartPole);
+    family.spurious = SpuriousConfig {
+        num_spurious: 0,
+        copycat: Some(CopycatConfig {
+            envs: Some(vec![0, 1]),
+            fill: -3.0,
+        }),
+        ..SpuriousConfig::default()
+    };
+    let demos = demos_in(&family, &[0, 1], 10);
+    assert_eq!(demos.dim(), 6, "4 true dims, the previous action, the indicator");
+    let train_env = family.clone().with_env_index(0);
+    let bc = train(
+        &demos,
+        &MethodConfig::default_for(Method::Bc),
+        Some(&train_env),
+        None,
+        "test",
+    )
+    .unwrap();
+    let ccil = train(
+        &demos,
+        &MethodConfig::default_for(Method::Ccil),
+        Some(&train_env),
+        Some(3),
+        "test",
+    )
+    .unwrap();
+    let graph: Vec<bool> = serde_json::from_value(ccil.report["selection"]["graph"].clone()).unwrap();
+    // Measured with `ibc train --spurious` (demonstrations from seed 0)
+    // over training seeds 0-3: the selection (20 episodes in environment 3)
+    // dropped dim 4 for seeds 0, 1 and 2 and kept it for seed 3; BC scored
+    // 452.9, 326.5, 116.7 and 213.8 in environment 3 and 500 in training.
+    // Here (demonstrations from seed 1000, training seed 0) the selection
+    // drops it too, and keeps the true dims.
+    assert!(!graph[4], "the previous-action dim was kept: {graph:?}");
+    assert!(graph[..4].iter().all(|&g| g), "true dims dropped: {graph:?}");
+    let ccil_unseen = score(&ccil, Some(3), 30);
+    assert!(ccil_unseen >= 475.0, "CCIL in environment 3: {ccil_unseen}");
+    // BC's drop depends on the demonstrations: with these it scores 500 on
+    // seeds 0-29 of environment 3 (with those of seed 0, 452.9 on 0-49), so
+    // the test asserts only that CCIL does not do worse.
+    let bc_unseen = score(&bc, Some(3), 30);
+    assert!(
+        ccil_unseen >= bc_unseen,
+        "CCIL {ccil_unseen} < BC {bc_unseen} in environment 3"
+    );
 }

@@ -123,18 +123,15 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         }
         None => {
             let mut expert = shipped::load(args.task)?.policy();
-            demonstrations(
-                &family,
-                &env_indices,
-                args.trajectories,
-                args.demo_seed,
-                &mut expert,
-            )?
+            demonstrations(&family, &env_indices, args.trajectories, args.demo_seed, &mut expert)?
         }
     };
     let refs: Vec<&Dataset> = datasets.iter().collect();
     let demos = Demonstrations::from_datasets(&refs, Some(args.trajectories))?;
-    let mut env = match (&args.data, datasets.first().and_then(|d| d.metadata().env_spec.as_ref())) {
+    let mut env = match (
+        &args.data,
+        datasets.first().and_then(|d| d.metadata().env_spec.as_ref()),
+    ) {
         // Datasets say which injection made them.
         (Some(_), Some(gym)) => gym.to_env_spec()?,
         _ => family,
