@@ -46,7 +46,7 @@ fn main() {
         best = best.max(updates as f64 / fitted.report.wall_seconds);
     }
     println!(
-        "{{\"impl\": \"ibc (burn {}, flex)\", \"hidden\": \"{hidden}\", \"batch\": {}, \"updates\": {updates}, \"updates_per_s\": {best:.1}}}",
-        "0.22", config.batch_size
+        "{{\"impl\": \"ibc (burn 0.22, flex)\", \"hidden\": \"{hidden}\", \"batch\": {}, \"updates\": {updates}, \"updates_per_s\": {best:.1}}}",
+        config.batch_size
     );
 }
