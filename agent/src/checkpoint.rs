@@ -26,7 +26,6 @@
 //! Floats are written shortest-roundtrip, so a round trip gives the exact
 //! bits; files are written atomically ([`crate::atomic`]).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use ibc_envs::{Action, EnvSpec, Task};
@@ -34,8 +33,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use thiserror::Error;
 
+use crate::jsonfile::{JsonFault, LayerRecord, layer_records, network, save_text};
 use crate::learner::{DensePolicyNet, PolicyScratch, greedy};
-use crate::nn::{Activation, DenseLayer, DenseMlp};
+use crate::nn::{Activation, DenseMlp};
 use crate::policy::Policy;
 
 /// The `format` field of every policy file.
@@ -172,14 +172,6 @@ pub struct PolicyCheckpoint {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct LayerRecord {
-    shape: [usize; 2],
-    weights: Vec<f32>,
-    bias: Vec<f32>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct Record {
     format: String,
     version: u64,
@@ -198,38 +190,14 @@ struct Record {
     command: String,
 }
 
-fn layers_of(net: &DenseMlp) -> Vec<LayerRecord> {
-    net.layers()
-        .iter()
-        .map(|l| LayerRecord {
-            shape: [l.input, l.output],
-            weights: l.weights.clone(),
-            bias: l.bias.clone(),
-        })
-        .collect()
-}
-
 fn net_of(layers: Vec<LayerRecord>, activation: Activation, part: &str) -> Result<DenseMlp, CheckpointError> {
-    let layers = layers
-        .into_iter()
-        .map(|l| DenseLayer {
-            input: l.shape[0],
-            output: l.shape[1],
-            weights: l.weights,
-            bias: l.bias,
-        })
-        .collect();
-    DenseMlp::new(layers, activation).map_err(|e| CheckpointError::Network(format!("{part}: {e}")))
+    network(layers, activation).map_err(|e| CheckpointError::Network(format!("{part}: {e}")))
 }
 
 fn json_error(e: serde_json::Error) -> CheckpointError {
-    if e.is_eof() {
-        CheckpointError::Truncated {
-            line: e.line(),
-            column: e.column(),
-        }
-    } else {
-        CheckpointError::Corrupt(e.to_string())
+    match JsonFault::from(e) {
+        JsonFault::Truncated { line, column } => CheckpointError::Truncated { line, column },
+        JsonFault::Corrupt(m) => CheckpointError::Corrupt(m),
     }
 }
 
@@ -246,8 +214,8 @@ impl PolicyCheckpoint {
             input: self.input.clone(),
             activation: self.net.encoder.activation(),
             feature_activation: self.net.feature_activation.is_some(),
-            encoder: layers_of(&self.net.encoder),
-            head: layers_of(&self.net.head),
+            encoder: layer_records(&self.net.encoder),
+            head: layer_records(&self.net.head),
             config: self.config.clone(),
             report: self.report.clone(),
             command: self.command.clone(),
@@ -327,8 +295,7 @@ impl PolicyCheckpoint {
 
     /// Writes the file atomically.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let text = self.to_json()?;
-        crate::atomic::write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(|source| CheckpointError::Io {
+        save_text(path, &self.to_json()?).map_err(|source| CheckpointError::Io {
             path: path.to_path_buf(),
             source,
         })

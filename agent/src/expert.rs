@@ -24,7 +24,6 @@
 //! back the exact bits. Files are written atomically ([`crate::atomic`]), so
 //! a crash never leaves half a file under the final name.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use ibc_envs::Task;
@@ -32,7 +31,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::dqn::{Checkpoint, DqnConfig, SelectionConfig, StopReason, Trained};
-use crate::nn::{Activation, DenseLayer, DenseMlp, NnError};
+use crate::jsonfile::{JsonFault, LayerRecord, layer_records, network, save_text};
+use crate::nn::{Activation, DenseMlp, NnError};
 use crate::policy::GreedyQ;
 
 /// The `format` field of every expert file.
@@ -145,15 +145,6 @@ pub struct Evaluation {
     pub std: f64,
 }
 
-/// A layer as stored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct LayerRecord {
-    shape: [usize; 2],
-    weights: Vec<f32>,
-    bias: Vec<f32>,
-}
-
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -232,16 +223,7 @@ impl Expert {
             activation: self.q_net.activation(),
             config: self.config.clone(),
             training: self.training.clone(),
-            layers: self
-                .q_net
-                .layers()
-                .iter()
-                .map(|l| LayerRecord {
-                    shape: [l.input, l.output],
-                    weights: l.weights.clone(),
-                    bias: l.bias.clone(),
-                })
-                .collect(),
+            layers: layer_records(&self.q_net),
         };
         let mut text = serde_json::to_string_pretty(&record).map_err(|e| ExpertError::Corrupt(e.to_string()))?;
         text.push('\n');
@@ -268,17 +250,7 @@ impl Expert {
                 record.algorithm
             )));
         }
-        let layers = record
-            .layers
-            .into_iter()
-            .map(|l| DenseLayer {
-                input: l.shape[0],
-                output: l.shape[1],
-                weights: l.weights,
-                bias: l.bias,
-            })
-            .collect();
-        let q_net = DenseMlp::new(layers, record.activation)?;
+        let q_net = network(record.layers, record.activation)?;
         if q_net.input_dim() != record.obs_dim || q_net.output_dim() != record.n_actions {
             return Err(ExpertError::Network(format!(
                 "layers map {} inputs to {} outputs, the header says obs_dim {} and n_actions {}",
@@ -326,8 +298,7 @@ impl Expert {
 
     /// Writes the file atomically (see [`crate::atomic`]).
     pub fn save(&self, path: &Path) -> Result<(), ExpertError> {
-        let text = self.to_json()?;
-        crate::atomic::write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(|source| ExpertError::Io {
+        save_text(path, &self.to_json()?).map_err(|source| ExpertError::Io {
             path: path.to_path_buf(),
             source,
         })
@@ -335,13 +306,9 @@ impl Expert {
 }
 
 fn json_error(e: serde_json::Error) -> ExpertError {
-    if e.is_eof() {
-        ExpertError::Truncated {
-            line: e.line(),
-            column: e.column(),
-        }
-    } else {
-        ExpertError::Corrupt(e.to_string())
+    match JsonFault::from(e) {
+        JsonFault::Truncated { line, column } => ExpertError::Truncated { line, column },
+        JsonFault::Corrupt(m) => ExpertError::Corrupt(m),
     }
 }
 

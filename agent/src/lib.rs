@@ -15,6 +15,7 @@ pub mod dataset;
 pub mod dqn;
 pub mod expert;
 pub mod gif;
+pub mod jsonfile;
 pub mod learner;
 pub mod nn;
 pub mod policy;

@@ -13,7 +13,8 @@ use crate::{CliError, parse_spurious, parse_task};
 /// Arguments of `ibc collect`.
 #[derive(Debug, Args)]
 pub struct CollectArgs {
-    /// Task: cartpole or acrobot (gymnasium ids such as CartPole-v1 work too).
+    /// Task: cartpole, acrobot, lunarlander or lunarlandercontinuous (gymnasium
+    /// ids such as CartPole-v1 work too).
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Policy acting on the true state s: `expert` (the shipped expert),

@@ -18,7 +18,8 @@ use crate::{CliError, parse_task};
 /// Arguments of `ibc rollout`.
 #[derive(Debug, Args)]
 pub struct RolloutArgs {
-    /// Task: cartpole or acrobot (gymnasium ids such as CartPole-v1 work too).
+    /// Task: cartpole, acrobot, lunarlander or lunarlandercontinuous (gymnasium
+    /// ids such as CartPole-v1 work too).
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Policy: `expert` (the task's shipped expert, built into this binary),

@@ -18,7 +18,8 @@ pub struct TrainArgs {
     /// The learner: bc, bc-irm or ccil.
     #[arg(long)]
     method: Method,
-    /// Task: cartpole or acrobot (gymnasium ids such as CartPole-v1 work too).
+    /// Task with discrete actions: cartpole, acrobot or lunarlander (gymnasium
+    /// ids such as CartPole-v1 work too).
     #[arg(long, value_parser = parse_task)]
     task: Task,
     /// Trajectories per training environment (the first N episodes of each
