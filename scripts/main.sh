@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The main job on the default embedded settings. Today it reproduces the
 # results so far: bit-exact parity with gymnasium, LunarLander's heuristic
-# scores beside Box2D's, the shipped experts' scores and the throughput
-# tables of BENCHMARKS.md (learners and `ibc reproduce` land with their own
-# issues).
+# scores beside Box2D's, the shipped experts' scores, the offline learners'
+# CartPole table of README ("Offline learners") and the throughput tables of
+# BENCHMARKS.md (`ibc reproduce` lands with its own issue).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -14,5 +14,17 @@ SDL_VIDEODRIVER=dummy python3 -m pytest tests/python/test_parity.py -q
 SDL_VIDEODRIVER=dummy python3 -m pytest tests/python/test_lunar_lander.py -q -s -k heuristic
 cargo run -q -p ibc-agent --bin ibc -- expert eval --task cartpole
 cargo run -q -p ibc-agent --bin ibc -- expert eval --task acrobot
+cargo run -q -p ibc-agent --bin ibc -- expert eval --task lunarlander
+
+# The offline learners on CartPole, 10 expert trajectories per training
+# environment (policy files and JSON results under results/main/).
+ibc() { cargo run -q --release -p ibc-agent --bin ibc -- "$@"; }
+mkdir -p results/main
+ibc train --method bc --task cartpole --plain --trajectories 10 --out results/main/cartpole-bc-plain.json
+ibc eval --policy results/main/cartpole-bc-plain.json --json results/main/cartpole-bc-plain-eval.json
+for method in bc bc-irm ccil; do
+    ibc train --method "$method" --task cartpole --trajectories 10 --out "results/main/cartpole-$method.json"
+    ibc eval --policy "results/main/cartpole-$method.json" --json "results/main/cartpole-$method-eval.json"
+done
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown
