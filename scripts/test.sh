@@ -4,12 +4,25 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+phase() { echo "== $1 (${SECONDS}s)"; }
+
+phase "python requirements"
 python3 -m pip install --quiet --disable-pip-version-check -r requirements-test.txt
 
+phase "rustfmt"
 cargo fmt --all --check
+phase "clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 # ibc-py is a Python extension module: it is tested through pytest below.
+phase "cargo test"
 cargo test --workspace --exclude ibc-py --locked
 
-python3 -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./bindings
+# The package under test is built with the `pytest` profile: release
+# optimizations without LTO and with parallel codegen, which builds in a
+# fraction of the time and runs the same code (benchmarks use `release`).
+phase "build ibc_gym"
+MATURIN_PEP517_ARGS="--profile pytest" \
+    python3 -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./bindings
+phase "pytest"
 SDL_VIDEODRIVER=dummy python3 -m pytest tests/python -q
+phase "done"
