@@ -14,6 +14,7 @@ pub mod checkpoint;
 pub mod dataset;
 pub mod dqn;
 pub mod expert;
+pub mod fcit;
 pub mod gif;
 pub mod learner;
 pub mod nn;
