@@ -5,6 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 python3 -m pip install --quiet --disable-pip-version-check -r requirements-test.txt
+# fcit 1.2.0 declares a dependency on the deprecated "sklearn" package, which
+# refuses to install: its real dependencies are in requirements-test.txt.
+python3 -m pip install --quiet --disable-pip-version-check --no-deps fcit==1.2.0
 
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings

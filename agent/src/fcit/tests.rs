@@ -170,7 +170,13 @@ fn cut_tree_equals_tree_grown_with_larger_min_samples_split() {
             for (g, &m) in grid.iter().enumerate() {
                 let direct = Tree::fit(&refs, &y, 1, &train, m);
                 let want = direct.predict(&refs, &[row as u32]);
-                assert_eq!(full.value(stops[g]), &want[..], "seed {seed} mss {m}");
+                // Equal up to summation order: a cut node sums in the build's
+                // order, a leaf in row order.
+                let got = full.value(stops[g])[0];
+                assert!(
+                    (got - want[0]).abs() <= 1e-12 * want[0].abs().max(1.0),
+                    "seed {seed} mss {m}"
+                );
             }
         }
     }

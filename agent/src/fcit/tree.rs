@@ -266,6 +266,7 @@ impl Tree {
             k,
         };
         let mut sq = vec![0.0; k];
+        let mut leaves = Vec::new();
         let mut stack = vec![Pending {
             start: 0,
             end: n_train,
@@ -282,19 +283,13 @@ impl Tree {
             }
             builder.sum.iter_mut().for_each(|s| *s = 0.0);
             sq.iter_mut().for_each(|s| *s = 0.0);
-            // The root sums in row order, so that every model's one-leaf tree
-            // predicts the very same mean.
-            let mut add = |row: usize| {
+            for e in &builder.sorted[0][start..end] {
+                let row = e.row as usize;
                 for c in 0..k {
                     let v = y[row * k + c];
                     builder.sum[c] += v;
                     sq[c] += v * v;
                 }
-            };
-            if parent.is_none() {
-                (0..n_rows).filter(|&r| in_train[r]).for_each(&mut add);
-            } else {
-                builder.sorted[0][start..end].iter().for_each(|e| add(e.row as usize));
             }
             let n = (end - start) as f64;
             let mut impurity = 0.0;
@@ -330,9 +325,44 @@ impl Tree {
                     parent: Some((id, true)),
                 });
             }
+            if node.feature == LEAF {
+                leaves.push((start, end, id));
+            }
             tree.nodes.push(node);
         }
+        tree.canonical_leaf_values(&builder.sorted[0], &leaves, y, in_train);
         tree
+    }
+
+    /// Recomputes every leaf's mean summing its rows in row order, so that
+    /// two trees with the same leaves predict bit-identically whatever
+    /// features they split on (the summation order in the build follows the
+    /// first feature's sort).
+    fn canonical_leaf_values(
+        &mut self,
+        sorted: &[Entry],
+        leaves: &[(usize, usize, usize)],
+        y: &[f64],
+        in_train: &[bool],
+    ) {
+        let k = self.k;
+        let mut leaf_of = vec![0u32; in_train.len()];
+        for &(start, end, id) in leaves {
+            for e in &sorted[start..end] {
+                leaf_of[e.row as usize] = id as u32;
+            }
+            self.values[id * k..(id + 1) * k].iter_mut().for_each(|v| *v = 0.0);
+        }
+        for (row, _) in in_train.iter().enumerate().filter(|(_, t)| **t) {
+            let id = leaf_of[row] as usize;
+            for c in 0..k {
+                self.values[id * k + c] += y[row * k + c];
+            }
+        }
+        for &(start, end, id) in leaves {
+            let n = (end - start) as f64;
+            self.values[id * k..(id + 1) * k].iter_mut().for_each(|v| *v /= n);
+        }
     }
 
     /// One leaf predicting the training mean (a fit with no feature).
