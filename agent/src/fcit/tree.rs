@@ -99,6 +99,8 @@ pub(crate) struct Tree {
 struct Entry {
     x: f32,
     row: u32,
+    /// The row's first target, kept here so the scans read memory in order.
+    y: f64,
 }
 
 struct Split {
@@ -125,6 +127,8 @@ struct Builder<'a> {
     goes_left: Vec<bool>,
     sum: Vec<f64>,
     sum_left: Vec<f64>,
+    /// `inverse[i] = 1 / i`.
+    inverse: Vec<f64>,
 }
 
 impl Builder<'_> {
@@ -140,18 +144,27 @@ impl Builder<'_> {
                 continue;
             }
             if self.k == 1 {
+                let len = e.len();
+                let mut screen = best_proxy;
                 let total = self.sum[0];
                 let mut sl = 0.0;
                 for i in 0..last {
-                    sl += self.y[e[i].row as usize];
+                    sl += e[i].y;
                     if e[i + 1].x <= e[i].x + FEATURE_THRESHOLD {
                         continue;
                     }
-                    let nl = (i + 1) as f64;
+                    // Reciprocals screen the candidates; the ones that may
+                    // win are compared with scikit-learn's own divisions.
                     let sr = total - sl;
+                    let approx = sl * sl * self.inverse[i + 1] + sr * sr * self.inverse[len - i - 1];
+                    if approx < screen {
+                        continue;
+                    }
+                    let nl = (i + 1) as f64;
                     let proxy = sl * sl / nl + sr * sr / (n - nl);
                     if proxy > best_proxy {
                         best_proxy = proxy;
+                        screen = proxy - proxy.abs() * 1e-12;
                         best = Some((feature, i + 1));
                     }
                 }
@@ -243,6 +256,7 @@ impl Tree {
                     .map(|&row| Entry {
                         x: col.values[row as usize],
                         row,
+                        y: y[row as usize * k],
                     })
                     .collect()
             })
@@ -259,6 +273,7 @@ impl Tree {
             goes_left: vec![false; n_rows],
             sum: vec![0.0; k],
             sum_left: vec![0.0; k],
+            inverse: (0..=n_train).map(|i| 1.0 / i as f64).collect(),
         };
         let mut tree = Self {
             nodes: Vec::with_capacity(2 * n_train / min_samples_split.max(2) + 1),
@@ -283,12 +298,19 @@ impl Tree {
             }
             builder.sum.iter_mut().for_each(|s| *s = 0.0);
             sq.iter_mut().for_each(|s| *s = 0.0);
-            for e in &builder.sorted[0][start..end] {
-                let row = e.row as usize;
-                for c in 0..k {
-                    let v = y[row * k + c];
-                    builder.sum[c] += v;
-                    sq[c] += v * v;
+            let node = &builder.sorted[0][start..end];
+            if k == 1 {
+                let (s, q) = node.iter().fold((0.0, 0.0), |(s, q), e| (s + e.y, q + e.y * e.y));
+                builder.sum[0] = s;
+                sq[0] = q;
+            } else {
+                for e in node {
+                    let row = e.row as usize;
+                    for c in 0..k {
+                        let v = y[row * k + c];
+                        builder.sum[c] += v;
+                        sq[c] += v * v;
+                    }
                 }
             }
             let n = (end - start) as f64;
