@@ -8,6 +8,9 @@ phase() { echo "== $1 (${SECONDS}s)"; }
 
 phase "python requirements"
 python3 -m pip install --quiet --disable-pip-version-check -r requirements-test.txt
+# fcit 1.2.0 declares a dependency on the deprecated "sklearn" package, which
+# refuses to install: its real dependencies are in requirements-test.txt.
+python3 -m pip install --quiet --disable-pip-version-check --no-deps fcit==1.2.0
 
 phase "rustfmt"
 cargo fmt --all --check
