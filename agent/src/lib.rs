@@ -19,6 +19,7 @@ pub mod gif;
 pub mod jsonfile;
 pub mod learner;
 pub mod nn;
+pub mod parents;
 pub mod policy;
 pub mod rollout;
 pub mod tasks;
