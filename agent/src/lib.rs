@@ -2,7 +2,12 @@
 //!
 //! Offline imitation learners evaluated in unseen environments: the
 //! demonstration datasets ([`dataset`]: Minari's arrow layout, written and
-//! read in Rust, and their collection), the DQN experts that generate them,
+//! read in Rust, and their collection), the DQN experts that generate them
+//! ([`dqn`], [`expert`]), the offline learners on one shared layer
+//! ([`learner`]: BC and BC+IRMv1 in [`bc`], CCIL in [`ccil`], policy files
+//! in [`checkpoint`], one entry point in [`train`]), parallel evaluation
+//! ([`rollout`]), the pieces of Invariant Behavioral Cloning built so far
+//! (the FCIT test in [`fcit`], phase 2's parent discovery in [`parents`]),
 //! and the `ibc` command-line tool.
 
 #![warn(missing_docs)]
