@@ -51,9 +51,15 @@ FULL = os.environ.get("FCIT_FULL") == "1"
 
 @pytest.fixture(scope="module")
 def fcit_cli() -> str:
-    """Builds the ``fcit_cli`` example (test profile, as ``cargo test`` builds it) and returns its path."""
+    """Builds the ``fcit_cli`` example and returns its path.
+
+    The flags are those of scripts/test.sh's ``cargo test --workspace --exclude
+    ibc-py`` (same packages, so the same feature resolution, and the test
+    profile), so after that run this build finds everything fresh; ``-p
+    ibc-agent`` alone would resolve features differently and rebuild the tree.
+    """
     subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "-p", "ibc-agent", "--example", "fcit_cli"],
+        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
         cwd=ROOT,
         check=True,
     )
