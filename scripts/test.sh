@@ -16,6 +16,8 @@ phase "rustfmt"
 cargo fmt --all --check
 phase "clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+phase "rustdoc"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --exclude ibc-py --no-deps --locked -q
 # ibc-py is a Python extension module: it is tested through pytest below.
 phase "cargo test"
 cargo test --workspace --exclude ibc-py --locked

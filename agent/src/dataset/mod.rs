@@ -47,7 +47,7 @@
 //! is set. [`Dataset::read`] validates everything against the metadata and
 //! the spaces and reports problems as a [`DatasetError`].
 //!
-//! [`collect`] rolls out a policy on the true state once and writes the same
+//! [`collect()`] rolls out a policy on the true state once and writes the same
 //! trajectories for several environment indices of the spurious injection.
 //!
 //! ```

@@ -442,7 +442,7 @@ pub fn test(x: Matrix<'_>, y: Matrix<'_>, z: Option<Matrix<'_>>, cfg: &FcitConfi
     test_detailed(x, y, z, cfg).map(|o| o.p_value)
 }
 
-/// [`test`] with its MSEs and choices.
+/// [`test()`] with its MSEs and choices.
 pub fn test_detailed(
     x: Matrix<'_>,
     y: Matrix<'_>,
