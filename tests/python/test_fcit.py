@@ -53,13 +53,13 @@ FULL = os.environ.get("FCIT_FULL") == "1"
 def fcit_cli() -> str:
     """Builds the ``fcit_cli`` example and returns its path.
 
-    The flags are those of scripts/test.sh's ``cargo test --workspace --exclude
-    ibc-py`` (same packages, so the same feature resolution, and the test
-    profile), so after that run this build finds everything fresh; ``-p
-    ibc-agent`` alone would resolve features differently and rebuild the tree.
+    ``cargo test --workspace --exclude ibc-py`` (scripts/test.sh) builds the
+    examples with the dev profile, so this build, with the same packages and
+    profile, finds them fresh after it (measured: another profile rebuilt the
+    dependency tree, about 4 minutes on CI).
     """
     subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
+        ["cargo", "build", "-q", "--locked", "--workspace", "--exclude", "ibc-py", "--examples"],
         cwd=ROOT,
         check=True,
     )
