@@ -26,7 +26,6 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
-use ibc_envs::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::learner::{
@@ -338,14 +337,10 @@ pub fn fit(demos: &Demonstrations, config: &BcConfig, input: &mut dyn InputMap) 
     })
 }
 
-/// A generator for an input map's draws.
-pub fn input_rng(seed: u64, stream: u128) -> Pcg64 {
-    learner::stream(seed, stream)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ibc_envs::Pcg64;
 
     /// Two separable clusters: action = [x0 > 0].
     fn clusters(n: usize, seed: u64) -> Demonstrations {

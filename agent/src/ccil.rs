@@ -161,7 +161,6 @@ impl Trained {
 struct GraphMasks {
     rng: Pcg64,
     prob: f64,
-    buf: Vec<f32>,
 }
 
 impl InputMap for GraphMasks {
@@ -170,11 +169,11 @@ impl InputMap for GraphMasks {
     }
     fn apply(&mut self, obs: Tensor<2>, device: &Device) -> Tensor<2> {
         let [n, d] = obs.dims();
-        self.buf.clear();
+        // burn takes the values by value: a fresh vector per batch is the
+        // one allocation the tensor needs anyway.
         let (rng, prob) = (&mut self.rng, self.prob);
-        self.buf
-            .extend((0..n * d).map(|_| f32::from(u8::from(rng.random() < prob))));
-        let g = Tensor::<2>::from_data(TensorData::new(self.buf.clone(), [n, d]), device);
+        let mask: Vec<f32> = (0..n * d).map(|_| f32::from(u8::from(rng.random() < prob))).collect();
+        let g = Tensor::<2>::from_data(TensorData::new(mask, [n, d]), device);
         Tensor::cat(vec![obs * g.clone(), g], 1)
     }
     fn apply_eval(&mut self, obs: Tensor<2>, device: &Device) -> Tensor<2> {
@@ -201,7 +200,6 @@ pub fn train(demos: &Demonstrations, config: &CcilConfig, selection_env: &EnvSpe
     let mut masks = GraphMasks {
         rng: learner::stream(config.bc.seed, STREAM_MASK),
         prob: config.mask_prob,
-        buf: Vec::new(),
     };
     let fitted = bc::fit(demos, &config.bc, &mut masks)?;
     let d = demos.dim();

@@ -256,7 +256,11 @@ impl Demonstrations {
         Ok(Self {
             dim: dims.len(),
             obs,
-            ..self.clone()
+            n_actions: self.n_actions,
+            actions: self.actions.clone(),
+            envs: self.envs.clone(),
+            env_indices: self.env_indices.clone(),
+            trajectories: self.trajectories,
         })
     }
 }

@@ -147,7 +147,6 @@ where
     if episodes > 0 {
         last_seed(seed, episodes)?;
     }
-    make(spec)?;
     let eps = (0..episodes as u64)
         .into_par_iter()
         .map_init(
