@@ -6,13 +6,15 @@
 //! {
 //!   "format": "ibc-policy",          // always this string
 //!   "version": 1,                    // bumped on any incompatible change
-//!   "method": "bc",                  // bc | bc-irm | ccil
+//!   "method": "bc",                  // bc | bc-irm | ccil | ibc
 //!   "env": {"task": "CartPole-v1", "env_index": 0, "spurious": {...}, ...},
 //!                                    // the training environments' spec (env_index
 //!                                    // null: the plain task); null for synthetic data
 //!   "obs_dim": 8,                    // width of the observation x it reads
 //!   "n_actions": 2,
-//!   "input": {"kind": "full"},       // or {"kind": "graph", "mask": [true, ...]}
+//!   "input": {"kind": "full"},       // or {"kind": "graph", "mask": [true, ...]},
+//!                                    // or {"kind": "latent", "mean": [...], "scale": [...],
+//!                                    //     "activation": "elu", "layers": [...], "parents": [...]}
 //!   "activation": "elu",
 //!   "feature_activation": false,     // the activation also applied to f(x)
 //!   "encoder": [{"shape": [8, 64], "weights": [...], "bias": [...]}, ...],
@@ -35,7 +37,7 @@ use thiserror::Error;
 
 use crate::jsonfile::{JsonFault, LayerRecord, layer_records, network, save_text};
 use crate::learner::{DensePolicyNet, PolicyScratch, greedy};
-use crate::nn::{Activation, DenseMlp};
+use crate::nn::{Activation, DenseMlp, Scratch};
 use crate::policy::Policy;
 
 /// The `format` field of every policy file.
@@ -92,11 +94,13 @@ pub enum Method {
     BcIrm,
     /// Causal confusion in imitation learning (de Haan et al. 2019).
     Ccil,
+    /// Invariant Behavioral Cloning (the paper's method).
+    Ibc,
 }
 
 impl Method {
     /// Every method.
-    pub const ALL: [Method; 3] = [Method::Bc, Method::BcIrm, Method::Ccil];
+    pub const ALL: [Method; 4] = [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc];
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -104,6 +108,7 @@ impl Method {
             Method::Bc => "bc",
             Method::BcIrm => "bc-irm",
             Method::Ccil => "ccil",
+            Method::Ibc => "ibc",
         }
     }
 }
@@ -135,6 +140,101 @@ pub enum PolicyInput {
         /// `G`: which dims of `x` the policy may read.
         mask: Vec<bool>,
     },
+    /// IBC's inferred parents of the action, `g((x - mean) / scale)`.
+    Latent(LatentEncoder),
+}
+
+/// IBC's phase-3 encoder: `x -> PA(A)`, an MLP on the standardized
+/// observation. Stored as `{"kind": "latent", "mean": [...], "scale":
+/// [...], "activation": "elu", "layers": [...], "parents": [...]}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LatentRecord", into = "LatentRecord")]
+pub struct LatentEncoder {
+    mean: Vec<f32>,
+    scale: Vec<f32>,
+    net: DenseMlp,
+    parents: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LatentRecord {
+    mean: Vec<f32>,
+    scale: Vec<f32>,
+    activation: Activation,
+    layers: Vec<LayerRecord>,
+    parents: Vec<usize>,
+}
+
+impl From<LatentEncoder> for LatentRecord {
+    fn from(e: LatentEncoder) -> Self {
+        Self {
+            activation: e.net.activation(),
+            layers: layer_records(&e.net),
+            mean: e.mean,
+            scale: e.scale,
+            parents: e.parents,
+        }
+    }
+}
+
+impl TryFrom<LatentRecord> for LatentEncoder {
+    type Error = String;
+    fn try_from(r: LatentRecord) -> Result<Self, String> {
+        let net = network(r.layers, r.activation).map_err(|e| e.to_string())?;
+        LatentEncoder::new(r.mean, r.scale, net, r.parents)
+    }
+}
+
+impl LatentEncoder {
+    /// The encoder `net` reading `(x - mean) / scale`; `parents` names the
+    /// latents its outputs stand for (one per output).
+    pub fn new(mean: Vec<f32>, scale: Vec<f32>, net: DenseMlp, parents: Vec<usize>) -> Result<Self, String> {
+        if mean.len() != scale.len() || mean.len() != net.input_dim() {
+            return Err(format!(
+                "the encoder reads {} dims, the standardization has {} means and {} scales",
+                net.input_dim(),
+                mean.len(),
+                scale.len()
+            ));
+        }
+        if parents.len() != net.output_dim() {
+            return Err(format!(
+                "the encoder gives {} latents for {} parents",
+                net.output_dim(),
+                parents.len()
+            ));
+        }
+        if !mean.iter().all(|v| v.is_finite()) || !scale.iter().all(|&v| v.is_finite() && v > 0.0) {
+            return Err("the standardization must be finite with positive scales".into());
+        }
+        Ok(Self {
+            mean,
+            scale,
+            net,
+            parents,
+        })
+    }
+
+    /// Width of the observation it reads.
+    pub fn obs_dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Number of latents it gives.
+    pub fn latent_dim(&self) -> usize {
+        self.parents.len()
+    }
+
+    /// The latents (of phase 1) its outputs stand for.
+    pub fn parents(&self) -> &[usize] {
+        &self.parents
+    }
+
+    /// The network.
+    pub fn net(&self) -> &DenseMlp {
+        &self.net
+    }
 }
 
 impl PolicyInput {
@@ -143,6 +243,7 @@ impl PolicyInput {
         match self {
             PolicyInput::Full => obs_dim,
             PolicyInput::Graph { .. } => 2 * obs_dim,
+            PolicyInput::Latent(e) => e.latent_dim(),
         }
     }
 }
@@ -263,6 +364,15 @@ impl PolicyCheckpoint {
                 r.obs_dim
             )));
         }
+        if let PolicyInput::Latent(e) = &r.input
+            && e.obs_dim() != r.obs_dim
+        {
+            return Err(CheckpointError::Network(format!(
+                "the latent encoder reads {} dims of a {}-dim observation",
+                e.obs_dim(),
+                r.obs_dim
+            )));
+        }
         if let Some(task) = r.env.as_ref().map(|e| e.task)
             && task.obs_dim() > r.obs_dim
         {
@@ -315,6 +425,17 @@ impl PolicyCheckpoint {
         })
     }
 
+    /// The environments the policy was trained in, as its report records
+    /// them (BC: `envs`, CCIL: `fit.envs`, IBC: `policy.envs`); empty when
+    /// the report says nothing.
+    pub fn training_envs(&self) -> Vec<u32> {
+        ["/envs", "/fit/envs", "/policy/envs"]
+            .iter()
+            .find_map(|p| self.report.pointer(p))
+            .and_then(|v| serde_json::from_value(v.clone()).ok())
+            .unwrap_or_default()
+    }
+
     /// The policy that acts with this network.
     pub fn policy(&self) -> LearnedPolicy {
         LearnedPolicy::new(self.net.clone(), self.input.clone(), self.obs_dim)
@@ -322,45 +443,73 @@ impl PolicyCheckpoint {
 }
 
 /// A trained network acting greedily on the observation `x` (or on CCIL's
-/// masked input). Allocates nothing per action.
+/// masked input, or on IBC's inferred parents). Allocates nothing per
+/// action.
 #[derive(Debug, Clone)]
 pub struct LearnedPolicy {
     net: DensePolicyNet,
-    mask: Option<Vec<f32>>,
-    input: Vec<f32>,
+    input: InputState,
     scratch: PolicyScratch,
+}
+
+/// The per-policy buffers of each input kind.
+#[derive(Debug, Clone)]
+enum InputState {
+    Full,
+    Graph {
+        mask: Vec<f32>,
+        input: Vec<f32>,
+    },
+    Latent {
+        encoder: LatentEncoder,
+        standardized: Vec<f32>,
+        scratch: Scratch,
+    },
 }
 
 impl LearnedPolicy {
     /// The policy of `net` reading observations of width `obs_dim` through
     /// `input`.
     pub fn new(net: DensePolicyNet, input: PolicyInput, obs_dim: usize) -> Self {
-        let mask = match input {
-            PolicyInput::Full => None,
-            PolicyInput::Graph { mask } => Some(mask.iter().map(|&g| f32::from(u8::from(g))).collect()),
+        let input = match input {
+            PolicyInput::Full => InputState::Full,
+            PolicyInput::Graph { mask } => InputState::Graph {
+                mask: mask.iter().map(|&g| f32::from(u8::from(g))).collect(),
+                input: vec![0.0; 2 * obs_dim],
+            },
+            PolicyInput::Latent(encoder) => InputState::Latent {
+                standardized: vec![0.0; encoder.obs_dim()],
+                scratch: encoder.net.scratch(),
+                encoder,
+            },
         };
         let scratch = net.scratch();
-        let width = if mask.is_some() { 2 * obs_dim } else { 0 };
-        Self {
-            net,
-            mask,
-            input: vec![0.0; width],
-            scratch,
-        }
+        Self { net, input, scratch }
     }
 
     /// The logits of one observation.
     pub fn logits(&mut self, obs: &[f32]) -> &[f32] {
-        match &self.mask {
-            None => self.net.logits(obs, &mut self.scratch),
-            Some(g) => {
-                let d = g.len();
-                let (masked, graph) = self.input.split_at_mut(d);
-                for ((m, x), gi) in masked.iter_mut().zip(obs).zip(g) {
+        match &mut self.input {
+            InputState::Full => self.net.logits(obs, &mut self.scratch),
+            InputState::Graph { mask, input } => {
+                let d = mask.len();
+                let (masked, graph) = input.split_at_mut(d);
+                for ((m, x), gi) in masked.iter_mut().zip(obs).zip(mask.iter()) {
                     *m = x * gi;
                 }
-                graph.copy_from_slice(g);
-                self.net.logits(&self.input, &mut self.scratch)
+                graph.copy_from_slice(mask);
+                self.net.logits(input, &mut self.scratch)
+            }
+            InputState::Latent {
+                encoder,
+                standardized,
+                scratch,
+            } => {
+                for (((s, x), m), sc) in standardized.iter_mut().zip(obs).zip(&encoder.mean).zip(&encoder.scale) {
+                    *s = (x - m) / sc;
+                }
+                let z = encoder.net.forward(standardized, scratch);
+                self.net.logits(z, &mut self.scratch)
             }
         }
     }

@@ -6,9 +6,9 @@
 //! ([`dqn`], [`expert`]), the offline learners on one shared layer
 //! ([`learner`]: BC and BC+IRMv1 in [`bc`], CCIL in [`ccil`], policy files
 //! in [`checkpoint`], one entry point in [`train`]), parallel evaluation
-//! ([`rollout`]), the pieces of Invariant Behavioral Cloning built so far
-//! (the FCIT test in [`fcit`], phase 2's parent discovery in [`parents`]),
-//! and the `ibc` command-line tool.
+//! ([`rollout`]), Invariant Behavioral Cloning ([`ibc`]: the NF-iVAE with
+//! SSM-VR, phase 2's parent discovery in [`parents`] on the FCIT test of
+//! [`fcit`], the invariant policy), and the `ibc` command-line tool.
 
 #![warn(missing_docs)]
 
@@ -21,6 +21,7 @@ pub mod dqn;
 pub mod expert;
 pub mod fcit;
 pub mod gif;
+pub mod ibc;
 pub mod jsonfile;
 pub mod learner;
 pub mod nn;

@@ -174,6 +174,12 @@ impl Mlp {
         self.activation
     }
 
+    /// The layers, input first (for passes other than [`Mlp::forward`],
+    /// such as the jets of [`crate::ibc::jet`]).
+    pub fn layers(&self) -> &[Linear] {
+        &self.layers
+    }
+
     /// The sum of squares of every weight and bias (an L2 penalty).
     pub fn squared_norm(&self) -> Tensor<1> {
         let mut terms = Vec::with_capacity(2 * self.layers.len());

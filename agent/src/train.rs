@@ -13,6 +13,7 @@ use crate::bc::{self, BcConfig};
 use crate::ccil::{self, CcilConfig};
 use crate::checkpoint::{Method, PolicyCheckpoint, PolicyInput};
 use crate::dataset::{CollectConfig, Dataset, PolicyAction, collect};
+use crate::ibc::{self, IbcConfig};
 use crate::learner::{Demonstrations, LearnError};
 use crate::policy::Policy;
 
@@ -26,6 +27,8 @@ pub enum MethodConfig {
     BcIrm(BcConfig),
     /// CCIL.
     Ccil(CcilConfig),
+    /// IBC (boxed: it is several times larger than the others).
+    Ibc(Box<IbcConfig>),
 }
 
 impl MethodConfig {
@@ -35,6 +38,7 @@ impl MethodConfig {
             Method::Bc => MethodConfig::Bc(BcConfig::default()),
             Method::BcIrm => MethodConfig::BcIrm(BcConfig::irm()),
             Method::Ccil => MethodConfig::Ccil(CcilConfig::default()),
+            Method::Ibc => MethodConfig::Ibc(Box::default()),
         }
     }
 
@@ -44,22 +48,34 @@ impl MethodConfig {
             MethodConfig::Bc(_) => Method::Bc,
             MethodConfig::BcIrm(_) => Method::BcIrm,
             MethodConfig::Ccil(_) => Method::Ccil,
+            MethodConfig::Ibc(_) => Method::Ibc,
         }
     }
 
-    /// The training loop's settings (network, Adam, seed, updates).
+    /// Sets every seed of the method (weights, batches, masks, noise, tests).
+    pub fn set_seed(&mut self, seed: u64) {
+        match self {
+            MethodConfig::Ibc(c) => c.set_seed(seed),
+            other => other.bc_mut().seed = seed,
+        }
+    }
+
+    /// The policy's training loop (network, Adam, seed, updates; IBC's
+    /// phase-3 policy).
     pub fn bc_mut(&mut self) -> &mut BcConfig {
         match self {
             MethodConfig::Bc(c) | MethodConfig::BcIrm(c) => c,
             MethodConfig::Ccil(c) => &mut c.bc,
+            MethodConfig::Ibc(c) => &mut c.policy,
         }
     }
 
-    /// The training loop's settings.
+    /// The policy's training loop.
     pub fn bc(&self) -> &BcConfig {
         match self {
             MethodConfig::Bc(c) | MethodConfig::BcIrm(c) => c,
             MethodConfig::Ccil(c) => &c.bc,
+            MethodConfig::Ibc(c) => &c.policy,
         }
     }
 }
@@ -139,6 +155,14 @@ pub fn train(
                 ..env.clone()
             };
             let trained = ccil::train(demos, c, &selection)?;
+            let input = trained.input();
+            let report = serde_json::to_value(&trained.report);
+            (trained.net, input, report)
+        }
+        MethodConfig::Ibc(c) => {
+            // The true state is the first dims of the observation.
+            let true_dims = env.map(|e| e.task.obs_dim());
+            let trained = ibc::train(demos, c, true_dims)?;
             let input = trained.input();
             let report = serde_json::to_value(&trained.report);
             (trained.net, input, report)

@@ -540,3 +540,75 @@ fn train_eval_and_rollout_a_learned_policy() {
     assert!(err.contains("has 2 episodes, 3 asked for"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn train_and_eval_ibc() {
+    let dir = scratch("ibc");
+    let config = dir.join("small.json");
+    std::fs::write(
+        &config,
+        r#"{"phase1": {"updates": 200, "eval_every": 50}, "phase2_rows": 1000,
+            "policy": {"updates": 300}, "encoder": {"updates": 200}}"#,
+    )
+    .unwrap();
+    let policy = dir.join("ibc.json");
+    let out = ok(&[
+        "train",
+        "--method",
+        "ibc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "1",
+        "--seed",
+        "4",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        policy.to_str().unwrap(),
+    ]);
+    assert!(out.contains("IBC: parents"), "{out}");
+    assert!(out.contains("identifiability MCC"), "{out}");
+    let cp = ibc_agent::checkpoint::PolicyCheckpoint::load(&policy).unwrap();
+    assert_eq!(cp.method, ibc_agent::checkpoint::Method::Ibc);
+    // --seed reaches every phase; the file keeps the whole config.
+    for p in [
+        "/config/phase1/seed",
+        "/config/parents/fcit/seed",
+        "/config/policy/seed",
+        "/config/encoder/seed",
+    ] {
+        assert_eq!(cp.config.pointer(p), Some(&serde_json::json!(4)), "{p}");
+    }
+    assert_eq!(cp.config["config"]["phase1"]["updates"], 200);
+    assert_eq!(cp.report["phase2_rows"], 1000);
+    assert_eq!(cp.training_envs(), vec![0, 1]);
+    let out = ok(&["eval", "--policy", policy.to_str().unwrap(), "--episodes", "2"]);
+    for label in ["env 0 (training)", "env 1 (training)", "env 3 (unseen)"] {
+        assert!(out.contains(label), "{label} missing from {out}");
+    }
+    let err = fails(&[
+        "train",
+        "--method",
+        "ibc",
+        "--task",
+        "cartpole",
+        "--config",
+        dir.join("missing.json").to_str().unwrap(),
+    ]);
+    assert!(err.contains("missing.json"), "{err}");
+    std::fs::write(&config, r#"{"phase1": {"projections": 0}}"#).unwrap();
+    let err = fails(&[
+        "train",
+        "--method",
+        "ibc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "1",
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    assert!(err.contains("projections"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

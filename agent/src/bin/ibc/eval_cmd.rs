@@ -58,12 +58,7 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
             args.policy.display()
         )));
     };
-    let training_envs: Vec<u32> = checkpoint
-        .report
-        .pointer("/envs")
-        .or_else(|| checkpoint.report.pointer("/fit/envs"))
-        .and_then(|v| serde_json::from_value(v.clone()).ok())
-        .unwrap_or_default();
+    let training_envs = checkpoint.training_envs();
     let targets: Vec<Option<u32>> = if !args.env_index.is_empty() {
         args.env_index.iter().copied().map(Some).collect()
     } else if train_env.env_index.is_none() {

@@ -40,7 +40,7 @@ enum Command {
     /// Roll out a policy on the true state and write the demonstrations as
     /// Minari datasets, one per environment index.
     Collect(collect_cmd::CollectArgs),
-    /// Train an offline learner (BC, BC+IRMv1, CCIL) on expert
+    /// Train an offline learner (BC, BC+IRMv1, CCIL, IBC) on expert
     /// demonstrations and write a policy file.
     Train(train_cmd::TrainArgs),
     /// Evaluate a policy file in training and unseen environments.

@@ -15,7 +15,7 @@ use crate::{CliError, command_line, parse_spurious, parse_task};
 /// Arguments of `ibc train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The learner: bc, bc-irm or ccil.
+    /// The learner: bc, bc-irm, ccil or ibc.
     #[arg(long)]
     method: Method,
     /// Task with discrete actions: cartpole, acrobot or lunarlander (gymnasium
@@ -58,7 +58,8 @@ pub struct TrainArgs {
     /// Seed of initialization, minibatches and masks.
     #[arg(long)]
     seed: Option<u64>,
-    /// Number of Adam updates [default: 10000].
+    /// Number of Adam updates of the policy [default: 10000] (IBC: its
+    /// phase-3 policy; phase 1's updates are in --config).
     #[arg(long)]
     updates: Option<usize>,
     /// CCIL: the environment its graph selection interacts with [default: 3,
@@ -95,7 +96,7 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         None => MethodConfig::default_for(args.method),
     };
     if let Some(seed) = args.seed {
-        config.bc_mut().seed = seed;
+        config.set_seed(seed);
     }
     if let Some(updates) = args.updates {
         config.bc_mut().updates = updates;
@@ -175,10 +176,34 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
             graph["mode"], graph["episodes_used"], graph["env_index"], graph["graph"]
         );
     }
+    if let Some(kept) = checkpoint.report.get("kept") {
+        let r = &checkpoint.report;
+        println!(
+            "IBC: parents {} of {} latents{} ({} tests at level {:.3e}), identifiability MCC {}, \
+             encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
+            kept,
+            r["phase1"]["latent_dim"],
+            if r["fallback"] == true {
+                " (none found: all kept)"
+            } else {
+                ""
+            },
+            r["parents"]["tests"],
+            r["parents"]["level"].as_f64().unwrap_or(f64::NAN),
+            r["identifiability"]["mcc"]
+                .as_f64()
+                .map_or_else(|| "n/a".to_string(), |m| format!("{m:.3}")),
+            r["encoder"]["r2"].as_f64().unwrap_or(f64::NAN),
+            r["timings"]["phase1"].as_f64().unwrap_or(f64::NAN),
+            r["timings"]["phase2"].as_f64().unwrap_or(f64::NAN),
+            r["timings"]["phase3"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
     let accuracy = checkpoint
         .report
         .pointer("/train_accuracy")
         .or_else(|| checkpoint.report.pointer("/fit/train_accuracy"))
+        .or_else(|| checkpoint.report.pointer("/policy/train_accuracy"))
         .and_then(serde_json::Value::as_f64)
         .unwrap_or(f64::NAN);
     println!(

@@ -1,0 +1,153 @@
+//! IBC end to end on demonstrations of the shipped CartPole expert, and
+//! its policy file. Every threshold says where its number came from.
+
+use ibc_agent::bc::BcConfig;
+use ibc_agent::checkpoint::{Method, PolicyCheckpoint, PolicyInput};
+use ibc_agent::dataset::Dataset;
+use ibc_agent::envs::{EnvSpec, Task};
+use ibc_agent::expert::shipped;
+use ibc_agent::ibc::IbcConfig;
+use ibc_agent::learner::Demonstrations;
+use ibc_agent::policy::Policy;
+use ibc_agent::rollout::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::train::{MethodConfig, demonstrations, train};
+
+/// Demonstrations reset with seeds 1000 + i, disjoint from evaluation's.
+const DEMO_SEED: u64 = 1000;
+
+fn cartpole_demos(trajectories: usize) -> Demonstrations {
+    let family = EnvSpec::new(Task::CartPole);
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(&family, &[0, 1], trajectories, DEMO_SEED, &mut expert).unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
+}
+
+/// A CI-sized IBC: fewer updates in every phase than the defaults.
+fn small_config() -> IbcConfig {
+    let mut c = IbcConfig::default();
+    c.phase1.updates = 600;
+    c.policy.updates = 3000;
+    c.encoder.updates = 1000;
+    c
+}
+
+fn score(cp: &PolicyCheckpoint, env_index: u32, episodes: usize) -> f64 {
+    let spec = cp.env_spec(Some(env_index)).unwrap();
+    evaluate_parallel(&spec, &cp.policy(), episodes, EVAL_SEED)
+        .unwrap()
+        .mean
+}
+
+#[test]
+fn ibc_runs_end_to_end_on_spurious_cartpole() {
+    let demos = cartpole_demos(2);
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let cp = train(
+        &demos,
+        &MethodConfig::Ibc(Box::new(small_config())),
+        Some(&env),
+        None,
+        "test",
+    )
+    .unwrap();
+    assert_eq!(cp.method, Method::Ibc);
+    let r = &cp.report;
+    // Phase 1: one latent per observation dim, a log, a kept checkpoint.
+    assert_eq!(r["phase1"]["latent_dim"], 8);
+    assert!(r["phase1"]["best_update"].as_u64().unwrap() > 0);
+    // Phase 2: every pair of the 8 latents, both tests, p-values in [0, 1].
+    let pairs = r["parents"]["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 28);
+    assert_eq!(r["parents"]["tests"], 56);
+    for p in pairs {
+        for key in ["p_unconditional", "p_conditional"] {
+            let v = p[key].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&v), "{key} = {v}");
+        }
+    }
+    let kept: Vec<usize> = serde_json::from_value(r["kept"].clone()).unwrap();
+    let PolicyInput::Latent(encoder) = &cp.input else {
+        panic!("IBC's input is the latent encoder, got {:?}", cp.input)
+    };
+    assert_eq!(encoder.parents(), &kept[..]);
+    assert_eq!(cp.net.input_dim(), kept.len());
+    // Identifiability against the 4 true state dims.
+    let mcc = r["identifiability"]["mcc"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&mcc));
+    for t in ["phase1", "phase2", "phase3", "total"] {
+        assert!(r["timings"][t].as_f64().unwrap() >= 0.0);
+    }
+
+    // The file gives the same policy back.
+    let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+    assert_eq!(back, cp);
+    let (mut a, mut b) = (cp.policy(), back.policy());
+    for i in (0..demos.len()).step_by(7) {
+        let x = demos.observation(i);
+        assert_eq!(a.logits(x).to_vec(), b.logits(x).to_vec());
+        assert_eq!(a.act(x), b.act(x));
+    }
+
+    // Scores beside BC's on the same demonstrations (recorded, see below).
+    let bc = BcConfig {
+        updates: 3000,
+        ..BcConfig::default()
+    };
+    let bc = train(&demos, &MethodConfig::Bc(bc), Some(&env), None, "test").unwrap();
+    let (ibc_train, ibc_unseen) = (score(&cp, 0, 20), score(&cp, 3, 20));
+    let (bc_train, bc_unseen) = (score(&bc, 0, 20), score(&bc, 3, 20));
+    eprintln!(
+        "IBC: env 0 {ibc_train:.2}, env 3 {ibc_unseen:.2}; BC: env 0 {bc_train:.2}, env 3 {bc_unseen:.2}; \
+         kept {kept:?}, MCC {mcc:.3}"
+    );
+    // Measured here (20 episodes from seed 0, 2 trajectories per env):
+    // IBC 500.00 in env 0 and 13.60 in env 3; BC 500.00 and 30.30. Phase 2
+    // found no collider (every pair of latents is dependent before and
+    // after conditioning), so the policy reads all latents through the
+    // regression encoder, which also reads the spurious dims: IBC is as
+    // confused as BC in the unseen environment. That is what is asserted.
+    assert!(ibc_train >= 450.0, "IBC in training environment 0: {ibc_train}");
+    assert!(bc_train >= 450.0, "BC in training environment 0: {bc_train}");
+    assert!(
+        ibc_unseen < 100.0 && bc_unseen < 100.0,
+        "IBC {ibc_unseen}, BC {bc_unseen} in env 3"
+    );
+}
+
+#[test]
+fn a_seed_fixes_the_whole_pipeline() {
+    let demos = cartpole_demos(1);
+    let mut config = IbcConfig::default();
+    config.phase1.updates = 150;
+    config.phase1.eval_every = 50;
+    config.phase2_rows = Some(600);
+    config.policy.updates = 200;
+    config.encoder.updates = 100;
+    config.set_seed(11);
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let run = || {
+        train(
+            &demos,
+            &MethodConfig::Ibc(Box::new(config.clone())),
+            Some(&env),
+            None,
+            "test",
+        )
+        .unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a.net, b.net);
+    assert_eq!(a.input, b.input);
+    for key in ["phase1", "parents", "kept", "identifiability", "encoder"] {
+        let strip = |v: &serde_json::Value| {
+            let mut v = v.clone();
+            if let Some(o) = v.as_object_mut() {
+                o.remove("wall_seconds");
+            }
+            v
+        };
+        assert_eq!(strip(&a.report[key]), strip(&b.report[key]), "{key}");
+    }
+    assert_eq!(a.report["phase2_rows"], 600);
+}
