@@ -307,9 +307,13 @@ pub fn train(demos: &Demonstrations, config: &IbcConfig, true_dims: Option<usize
         demos.actions().to_vec(),
         demos.env_labels().to_vec(),
     )?;
-    let fitted = bc::train(&latent_demos, &config.policy)?;
     let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
-    let (regression, encoder_report) = fit_regression(&x, demos.dim(), &targets, k, &config.encoder)?;
+    // The policy and the encoder do not depend on each other: one thread each.
+    let (fitted, regression) = rayon::join(
+        || bc::train(&latent_demos, &config.policy),
+        || fit_regression(&x, demos.dim(), &targets, k, &config.encoder),
+    );
+    let (fitted, (regression, encoder_report)) = (fitted?, regression?);
     let encoder = LatentEncoder::new(model.x_mean.clone(), model.x_scale.clone(), regression, kept.clone())
         .map_err(|e| LearnError::Config(format!("phase 3 encoder: {e}")))?;
     let phase3_seconds = t3.elapsed().as_secs_f64();
