@@ -569,6 +569,57 @@ mod tests {
         }
     }
 
+    fn latent(parents: Vec<usize>) -> PolicyInput {
+        let mut rng = Pcg64::from_seed(9);
+        let config = crate::nn::MlpConfig {
+            hidden: vec![6],
+            activation: Activation::Elu,
+        };
+        let net = DenseMlp::init(8, parents.len(), &config, &mut rng).unwrap();
+        let mean = (0..8).map(|i| i as f32 * 0.1).collect();
+        let scale = (0..8).map(|i| 1.0 + i as f32).collect();
+        PolicyInput::Latent(LatentEncoder::new(mean, scale, net, parents).unwrap())
+    }
+
+    #[test]
+    fn latent_input_round_trips_and_acts_through_its_encoder() {
+        let input = latent(vec![0, 2, 5]);
+        let cp = sample(input.clone());
+        assert_eq!(cp.net.input_dim(), 3);
+        let text = cp.to_json().unwrap();
+        assert!(text.contains("\"kind\": \"latent\""), "{text}");
+        let back = PolicyCheckpoint::from_json(&text).unwrap();
+        assert_eq!(back, cp);
+        let PolicyInput::Latent(enc) = &input else {
+            unreachable!()
+        };
+        let (mut a, mut b) = (cp.policy(), back.policy());
+        let mut scratch = enc.net().scratch();
+        let mut net_scratch = cp.net.scratch();
+        for x in obs(3) {
+            // By hand: standardize, encode, then the policy network.
+            let z: Vec<f32> = x
+                .iter()
+                .zip(&enc.mean)
+                .zip(&enc.scale)
+                .map(|((v, m), s)| (v - m) / s)
+                .collect();
+            let z = enc.net().forward(&z, &mut scratch).to_vec();
+            let want = cp.net.logits(&z, &mut net_scratch).to_vec();
+            assert_eq!(a.logits(&x).to_vec(), want);
+            assert_eq!(b.logits(&x).to_vec(), want);
+        }
+        // An encoder that does not fit its parents or the observation is refused.
+        let bad = text.replacen(
+            "\"parents\": [\n      0,\n      2,\n      5\n    ]",
+            "\"parents\": [0, 2]",
+            1,
+        );
+        assert_ne!(bad, text, "the replacement must hit");
+        let err = PolicyCheckpoint::from_json(&bad).unwrap_err().to_string();
+        assert!(err.contains("3 latents for 2 parents"), "{err}");
+    }
+
     #[test]
     fn graph_input_hides_masked_dims() {
         let mask = vec![true, false, true, false, true, false, true, false];

@@ -573,10 +573,10 @@ pub fn train(demos: &Demonstrations, config: &Phase1Config) -> Result<(NfIvae, P
     let mut vae_opt = AdamConfig::new().init();
     let mut prior_opt = AdamConfig::new().init();
 
-    let gather = |idx: &[u32], src: &[f32], w: usize| -> Vec<f32> {
-        let mut out = Vec::with_capacity(idx.len() * w);
-        for &i in idx {
-            out.extend_from_slice(&src[i as usize * w..(i as usize + 1) * w]);
+    let gather = |idx: &mut dyn Iterator<Item = usize>, src: &[f32], w: usize| -> Vec<f32> {
+        let mut out = Vec::new();
+        for i in idx {
+            out.extend_from_slice(&src[i * w..(i + 1) * w]);
         }
         out
     };
@@ -590,8 +590,14 @@ pub fn train(demos: &Demonstrations, config: &Phase1Config) -> Result<(NfIvae, P
         let eps = buf.clone();
         normals(&mut holdout_rng, h * m * d, &mut buf);
         Some(Batch {
-            x: Tensor::from_data(TensorData::new(gather(holdout, &x_all, dx), [h, dx]), &plain),
-            u: Tensor::from_data(TensorData::new(gather(holdout, &u_all, du), [h, du]), &plain),
+            x: Tensor::from_data(
+                TensorData::new(gather(&mut holdout.iter().map(|&i| i as usize), &x_all, dx), [h, dx]),
+                &plain,
+            ),
+            u: Tensor::from_data(
+                TensorData::new(gather(&mut holdout.iter().map(|&i| i as usize), &u_all, du), [h, du]),
+                &plain,
+            ),
             eps: Tensor::from_data(TensorData::new(eps, [h, d]), &plain),
             projections: Tensor::from_data(TensorData::new(buf, [h, m, d]), &plain),
         })
@@ -608,12 +614,17 @@ pub fn train(demos: &Demonstrations, config: &Phase1Config) -> Result<(NfIvae, P
 
     for update in 0..config.updates {
         sampler.fill(b, &mut idx);
-        let rows: Vec<u32> = idx.iter().map(|&i| i as u32).collect();
         normals(&mut noise_rng, b * d, &mut eps);
         normals(&mut noise_rng, b * m * d, &mut proj);
         let batch = Batch {
-            x: Tensor::from_data(TensorData::new(gather(&rows, &x_all, dx), [b, dx]), &device),
-            u: Tensor::from_data(TensorData::new(gather(&rows, &u_all, du), [b, du]), &device),
+            x: Tensor::from_data(
+                TensorData::new(gather(&mut idx.iter().map(|&i| i as usize), &x_all, dx), [b, dx]),
+                &device,
+            ),
+            u: Tensor::from_data(
+                TensorData::new(gather(&mut idx.iter().map(|&i| i as usize), &u_all, du), [b, du]),
+                &device,
+            ),
             eps: Tensor::from_data(TensorData::new(eps.clone(), [b, d]), &device),
             projections: Tensor::from_data(TensorData::new(proj.clone(), [b, m, d]), &device),
         };
