@@ -26,6 +26,7 @@ pub mod learner;
 pub mod nn;
 pub mod parents;
 pub mod policy;
+pub mod reproduce;
 pub mod rollout;
 pub mod tasks;
 pub mod train;

@@ -5,6 +5,7 @@
 mod collect_cmd;
 mod eval_cmd;
 mod expert_cmd;
+mod reproduce_cmd;
 mod rollout_cmd;
 mod train_cmd;
 
@@ -45,6 +46,10 @@ enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a policy file in training and unseen environments.
     Eval(eval_cmd::EvalArgs),
+    /// Run the paper's experiments (every method, N and seed on every task),
+    /// cached per job, and write results.csv, results.json, summary.md and
+    /// the figures.
+    Reproduce(reproduce_cmd::ReproduceArgs),
 }
 
 /// Everything a subcommand can fail with.
@@ -76,6 +81,9 @@ pub enum CliError {
         /// The cause.
         source: std::io::Error,
     },
+    /// A sweep error.
+    #[error(transparent)]
+    Reproduce(#[from] ibc_agent::reproduce::ReproduceError),
     /// Inconsistent arguments.
     #[error("{0}")]
     Usage(String),
@@ -120,6 +128,7 @@ fn main() -> ExitCode {
         Command::Collect(args) => collect_cmd::run(&args),
         Command::Train(args) => train_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
+        Command::Reproduce(args) => reproduce_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

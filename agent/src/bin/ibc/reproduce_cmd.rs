@@ -1,0 +1,142 @@
+//! `ibc reproduce`: the paper's experiments end to end, cached per job.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use ibc_agent::checkpoint::Method;
+use ibc_agent::envs::Task;
+use ibc_agent::reproduce::report::write_outputs;
+use ibc_agent::reproduce::{Job, PlanOptions, Profile, SweepOptions, TASKS, plan, run_sweep};
+
+use crate::{CliError, command_line, parse_task};
+
+/// Arguments of `ibc reproduce`.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// The CI-sized plan (the default): a few N per task, 2 seeds, 3,000
+    /// updates, 20 evaluation episodes.
+    #[arg(long, conflicts_with = "full")]
+    quick: bool,
+    /// The paper's protocol: every N of its figures, 10 seeds, the
+    /// methods' default configurations, 100 evaluation episodes.
+    #[arg(long)]
+    full: bool,
+    /// Tasks, comma-separated [default: cartpole,acrobot,lunarlander].
+    #[arg(long, value_name = "T,...", value_delimiter = ',', value_parser = parse_task)]
+    tasks: Vec<Task>,
+    /// Methods besides the oracle (BC on the plain task), comma-separated
+    /// [default: every method].
+    #[arg(long, value_name = "M,...", value_delimiter = ',')]
+    methods: Vec<Method>,
+    /// Leave out the oracle line (BC on the plain task).
+    #[arg(long)]
+    no_oracle: bool,
+    /// The results folder: job files in jobs/HASH.json, results.csv,
+    /// results.json, summary.md, figures/.
+    #[arg(long, value_name = "DIR", default_value = "results/reproduce")]
+    out: PathBuf,
+    /// Worker threads (results do not depend on it) [default: all cores].
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Print the plan's jobs as JSON lines ({"hash", "job"}) and exit.
+    #[arg(long)]
+    plan: bool,
+    /// Run only the job in FILE (a job of --plan's output: the "job"
+    /// object, or the whole line) into --out's cache, and exit.
+    #[arg(long, value_name = "FILE", conflicts_with = "plan")]
+    job: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn read_job(path: &Path) -> Result<Job, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+    let job = value.get("job").cloned().unwrap_or(value);
+    serde_json::from_value(job).map_err(|e| CliError::Usage(format!("{}: not a job: {e}", path.display())))
+}
+
+/// Runs `ibc reproduce`.
+pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
+    let mut options = PlanOptions::new(if args.full { Profile::Full } else { Profile::Quick });
+    if !args.tasks.is_empty() {
+        options.tasks = args.tasks.clone();
+    }
+    if !args.methods.is_empty() {
+        options.methods = args.methods.clone();
+    }
+    options.oracle = !args.no_oracle;
+    if let Some(t) = options.tasks.iter().find(|t| !TASKS.contains(t)) {
+        return Err(CliError::Usage(format!("{} is not one of the paper's tasks", t.id())));
+    }
+    let sweep = SweepOptions {
+        out: args.out.clone(),
+        threads: args.threads,
+        progress: !args.quiet,
+        command: command_line(),
+    };
+    if let Some(path) = &args.job {
+        let job = read_job(path)?;
+        let report = run_sweep(std::slice::from_ref(&job), &sweep)?;
+        println!(
+            "{} {} ({})",
+            report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
+            if report.executed.is_empty() { "cached" } else { "done" },
+            job.describe()
+        );
+        return Ok(());
+    }
+    let jobs = plan(&options);
+    if args.plan {
+        let mut stdout = std::io::stdout().lock();
+        for job in &jobs {
+            let line = serde_json::json!({"hash": job.hash()?, "job": job});
+            match writeln!(stdout, "{line}") {
+                Ok(()) => {}
+                // The reader stopped early (`| head`): nothing more to say.
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+                Err(source) => {
+                    return Err(CliError::Io {
+                        path: "stdout".into(),
+                        source,
+                    });
+                }
+            }
+        }
+        return Ok(());
+    }
+    eprintln!(
+        "{} jobs ({:?} profile) into {}",
+        jobs.len(),
+        options.profile,
+        args.out.display()
+    );
+    let report = run_sweep(&jobs, &sweep)?;
+    for (hash, reason) in &report.reruns {
+        eprintln!("reran {hash}: {reason}");
+    }
+    let outputs = write_outputs(&args.out, &report.records)?;
+    println!(
+        "{} jobs: {} ran, {} cached, {} rerun; {:.1} s",
+        report.records.len(),
+        report.executed.len(),
+        report.cached,
+        report.reruns.len(),
+        report.wall_seconds
+    );
+    for note in &outputs.notes {
+        println!("note: {note}");
+    }
+    println!(
+        "{} (results.csv, results.json, summary.md, {} figures in figures/)",
+        args.out.display(),
+        outputs.figures.len()
+    );
+    Ok(())
+}

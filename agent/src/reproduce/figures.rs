@@ -1,0 +1,382 @@
+//! The figures of the results folder, each as SVG and PNG (plotters; text
+//! in an embedded subset of DejaVu Sans through ab_glyph, so no system font
+//! is needed):
+//!
+//! - `fig3-<task>`: BC with and without the spurious dims: the oracle
+//!   (`bc-plain`, plain task), BC in the training envs and BC in the unseen
+//!   env, return against N.
+//! - `fig4-<task>`: return in the unseen env against N for every learner
+//!   label (the oracle on the plain task), the expert and random lines.
+//! - `<study>-<task>` for every ablation study (Table 2, Fig. 5): return in
+//!   the unseen env against the study's parameter, one line per variant.
+//!
+//! Every line is a series of [`report::series`]: the mean over seeds with a
+//! band of ± one standard deviation over seeds; the lines are labeled with
+//! the series name in the legend.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ibc_envs::Task;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::report::{self, Point, SeriesKey};
+use super::{EnvRole, JobPolicy, JobRecord, ReproduceError};
+
+/// The font of the figures: DejaVu Sans reduced to ASCII (see
+/// `DejaVuSans-LICENSE.txt` beside it).
+const FONT: &[u8] = include_bytes!("DejaVuSans-ascii.ttf");
+/// The font family name the figures ask for.
+const FAMILY: &str = "sans-serif";
+/// Pixel size of every figure.
+const SIZE: (u32, u32) = (800, 520);
+
+/// One line of a figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    /// The legend entry.
+    pub label: String,
+    /// The points, sorted by x.
+    pub points: Vec<Point>,
+}
+
+/// One figure's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plot {
+    /// Caption.
+    pub title: String,
+    /// x-axis description.
+    pub x_desc: String,
+    /// Lines with a ± std band.
+    pub lines: Vec<Line>,
+    /// Horizontal reference lines (label, y).
+    pub hlines: Vec<(String, f64)>,
+}
+
+/// A figure as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File stem (`fig4-cartpole`).
+    pub stem: String,
+    /// Caption.
+    pub title: String,
+    /// The SVG and PNG files.
+    pub files: Vec<PathBuf>,
+    /// The lines drawn.
+    pub lines: Vec<Line>,
+}
+
+fn register_font() -> Result<(), ReproduceError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(ReproduceError::Output("the embedded font does not load".into()))
+    }
+}
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+fn bounds(plot: &Plot) -> (f64, f64, f64, f64) {
+    let xs = plot.lines.iter().flat_map(|l| l.points.iter().map(|p| p.x));
+    let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let ys = plot
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter().flat_map(|p| [p.mean - p.std, p.mean + p.std]))
+        .chain(plot.hlines.iter().map(|h| h.1));
+    let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+    if !x0.is_finite() {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if x1 - x0 < 1e-9 {
+        (x0, x1) = (x0 - 1.0, x1 + 1.0);
+    }
+    if !y0.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.05).max(1.0);
+    (x0, x1, y0 - pad, y1 + pad)
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (x0, x1, y0, y1) = bounds(plot);
+    let mut chart = ChartBuilder::on(root)
+        .caption(&plot.title, (FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(plot.x_desc.as_str())
+        .y_desc("return")
+        .label_style((FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for (i, line) in plot.lines.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let upper = line.points.iter().map(|p| (p.x, p.mean + p.std));
+        let lower = line.points.iter().rev().map(|p| (p.x, p.mean - p.std));
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                upper.chain(lower).collect::<Vec<_>>(),
+                color.mix(0.18).filled(),
+            )))
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                line.points.iter().map(|p| (p.x, p.mean)),
+                color.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(line.label.as_str())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+        chart
+            .draw_series(
+                line.points
+                    .iter()
+                    .map(|p| Circle::new((p.x, p.mean), 3, color.filled())),
+            )
+            .map_err(err)?;
+    }
+    for (i, (label, y)) in plot.hlines.iter().enumerate() {
+        let color = if i == 0 { BLACK } else { RGBColor(128, 128, 128) };
+        chart
+            .draw_series(LineSeries::new([(x0, *y), (x1, *y)], color.stroke_width(1)))
+            .map_err(err)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)
+}
+
+/// The series of `plot` as JSON (`[{"label", "points": [{"x", "mean",
+/// "std", "runs"}]}]`), put into the SVG as its `<metadata>` so a figure
+/// says which numbers it shows.
+fn with_metadata(svg: &str, plot: &Plot) -> Result<String, ReproduceError> {
+    let series: Vec<serde_json::Value> = plot
+        .lines
+        .iter()
+        .map(|l| {
+            let points: Vec<serde_json::Value> = l
+                .points
+                .iter()
+                .map(|p| serde_json::json!({"x": p.x, "mean": p.mean, "std": p.std, "runs": p.runs}))
+                .collect();
+            serde_json::json!({"label": l.label, "points": points})
+        })
+        .collect();
+    let json = serde_json::to_string(&series).map_err(|e| ReproduceError::Output(e.to_string()))?;
+    // A CDATA section holds the JSON verbatim; a "]]>" inside a label is
+    // split across two sections.
+    let json = json.replace("]]>", "]]]]><![CDATA[>");
+    let meta = format!("<metadata id=\"ibc-series\"><![CDATA[{json}]]></metadata>");
+    let Some(end) = svg.find('>') else {
+        return Err(ReproduceError::Output(
+            "plotters wrote an SVG without a root element".into(),
+        ));
+    };
+    // After the root <svg ...> tag (the first '>' ends the XML header or
+    // the root tag; plotters writes no XML header).
+    Ok(format!("{}{meta}{}", &svg[..=end], &svg[end + 1..]))
+}
+
+fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), ReproduceError> {
+    let io = |source| ReproduceError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    crate::atomic::write_atomic(path, |w_out| {
+        let mut encoder = png::Encoder::new(w_out, w, h);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer.write_image_data(rgb).map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    })
+    .map_err(io)
+}
+
+/// Writes `plot` as `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
+pub fn render(dir: &Path, stem: &str, plot: &Plot) -> Result<Figure, ReproduceError> {
+    register_font()?;
+    std::fs::create_dir_all(dir).map_err(|source| ReproduceError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let fail = |what: &str, e: String| ReproduceError::Output(format!("{stem}.{what}: {e}"));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        draw(&root, plot).map_err(|e| fail("svg", e))?;
+    }
+    let svg = with_metadata(&svg, plot)?;
+    let svg_path = dir.join(format!("{stem}.svg"));
+    crate::jsonfile::save_text(&svg_path, &svg).map_err(|source| ReproduceError::Io {
+        path: svg_path.clone(),
+        source,
+    })?;
+    let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+        draw(&root, plot).map_err(|e| fail("png", e))?;
+    }
+    let png_path = dir.join(format!("{stem}.png"));
+    write_png(&png_path, &rgb, SIZE)?;
+    Ok(Figure {
+        stem: stem.to_string(),
+        title: plot.title.clone(),
+        files: vec![svg_path, png_path],
+        lines: plot.lines.clone(),
+    })
+}
+
+fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, study: Option<&str>, name: String) -> Line {
+    Line {
+        label: name,
+        points: report::series(
+            records,
+            &SeriesKey {
+                task,
+                label,
+                role,
+                study,
+            },
+        ),
+    }
+}
+
+fn reference_lines(records: &[JobRecord], task: Task) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    if let Some(e) = report::reference(records, task, &JobPolicy::Expert) {
+        out.push(("expert".to_string(), e));
+    }
+    if let Some(r) = report::reference(records, task, &JobPolicy::Random) {
+        out.push(("random".to_string(), r));
+    }
+    out
+}
+
+/// The label of the oracle series.
+pub const ORACLE: &str = "bc-plain";
+/// The label of plain BC.
+pub const BC: &str = "bc";
+
+/// The figures `records` support, in `dir`; the second list says which
+/// figures were skipped and why.
+pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
+    let mut plots = Vec::new();
+    let mut notes = Vec::new();
+    for task in report::tasks_of(records) {
+        let name = crate::tasks::info(task).name;
+        let fig3: Vec<Line> = [
+            line(
+                records,
+                task,
+                ORACLE,
+                EnvRole::Plain,
+                None,
+                "BC, plain task (oracle)".into(),
+            ),
+            line(records, task, BC, EnvRole::Training, None, "BC, training envs".into()),
+            line(records, task, BC, EnvRole::Unseen, None, "BC, unseen env".into()),
+        ]
+        .into_iter()
+        .filter(|l| !l.points.is_empty())
+        .collect();
+        let mut add = |stem: String, title: String, lines: Vec<Line>, empty: &str| {
+            if lines.is_empty() {
+                notes.push(format!("{stem}: skipped, {empty}"));
+            } else {
+                let plot = Plot {
+                    title: format!("{}: {title}", task.id()),
+                    x_desc: "trajectories per environment (N)".into(),
+                    lines,
+                    hlines: reference_lines(records, task),
+                };
+                plots.push((stem, plot));
+            }
+        };
+        add(
+            format!("fig3-{name}"),
+            "BC with and without the spurious dims".into(),
+            fig3,
+            "no bc or bc-plain runs",
+        );
+        let fig4: Vec<Line> = report::main_labels(records, task)
+            .iter()
+            .map(|label| {
+                let (role, shown) = if label == ORACLE {
+                    (EnvRole::Plain, format!("{label} (plain task)"))
+                } else {
+                    (EnvRole::Unseen, label.clone())
+                };
+                line(records, task, label, role, None, shown)
+            })
+            .filter(|l| !l.points.is_empty())
+            .collect();
+        add(
+            format!("fig4-{name}"),
+            "return in the unseen environment".into(),
+            fig4,
+            "no learner runs",
+        );
+        let studies = report::studies(records, task);
+        if studies.is_empty() {
+            notes.push(format!(
+                "Table 2 / Fig. 5 ({name}): skipped, the sweep has no ablation jobs (reproduce::ablation_jobs)"
+            ));
+        }
+        for (study, parameter) in studies {
+            let lines = report::study_labels(records, task, &study)
+                .into_iter()
+                .map(|l| line(records, task, l, EnvRole::Unseen, Some(&study), l.to_string()))
+                .filter(|l| !l.points.is_empty())
+                .collect();
+            plots.push((
+                format!("{study}-{name}"),
+                Plot {
+                    title: format!("{}: {study}", task.id()),
+                    x_desc: parameter,
+                    lines,
+                    hlines: reference_lines(records, task),
+                },
+            ));
+        }
+    }
+    (plots, notes)
+}
+
+/// Draws every figure of [`plots`] into `dir`.
+pub fn draw_all(dir: &Path, records: &[JobRecord]) -> Result<(Vec<Figure>, Vec<String>), ReproduceError> {
+    let (plots, notes) = plots(records);
+    let figures = plots
+        .iter()
+        .map(|(stem, plot)| render(dir, stem, plot))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((figures, notes))
+}

@@ -1,0 +1,390 @@
+//! The results folder: results.csv and results.json (every run),
+//! summary.md (mean ± std over seeds and normalized scores) and the
+//! figures ([`super::figures`]).
+//!
+//! Aggregation: a run's score in a role (training, unseen, plain) is the
+//! mean over that role's environments of the run's mean return; a point of
+//! a series (task, label, role, N or study value) is the mean and the
+//! standard deviation (ddof 0) of that score over the runs' seeds. The
+//! normalized score is `(R - R_random) / (R_expert - R_random)` with the
+//! expert and random means measured by the sweep's reference jobs.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use ibc_envs::Task;
+
+use super::{EnvRole, JobPolicy, JobRecord, ReproduceError, TASKS, figures};
+use crate::atomic::write_atomic;
+
+/// The paper's expert and random scores (SPEC §5, Table 1), for
+/// comparison in summary.md: `(task, expert, random)`.
+pub const PAPER_SCORES: [(Task, f64, f64); 3] = [
+    (Task::CartPole, 500.0, 19.12),
+    (Task::Acrobot, -87.32, -439.92),
+    (Task::LunarLander, 271.71, -452.22),
+];
+
+/// One point of a series.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    /// N, or the study's parameter value.
+    pub x: f64,
+    /// Mean over seeds.
+    pub mean: f64,
+    /// Standard deviation over seeds (ddof 0).
+    pub std: f64,
+    /// Number of runs (seeds).
+    pub runs: usize,
+}
+
+/// Which runs form a series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeriesKey<'a> {
+    /// The task.
+    pub task: Task,
+    /// The job label.
+    pub label: &'a str,
+    /// The role whose score is used.
+    pub role: EnvRole,
+    /// `None`: main runs (x = N); `Some(name)`: that study's runs (x = its
+    /// value), all N together.
+    pub study: Option<&'a str>,
+}
+
+/// Mean and population standard deviation.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// The points of a series, sorted by x; runs without a score in the role
+/// are left out.
+pub fn series(records: &[JobRecord], key: &SeriesKey<'_>) -> Vec<Point> {
+    let mut by_x: Vec<(f64, Vec<f64>)> = Vec::new();
+    for r in records {
+        let job = &r.job;
+        if job.task != key.task || job.label != key.label {
+            continue;
+        }
+        let x = match (&job.study, key.study) {
+            (None, None) => job.trajectories as f64,
+            (Some(s), Some(name)) if s.name == name => s.value,
+            _ => continue,
+        };
+        let Some(score) = r.outcome.mean_of(key.role) else {
+            continue;
+        };
+        match by_x.iter_mut().find(|(px, _)| *px == x) {
+            Some((_, v)) => v.push(score),
+            None => by_x.push((x, vec![score])),
+        }
+    }
+    by_x.sort_by(|a, b| a.0.total_cmp(&b.0));
+    by_x.into_iter()
+        .map(|(x, v)| {
+            let (mean, std) = mean_std(&v);
+            Point {
+                x,
+                mean,
+                std,
+                runs: v.len(),
+            }
+        })
+        .collect()
+}
+
+/// The measured mean return of a reference policy (`expert` or `random`)
+/// on `task`, if the sweep has it.
+pub fn reference(records: &[JobRecord], task: Task, policy: &JobPolicy) -> Option<f64> {
+    let means: Vec<f64> = records
+        .iter()
+        .filter(|r| r.job.task == task && &r.job.policy == policy)
+        .filter_map(|r| r.outcome.mean_of(EnvRole::Plain))
+        .collect();
+    (!means.is_empty()).then(|| mean_std(&means).0)
+}
+
+/// `(r - random) / (expert - random)`.
+pub fn normalized(r: f64, expert: f64, random: f64) -> f64 {
+    (r - random) / (expert - random)
+}
+
+/// The labels of the main (non-study) learner runs of `task`, in first-seen
+/// order.
+pub fn main_labels(records: &[JobRecord], task: Task) -> Vec<String> {
+    let mut labels: Vec<String> = Vec::new();
+    for r in records {
+        if r.job.task == task
+            && r.job.study.is_none()
+            && matches!(r.job.policy, JobPolicy::Learner { .. })
+            && !labels.contains(&r.job.label)
+        {
+            labels.push(r.job.label.clone());
+        }
+    }
+    labels
+}
+
+/// The studies of `task`, in first-seen order: `(name, parameter)`.
+pub fn studies(records: &[JobRecord], task: Task) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = Vec::new();
+    for r in records.iter().filter(|r| r.job.task == task) {
+        if let Some(s) = &r.job.study
+            && !out.iter().any(|(n, _)| n == &s.name)
+        {
+            out.push((s.name.clone(), s.parameter.clone()));
+        }
+    }
+    out
+}
+
+/// The tasks present in `records`, in [`TASKS`] order, then any other.
+pub fn tasks_of(records: &[JobRecord]) -> Vec<Task> {
+    let mut tasks: Vec<Task> = TASKS
+        .into_iter()
+        .filter(|t| records.iter().any(|r| r.job.task == *t))
+        .collect();
+    for r in records {
+        if !tasks.contains(&r.job.task) {
+            tasks.push(r.job.task);
+        }
+    }
+    tasks
+}
+
+/// The labels of the runs of `study` on `task`, in first-seen order.
+pub fn study_labels<'a>(records: &'a [JobRecord], task: Task, study: &str) -> Vec<&'a str> {
+    let mut labels: Vec<&str> = Vec::new();
+    for r in records {
+        if r.job.task == task
+            && r.job.study.as_ref().is_some_and(|s| s.name == study)
+            && !labels.contains(&r.job.label.as_str())
+        {
+            labels.push(&r.job.label);
+        }
+    }
+    labels
+}
+
+fn method_name(record: &JobRecord) -> String {
+    match &record.job.policy {
+        JobPolicy::Learner { config, .. } => serde_json::to_value(config)
+            .ok()
+            .and_then(|v| v.get("method").and_then(|m| m.as_str()).map(str::to_string))
+            .unwrap_or_default(),
+        _ => record.job.label.clone(),
+    }
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// The header of results.csv.
+pub const CSV_HEADER: &str =
+    "hash,task,label,method,plain,study,parameter,value,trajectories,seed,env_index,role,episodes,mean,std";
+
+/// results.csv: one row per job and evaluated environment.
+pub fn results_csv(records: &[JobRecord]) -> String {
+    let mut out = String::from(CSV_HEADER);
+    out.push('\n');
+    for r in records {
+        let job = &r.job;
+        let (study, parameter, value) = match &job.study {
+            Some(s) => (s.name.clone(), s.parameter.clone(), s.value.to_string()),
+            None => (String::new(), String::new(), String::new()),
+        };
+        for s in &r.outcome.scores {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.hash,
+                job.task.id(),
+                csv_field(&job.label),
+                csv_field(&method_name(r)),
+                job.on_plain_task(),
+                csv_field(&study),
+                csv_field(&parameter),
+                value,
+                job.trajectories,
+                job.seed,
+                s.env_index.map(|e| e.to_string()).unwrap_or_default(),
+                s.role.name(),
+                s.returns.len(),
+                s.mean,
+                s.std
+            );
+        }
+    }
+    out
+}
+
+fn cell(points: &[Point], x: f64) -> Option<Point> {
+    points.iter().find(|p| p.x == x).copied()
+}
+
+fn fmt_point(p: Option<Point>) -> String {
+    p.map(|p| format!("{:.2} ± {:.2}", p.mean, p.std)).unwrap_or_default()
+}
+
+fn fmt_norm(p: Option<Point>, refs: Option<(f64, f64)>) -> String {
+    match (p, refs) {
+        (Some(p), Some((e, r))) => format!("{:.3}", normalized(p.mean, e, r)),
+        _ => String::new(),
+    }
+}
+
+/// summary.md: per task the reference scores, then mean ± std over seeds
+/// per label and N in the plain task, the training envs and the unseen
+/// env, with the normalized score of the unseen env (the plain task for
+/// the oracle); one table per ablation study; the figures written.
+pub fn summary_markdown(records: &[JobRecord], figures: &[figures::Figure], notes: &[String]) -> String {
+    let mut md = String::from("# ibc reproduce: summary\n\n");
+    let _ = writeln!(
+        md,
+        "{} runs. Each cell: mean ± std over seeds of a run's mean return (over its \
+         evaluation episodes; over the role's environments). Normalized: (R - R_random) / \
+         (R_expert - R_random), with the expert and random means measured here.\n",
+        records.len()
+    );
+    for task in tasks_of(records) {
+        let expert = reference(records, task, &JobPolicy::Expert);
+        let random = reference(records, task, &JobPolicy::Random);
+        let refs = expert.zip(random);
+        let _ = writeln!(md, "## {}\n", task.id());
+        let paper = PAPER_SCORES.iter().find(|(t, _, _)| *t == task);
+        let fmt = |v: Option<f64>| v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "not run".into());
+        let _ = writeln!(
+            md,
+            "Expert {} (paper {}), random {} (paper {}).\n",
+            fmt(expert),
+            fmt(paper.map(|p| p.1)),
+            fmt(random),
+            fmt(paper.map(|p| p.2))
+        );
+        md.push_str("| method | N | runs | plain task | training envs | unseen env | normalized |\n");
+        md.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+        for label in main_labels(records, task) {
+            let get = |role| {
+                series(
+                    records,
+                    &SeriesKey {
+                        task,
+                        label: &label,
+                        role,
+                        study: None,
+                    },
+                )
+            };
+            let (plain, training, unseen) = (get(EnvRole::Plain), get(EnvRole::Training), get(EnvRole::Unseen));
+            let xs: BTreeSet<u64> = plain
+                .iter()
+                .chain(&training)
+                .chain(&unseen)
+                .map(|p| p.x as u64)
+                .collect();
+            for x in xs {
+                let x = x as f64;
+                let (p, t, u) = (cell(&plain, x), cell(&training, x), cell(&unseen, x));
+                let runs = p.or(t).or(u).map(|p| p.runs).unwrap_or(0);
+                let _ = writeln!(
+                    md,
+                    "| {label} | {x} | {runs} | {} | {} | {} | {} |",
+                    fmt_point(p),
+                    fmt_point(t),
+                    fmt_point(u),
+                    fmt_norm(u.or(p), refs)
+                );
+            }
+        }
+        md.push('\n');
+        for (name, parameter) in studies(records, task) {
+            let _ = writeln!(md, "### {name} ({})\n", task.id());
+            let _ = writeln!(md, "| variant | {parameter} | runs | unseen env | normalized |");
+            md.push_str("|---|---:|---:|---:|---:|\n");
+            for label in study_labels(records, task, &name) {
+                let key = SeriesKey {
+                    task,
+                    label,
+                    role: EnvRole::Unseen,
+                    study: Some(&name),
+                };
+                for p in series(records, &key) {
+                    let _ = writeln!(
+                        md,
+                        "| {label} | {} | {} | {} | {} |",
+                        p.x,
+                        p.runs,
+                        fmt_point(Some(p)),
+                        fmt_norm(Some(p), refs)
+                    );
+                }
+            }
+            md.push('\n');
+        }
+    }
+    md.push_str("## Figures\n\n");
+    for f in figures {
+        let _ = writeln!(md, "- {}: {} ({}.png, {}.svg)", f.title, f.stem, f.stem, f.stem);
+    }
+    for n in notes {
+        let _ = writeln!(md, "- {n}");
+    }
+    md
+}
+
+fn write_text(path: &Path, text: &str) -> Result<(), ReproduceError> {
+    write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(|source| ReproduceError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// What [`write_outputs`] wrote.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    /// Every file written.
+    pub files: Vec<PathBuf>,
+    /// The figures.
+    pub figures: Vec<figures::Figure>,
+    /// Figures that were skipped, and why.
+    pub notes: Vec<String>,
+}
+
+/// Writes results.csv, results.json, summary.md and the figures (PNG and
+/// SVG, in `figures/`) under `out`.
+pub fn write_outputs(out: &Path, records: &[JobRecord]) -> Result<Outputs, ReproduceError> {
+    std::fs::create_dir_all(out).map_err(|source| ReproduceError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let mut files = Vec::new();
+    let csv = out.join("results.csv");
+    write_text(&csv, &results_csv(records))?;
+    files.push(csv);
+    let json = out.join("results.json");
+    let text = serde_json::to_string_pretty(records).map_err(|e| ReproduceError::Output(e.to_string()))?;
+    write_text(&json, &text)?;
+    files.push(json);
+    let (figs, notes) = figures::draw_all(&out.join("figures"), records)?;
+    for f in &figs {
+        files.extend(f.files.iter().cloned());
+    }
+    let summary = out.join("summary.md");
+    write_text(&summary, &summary_markdown(records, &figs, &notes))?;
+    files.push(summary);
+    Ok(Outputs {
+        files,
+        figures: figs,
+        notes,
+    })
+}

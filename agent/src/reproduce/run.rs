@@ -1,0 +1,338 @@
+//! Running a plan: cache look-ups, shared demonstrations, parallel jobs.
+
+use std::collections::{BTreeMap, HashSet};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use ibc_envs::{EnvSpec, make};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use serde_json::Value;
+
+use super::{
+    EnvRole, EnvScore, Job, JobOutcome, JobPolicy, JobRecord, ReproduceError, Timings, cache, demo_seed, hash,
+};
+use crate::dataset::Dataset;
+use crate::expert::shipped;
+use crate::learner::Demonstrations;
+use crate::policy::RandomPolicy;
+use crate::rollout::{EVAL_SEED, EvalSummary, evaluate, evaluate_parallel};
+use crate::train::{demonstrations, train};
+
+/// How to run a sweep.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// The results folder (job files under `jobs/`).
+    pub out: PathBuf,
+    /// Worker threads (`None`: all cores); results do not depend on it.
+    pub threads: Option<usize>,
+    /// Show a progress bar on stderr (only drawn when stderr is a
+    /// terminal).
+    pub progress: bool,
+    /// Recorded in the policies' `command` field.
+    pub command: String,
+}
+
+/// What a sweep did.
+#[derive(Debug, Clone)]
+pub struct SweepReport {
+    /// Every job of the plan with its outcome, in plan order (duplicates
+    /// of a hash once).
+    pub records: Vec<JobRecord>,
+    /// Hashes of the jobs that ran now.
+    pub executed: Vec<String>,
+    /// How many jobs came from the cache.
+    pub cached: usize,
+    /// Jobs whose cache file could not be used, with the reason; they ran
+    /// again.
+    pub reruns: Vec<(String, String)>,
+    /// Wall time of the sweep.
+    pub wall_seconds: f64,
+}
+
+/// The key of one set of shared demonstrations: everything they depend on.
+fn demo_key(job: &Job, plain: bool) -> Result<String, ReproduceError> {
+    let env = serde_json::to_value((&job.env.family, &job.env.train_envs))
+        .map_err(|e| ReproduceError::Output(e.to_string()))?;
+    Ok(format!(
+        "{:?}/{}/{}/{}",
+        job.task,
+        plain,
+        job.seed,
+        hash::canonical_json(&env)
+    ))
+}
+
+/// The demonstrations every pending learner job needs: per key, the
+/// largest N of its jobs, generated once.
+struct DemoRequest {
+    job: Job,
+    plain: bool,
+    episodes: usize,
+}
+
+fn failed(job: &Job, hash: &str, reason: impl ToString) -> ReproduceError {
+    ReproduceError::JobFailed {
+        hash: hash.to_string(),
+        what: job.describe(),
+        reason: reason.to_string(),
+    }
+}
+
+fn generate(request: &DemoRequest) -> Result<Vec<Dataset>, ReproduceError> {
+    let job = &request.job;
+    let fail = |e: &dyn std::fmt::Display| failed(job, "demonstrations", e);
+    let mut expert = shipped::load(job.task).map_err(|e| fail(&e))?.policy();
+    let indices: &[u32] = if request.plain { &[] } else { &job.env.train_envs };
+    demonstrations(
+        &job.env.family,
+        indices,
+        request.episodes,
+        demo_seed(job.seed),
+        &mut expert,
+    )
+    .map_err(|e| fail(&e))
+}
+
+/// The headline numbers of a training report, found wherever the method
+/// puts them.
+fn headline(report: &Value) -> Value {
+    let mut out = serde_json::Map::new();
+    for (name, pointers) in [
+        ("train_accuracy", ["/train_accuracy", "/fit/train_accuracy"]),
+        ("selection_mode", ["/selection/mode", "/fit/selection/mode"]),
+        ("selection_graph", ["/selection/graph", "/fit/selection/graph"]),
+        (
+            "selection_episodes",
+            ["/selection/episodes_used", "/fit/selection/episodes_used"],
+        ),
+    ] {
+        if let Some(v) = pointers.iter().find_map(|p| report.pointer(p)) {
+            out.insert(name.to_string(), v.clone());
+        }
+    }
+    Value::Object(out)
+}
+
+fn score(env_index: Option<u32>, role: EnvRole, summary: &EvalSummary) -> EnvScore {
+    EnvScore {
+        env_index,
+        role,
+        mean: summary.mean,
+        std: summary.std,
+        returns: summary.returns(),
+    }
+}
+
+fn plain_spec(job: &Job) -> EnvSpec {
+    EnvSpec {
+        env_index: None,
+        ..job.env.family.clone()
+    }
+}
+
+/// Runs one job with its demonstrations (`None` for reference policies).
+fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> Result<JobOutcome, ReproduceError> {
+    let fail = |e: &dyn std::fmt::Display| failed(job, hash, e);
+    let episodes = job.eval_episodes;
+    match &job.policy {
+        JobPolicy::Expert | JobPolicy::Random => {
+            let start = Instant::now();
+            let spec = plain_spec(job);
+            let summary = if job.policy == JobPolicy::Expert {
+                let policy = shipped::load(job.task).map_err(|e| fail(&e))?.policy();
+                evaluate_parallel(&spec, &policy, episodes, EVAL_SEED)
+            } else {
+                // One stream across the episodes, as `ibc rollout --policy random`.
+                let mut env = make(&spec).map_err(|e| fail(&e))?;
+                let mut policy = RandomPolicy::new(env.action_space().clone(), job.seed);
+                evaluate(env.as_mut(), &mut policy, episodes, EVAL_SEED)
+            }
+            .map_err(|e| fail(&e))?;
+            Ok(JobOutcome {
+                scores: vec![score(None, EnvRole::Plain, &summary)],
+                train: Value::Null,
+                timings: Timings {
+                    train_seconds: 0.0,
+                    eval_seconds: start.elapsed().as_secs_f64(),
+                },
+            })
+        }
+        JobPolicy::Learner { config, plain } => {
+            let datasets = demos.ok_or_else(|| fail(&"no demonstrations were generated"))?;
+            let refs: Vec<&Dataset> = datasets.iter().collect();
+            let start = Instant::now();
+            let demos = Demonstrations::from_datasets(&refs, Some(job.trajectories)).map_err(|e| fail(&e))?;
+            let mut env = job.env.family.clone();
+            env.env_index = if *plain {
+                None
+            } else {
+                job.env.train_envs.first().copied()
+            };
+            let selection = if *plain { None } else { job.env.selection_env };
+            let checkpoint = train(&demos, config, Some(&env), selection, command).map_err(|e| fail(&e))?;
+            let train_seconds = start.elapsed().as_secs_f64();
+            let start = Instant::now();
+            let targets: Vec<(Option<u32>, EnvRole)> = if *plain {
+                vec![(None, EnvRole::Plain)]
+            } else {
+                let training = job.env.train_envs.iter().map(|&e| (Some(e), EnvRole::Training));
+                let unseen = job.env.unseen_envs.iter().map(|&e| (Some(e), EnvRole::Unseen));
+                training.chain(unseen).collect()
+            };
+            let policy = checkpoint.policy();
+            let mut scores = Vec::with_capacity(targets.len());
+            for (e, role) in targets {
+                let spec = checkpoint.env_spec(e).unwrap_or_else(|| env.clone());
+                let summary = evaluate_parallel(&spec, &policy, episodes, EVAL_SEED).map_err(|e| fail(&e))?;
+                scores.push(score(e, role, &summary));
+            }
+            Ok(JobOutcome {
+                scores,
+                train: headline(&checkpoint.report),
+                timings: Timings {
+                    train_seconds,
+                    eval_seconds: start.elapsed().as_secs_f64(),
+                },
+            })
+        }
+    }
+}
+
+fn progress_bar(len: usize, show: bool) -> ProgressBar {
+    let target = if show && std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(len as u64), target);
+    if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} jobs (eta {eta}) {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+/// Runs every job of `jobs` that has no usable cache file under
+/// `options.out`, in parallel, writing each job file as soon as its job
+/// finishes (so an interrupted sweep resumes where it stopped). Returns
+/// every job's record; when jobs fail, the others are still cached and the
+/// error lists the failures.
+pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, ReproduceError> {
+    let start = Instant::now();
+    let mut seen = HashSet::new();
+    let mut planned: Vec<(String, &Job)> = Vec::with_capacity(jobs.len());
+    for job in jobs {
+        job.validate()?;
+        let hash = job.hash()?;
+        if seen.insert(hash.clone()) {
+            planned.push((hash, job));
+        }
+    }
+    let mut done: BTreeMap<String, JobRecord> = BTreeMap::new();
+    let mut pending: Vec<(String, &Job)> = Vec::new();
+    let mut reruns = Vec::new();
+    for (hash, job) in &planned {
+        match cache::load(&options.out, hash)? {
+            Some(Ok(record)) => {
+                done.insert(hash.clone(), record);
+            }
+            Some(Err(fault)) => {
+                reruns.push((
+                    hash.clone(),
+                    format!("{}: {fault}", cache::job_path(&options.out, hash).display()),
+                ));
+                pending.push((hash.clone(), job));
+            }
+            None => pending.push((hash.clone(), job)),
+        }
+    }
+    let cached = done.len();
+
+    // One demonstration rollout per key, of the largest N that needs it.
+    let mut requests: BTreeMap<String, DemoRequest> = BTreeMap::new();
+    for (_, job) in &pending {
+        if let JobPolicy::Learner { plain, .. } = &job.policy {
+            let key = demo_key(job, *plain)?;
+            let entry = requests.entry(key).or_insert_with(|| DemoRequest {
+                job: (*job).clone(),
+                plain: *plain,
+                episodes: 0,
+            });
+            entry.episodes = entry.episodes.max(job.trajectories);
+        }
+    }
+
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| ReproduceError::Threads(e.to_string()))?;
+    let bar = progress_bar(pending.len(), options.progress);
+    let results: Vec<Result<JobRecord, ReproduceError>> = pool.install(|| {
+        bar.set_message("demonstrations");
+        let generated: Vec<(String, Result<Vec<Dataset>, ReproduceError>)> = requests
+            .par_iter()
+            .map(|(key, request)| (key.clone(), generate(request)))
+            .collect();
+        let mut demos: BTreeMap<String, Vec<Dataset>> = BTreeMap::new();
+        let mut demo_errors = BTreeMap::new();
+        for (key, result) in generated {
+            match result {
+                Ok(d) => {
+                    demos.insert(key, d);
+                }
+                Err(e) => {
+                    demo_errors.insert(key, e.to_string());
+                }
+            }
+        }
+        pending
+            .par_iter()
+            .map(|(hash, job)| {
+                let datasets = match &job.policy {
+                    JobPolicy::Learner { plain, .. } => {
+                        let key = demo_key(job, *plain)?;
+                        if let Some(e) = demo_errors.get(&key) {
+                            return Err(failed(job, hash, e));
+                        }
+                        demos.get(&key).map(Vec::as_slice)
+                    }
+                    _ => None,
+                };
+                let outcome = run_job(job, hash, datasets, &options.command)?;
+                let record = JobRecord {
+                    hash: hash.clone(),
+                    job: (*job).clone(),
+                    outcome,
+                };
+                cache::store(&options.out, &record)?;
+                bar.set_message(job.describe());
+                bar.inc(1);
+                Ok(record)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut executed = Vec::new();
+    let mut errors = Vec::new();
+    for result in results {
+        match result {
+            Ok(record) => {
+                executed.push(record.hash.clone());
+                done.insert(record.hash.clone(), record);
+            }
+            Err(e) => errors.push(e),
+        }
+    }
+    if !errors.is_empty() {
+        return Err(ReproduceError::Failed(errors));
+    }
+    let records = planned.iter().filter_map(|(hash, _)| done.remove(hash)).collect();
+    Ok(SweepReport {
+        records,
+        executed,
+        cached,
+        reruns,
+        wall_seconds: start.elapsed().as_secs_f64(),
+    })
+}

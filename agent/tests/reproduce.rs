@@ -1,0 +1,331 @@
+//! `ibc_agent::reproduce`: stable job hashes, the job cache (a finished
+//! sweep does no work, an interrupted one resumes, a damaged job file is
+//! detected and rerun), figures that carry results.csv's series, and score
+//! regressions of CI-sized fixed-seed runs of every method on every task.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use ibc_agent::checkpoint::Method;
+use ibc_agent::envs::Task;
+use ibc_agent::reproduce::cache::{self, CacheFault};
+use ibc_agent::reproduce::report::{self, write_outputs};
+use ibc_agent::reproduce::{
+    EnvRole, Job, JobPolicy, JobRecord, PlanOptions, Profile, SweepOptions, TASKS, method_config, plan, run_sweep,
+};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ibc-reproduce-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn options(out: &Path, threads: usize) -> SweepOptions {
+    SweepOptions {
+        out: out.to_path_buf(),
+        threads: Some(threads),
+        progress: false,
+        command: "tests/reproduce.rs".into(),
+    }
+}
+
+/// A CI-sized learner job: `updates` Adam updates, `episodes` evaluation
+/// episodes per environment.
+fn learner(task: Task, method: Method, plain: bool, n: usize, seed: u64, updates: usize, episodes: usize) -> Job {
+    let label = if plain {
+        "bc-plain".to_string()
+    } else {
+        method.name().to_string()
+    };
+    Job::learner(
+        task,
+        &label,
+        method_config(method, Some(updates)),
+        plain,
+        n,
+        seed,
+        episodes,
+    )
+}
+
+/// Every evaluated environment's returns of one job.
+type Returns = Vec<(Option<u32>, Vec<f64>)>;
+
+/// Outcomes without their timings (which differ from run to run).
+fn scores(records: &[JobRecord]) -> BTreeMap<String, Returns> {
+    records
+        .iter()
+        .map(|r| {
+            let s = r
+                .outcome
+                .scores
+                .iter()
+                .map(|s| (s.env_index, s.returns.clone()))
+                .collect();
+            (r.hash.clone(), s)
+        })
+        .collect()
+}
+
+#[test]
+fn job_hash_is_stable() {
+    // Computed once with this code (2026-12-13) and recorded: the hash must
+    // not change between runs, builds or machines. It changes, legitimately,
+    // when a field or a default of Job, EnvSpec or BcConfig changes; then
+    // every cached job reruns and this value is updated.
+    let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 5, 3, 100);
+    assert_eq!(job.hash().unwrap(), "192df66f10ebe4f4");
+    // Any change to the job changes the hash; its own clone does not.
+    assert_eq!(job.clone().hash().unwrap(), job.hash().unwrap());
+    let mut other = job.clone();
+    other.seed = 4;
+    assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+    let mut other = job.clone();
+    other.env.unseen_envs = vec![4];
+    assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+    // The plans hash every job differently.
+    let jobs = plan(&PlanOptions::new(Profile::Full));
+    let hashes: BTreeSet<String> = jobs.iter().map(|j| j.hash().unwrap()).collect();
+    assert_eq!(hashes.len(), jobs.len());
+}
+
+#[test]
+fn plans_cover_every_method_n_and_seed() {
+    let quick = plan(&PlanOptions::new(Profile::Quick));
+    let full = plan(&PlanOptions::new(Profile::Full));
+    let settings = Profile::Full.settings();
+    for task in TASKS {
+        let ns = &settings.trajectories.iter().find(|(t, _)| *t == task).unwrap().1;
+        for label in ["bc-plain", "bc", "bc-irm", "ccil"] {
+            let runs: Vec<&Job> = full.iter().filter(|j| j.task == task && j.label == label).collect();
+            assert_eq!(runs.len(), ns.len() * settings.seeds.len(), "{task:?} {label}");
+            assert!(runs.iter().all(|j| j.eval_episodes == 100));
+        }
+        for reference in ["expert", "random"] {
+            assert_eq!(
+                full.iter().filter(|j| j.task == task && j.label == reference).count(),
+                1
+            );
+        }
+        assert!(quick.iter().any(|j| j.task == task && j.label == "ccil"));
+    }
+    assert_eq!(settings.seeds.len(), 10);
+    assert!(quick.len() < full.len());
+}
+
+/// The cache: a partial sweep, then the whole plan runs only what is
+/// missing; a rerun does nothing; damaged files are found and rerun; and
+/// the results folder carries the series of results.csv into the figures.
+#[test]
+fn cache_resumes_reruns_damaged_files_and_feeds_the_figures() {
+    let out = temp_dir("cache");
+    let mut jobs = vec![
+        Job::reference(Task::CartPole, JobPolicy::Expert, 5),
+        Job::reference(Task::CartPole, JobPolicy::Random, 5),
+    ];
+    for n in [1, 2, 3] {
+        jobs.push(learner(Task::CartPole, Method::Bc, true, n, 0, 150, 3));
+        jobs.push(learner(Task::CartPole, Method::Bc, false, n, 0, 150, 3));
+    }
+    let hashes: Vec<String> = jobs.iter().map(|j| j.hash().unwrap()).collect();
+
+    // An interrupted sweep: only the first three jobs finished.
+    let first = run_sweep(&jobs[..3], &options(&out, 2)).unwrap();
+    assert_eq!(first.executed.len(), 3);
+    let resumed = run_sweep(&jobs, &options(&out, 2)).unwrap();
+    assert_eq!(resumed.cached, 3);
+    let ran: BTreeSet<&String> = resumed.executed.iter().collect();
+    let missing: BTreeSet<&String> = hashes[3..].iter().collect();
+    assert_eq!(ran, missing, "only the missing jobs run");
+    assert_eq!(resumed.records.len(), jobs.len());
+
+    // A finished sweep costs nothing.
+    let again = run_sweep(&jobs, &options(&out, 1)).unwrap();
+    assert!(again.executed.is_empty());
+    assert_eq!(again.cached, jobs.len());
+    assert_eq!(scores(&again.records), scores(&resumed.records));
+
+    // Damage three files: truncated, garbage, another job's file under this name.
+    let path = |i: usize| cache::job_path(&out, &hashes[i]);
+    let text = std::fs::read_to_string(path(4)).unwrap();
+    std::fs::write(path(4), &text[..text.len() / 2]).unwrap();
+    std::fs::write(path(5), "{\"format\": \"ibc-reproduce-job\", oops").unwrap();
+    std::fs::copy(path(7), path(6)).unwrap();
+    assert!(matches!(
+        cache::load(&out, &hashes[4]).unwrap(),
+        Some(Err(CacheFault::Truncated { .. }))
+    ));
+    assert!(matches!(
+        cache::load(&out, &hashes[5]).unwrap(),
+        Some(Err(CacheFault::Corrupt(_)))
+    ));
+    assert!(matches!(
+        cache::load(&out, &hashes[6]).unwrap(),
+        Some(Err(CacheFault::Mismatch { .. }))
+    ));
+    let repaired = run_sweep(&jobs, &options(&out, 2)).unwrap();
+    let ran: BTreeSet<&String> = repaired.executed.iter().collect();
+    assert_eq!(ran, [&hashes[4], &hashes[5], &hashes[6]].into_iter().collect());
+    assert_eq!(repaired.reruns.len(), 3);
+    assert!(repaired.reruns.iter().any(|(_, why)| why.contains("truncated")));
+    assert!(repaired.reruns.iter().any(|(_, why)| why.contains("does not match")));
+    // Same seeds, same results: a rerun job (any thread count) reproduces
+    // its first run exactly.
+    assert_eq!(scores(&repaired.records), scores(&resumed.records));
+    assert!(run_sweep(&jobs, &options(&out, 2)).unwrap().executed.is_empty());
+
+    // The results folder.
+    let outputs = write_outputs(&out, &repaired.records).unwrap();
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(report::CSV_HEADER));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // Reference jobs: one row (plain task); learners on the plain task one,
+    // the others three (envs 0, 1, 3).
+    assert_eq!(rows.len(), 2 + 3 + 3 * 3);
+    // The series of fig4 as results.csv has them: per label, the N of its rows.
+    let mut from_csv: BTreeMap<String, BTreeSet<u64>> = BTreeMap::new();
+    for r in &rows {
+        let (label, role, n) = (r[2], r[11], r[8].parse::<u64>().unwrap());
+        if (label == "bc" && role == "unseen") || (label == "bc-plain" && role == "plain") {
+            from_csv.entry(label.to_string()).or_default().insert(n);
+        }
+    }
+    assert_eq!(from_csv.len(), 2);
+    let svg = std::fs::read_to_string(out.join("figures/fig4-cartpole.svg")).unwrap();
+    let start = svg.find("<![CDATA[").unwrap() + 9;
+    let end = svg[start..].find("]]>").unwrap() + start;
+    let series: serde_json::Value = serde_json::from_str(&svg[start..end]).unwrap();
+    let mut from_svg: BTreeMap<String, BTreeSet<u64>> = BTreeMap::new();
+    for s in series.as_array().unwrap() {
+        let label = s["label"]
+            .as_str()
+            .unwrap()
+            .trim_end_matches(" (plain task)")
+            .to_string();
+        let xs = s["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["x"].as_f64().unwrap() as u64);
+        from_svg.insert(label, xs.collect());
+    }
+    assert_eq!(from_svg, from_csv);
+    // The mean of bc's unseen point at N=2 is the mean of its CSV row.
+    let csv_mean: f64 = rows
+        .iter()
+        .find(|r| r[2] == "bc" && r[11] == "unseen" && r[8] == "2")
+        .map(|r| r[13].parse().unwrap())
+        .unwrap();
+    let svg_mean = series
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["label"] == "bc")
+        .and_then(|s| s["points"].as_array().unwrap().iter().find(|p| p["x"] == 2.0))
+        .map(|p| p["mean"].as_f64().unwrap())
+        .unwrap();
+    assert_eq!(svg_mean, csv_mean);
+    // Drawn, not only described: each series is a 3-point polyline (width
+    // 2) and its legend text is in the SVG.
+    let drawn = svg
+        .split("<polyline")
+        .skip(1)
+        .filter(|p| p.contains("stroke-width=\"2\""))
+        .filter(|p| {
+            let points = p.split("points=\"").nth(1).unwrap().split('"').next().unwrap();
+            points.split_whitespace().count() == 3
+        })
+        .count();
+    assert_eq!(drawn, 2);
+    assert!(svg.contains("bc-plain (plain task)"));
+    for stem in ["fig3-cartpole", "fig4-cartpole"] {
+        let png = std::fs::read(out.join(format!("figures/{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
+        assert!(png.len() > 5_000, "{stem}.png is {} bytes", png.len());
+    }
+    assert_eq!(outputs.figures.len(), 2);
+    // No ablation jobs yet: Table 2 / Fig. 5 are skipped with a note.
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("no ablation jobs"));
+    assert!(summary.contains("| bc | 2 | 1 |"));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(json.as_array().unwrap().len(), jobs.len());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// CI-sized fixed-seed runs of every method on every task. Printed with
+/// `--nocapture` (the numbers the thresholds below come from).
+#[test]
+fn score_regressions() {
+    let out = temp_dir("scores");
+    let mut jobs = Vec::new();
+    for (task, n) in [(Task::CartPole, 5), (Task::Acrobot, 5), (Task::LunarLander, 8)] {
+        jobs.push(Job::reference(task, JobPolicy::Expert, 10));
+        jobs.push(Job::reference(task, JobPolicy::Random, 10));
+        jobs.push(learner(task, Method::Bc, true, n, 0, 1_000, 10));
+        for method in Method::ALL {
+            jobs.push(learner(task, method, false, n, 0, 1_000, 10));
+        }
+    }
+    let report = run_sweep(&jobs, &options(&out, 2)).unwrap();
+    let get = |task: Task, label: &str, role: EnvRole| {
+        report
+            .records
+            .iter()
+            .find(|r| r.job.task == task && r.job.label == label)
+            .and_then(|r| r.outcome.mean_of(role))
+            .unwrap()
+    };
+    for r in &report.records {
+        let s: Vec<String> = r
+            .outcome
+            .scores
+            .iter()
+            .map(|s| format!("{}={:.2}", s.role.name(), s.mean))
+            .collect();
+        println!("{:?} {} {}", r.job.task, r.job.label, s.join(" "));
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+    let (cp, ac, ll) = (Task::CartPole, Task::Acrobot, Task::LunarLander);
+    let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
+    // Thresholds: the numbers measured by this test on 2026-12-13 (seed 0,
+    // 1,000 updates, 10 evaluation episodes; printed above), each with a
+    // margin for floating-point differences between machines. The runs are
+    // deterministic, so on one machine they reproduce exactly.
+    //
+    // The shipped experts near the paper's (measured 500.00, -82.10, 254.00;
+    // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
+    // -395.00).
+    assert!(get(cp, "expert", plain) >= 495.0);
+    assert!(get(ac, "expert", plain) >= -100.0);
+    assert!(get(ll, "expert", plain) >= 230.0);
+    assert!(get(cp, "random", plain) <= 40.0);
+    assert!(get(ac, "random", plain) <= -450.0);
+    assert!(get(ll, "random", plain) <= -200.0);
+    // The oracle (BC on the plain task) near the expert on CartPole
+    // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
+    // On LunarLander 1,000 updates on 8 trajectories are not enough: it
+    // measured -9.36, normalized (R - R_random) / (R_expert - R_random) =
+    // 0.59, so only "well above random" is asserted there.
+    assert!(get(cp, "bc-plain", plain) >= 475.0);
+    assert!(get(ac, "bc-plain", plain) >= -100.0);
+    let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
+    assert!(norm(ll, get(ll, "bc-plain", plain)) >= 0.4);
+    // BC degraded in the unseen environment of CartPole: 471.20 in the
+    // training envs (442.40, 500.00), 10.60 in env 3.
+    assert!(get(cp, "bc", training) >= 400.0);
+    assert!(get(cp, "bc", unseen) <= 60.0);
+    // Orderings in the unseen environment that these runs show by a wide
+    // margin: CartPole CCIL 196.20 > BC 10.60 (its graph selection runs in
+    // env 3); LunarLander BC+IRMv1 -17.49 and CCIL -68.31 > BC -148.21;
+    // Acrobot oracle -84.80 > BC -102.60. (Measured but not asserted, too
+    // close at 10 episodes: Acrobot BC+IRMv1 -92.20, CCIL -97.40; CartPole
+    // BC+IRMv1 32.80, which also collapses in its training envs, 48.10 and
+    // 33.10, as README's CartPole table shows at 10k updates.)
+    assert!(get(cp, "ccil", unseen) >= get(cp, "bc", unseen) + 100.0);
+    assert!(get(ll, "bc-irm", unseen) >= get(ll, "bc", unseen) + 50.0);
+    assert!(get(ll, "ccil", unseen) >= get(ll, "bc", unseen) + 40.0);
+    assert!(get(ac, "bc-plain", plain) >= get(ac, "bc", unseen) + 8.0);
+}
