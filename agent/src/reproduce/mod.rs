@@ -404,6 +404,14 @@ pub struct PlanOptions {
     pub oracle: bool,
     /// Include the ablation studies ([`ablation_jobs`]).
     pub ablations: bool,
+    /// Replaces the profile's seeds.
+    pub seeds: Option<Vec<u64>>,
+    /// Replaces the profile's N of every task.
+    pub trajectories: Option<Vec<usize>>,
+    /// Replaces the profile's Adam updates.
+    pub updates: Option<usize>,
+    /// Replaces the profile's evaluation episodes (learners and references).
+    pub eval_episodes: Option<usize>,
 }
 
 impl PlanOptions {
@@ -415,6 +423,10 @@ impl PlanOptions {
             methods: Method::ALL.to_vec(),
             oracle: true,
             ablations: true,
+            seeds: None,
+            trajectories: None,
+            updates: None,
+            eval_episodes: None,
         }
     }
 }
@@ -422,7 +434,22 @@ impl PlanOptions {
 /// The jobs of a plan: per task, the expert and random references, then
 /// every main series for every N and seed, then the ablations.
 pub fn plan(options: &PlanOptions) -> Vec<Job> {
-    let settings = options.profile.settings();
+    let mut settings = options.profile.settings();
+    if let Some(seeds) = &options.seeds {
+        settings.seeds = seeds.clone();
+    }
+    if let Some(ns) = &options.trajectories {
+        for (_, task_ns) in &mut settings.trajectories {
+            *task_ns = ns.clone();
+        }
+    }
+    if options.updates.is_some() {
+        settings.updates = options.updates;
+    }
+    if let Some(k) = options.eval_episodes {
+        settings.eval_episodes = k;
+        settings.reference_episodes = k;
+    }
     let mut jobs = Vec::new();
     for &task in &options.tasks {
         let ns: &[usize] = settings

@@ -32,6 +32,20 @@ pub struct ReproduceArgs {
     /// Leave out the oracle line (BC on the plain task).
     #[arg(long)]
     no_oracle: bool,
+    /// Replace the profile's seeds, comma-separated.
+    #[arg(long, value_name = "S,...", value_delimiter = ',')]
+    seeds: Vec<u64>,
+    /// Replace the profile's trajectories per environment (the same N for
+    /// every task), comma-separated.
+    #[arg(long, value_name = "N,...", value_delimiter = ',')]
+    trajectories: Vec<usize>,
+    /// Replace the profile's Adam updates of every learner.
+    #[arg(long, value_name = "U")]
+    updates: Option<usize>,
+    /// Replace the profile's evaluation episodes per environment (and of
+    /// the expert and random lines).
+    #[arg(long, value_name = "K")]
+    episodes: Option<usize>,
     /// The results folder: job files in jobs/HASH.json, results.csv,
     /// results.json, summary.md, figures/.
     #[arg(long, value_name = "DIR", default_value = "results/reproduce")]
@@ -72,6 +86,10 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         options.methods = args.methods.clone();
     }
     options.oracle = !args.no_oracle;
+    options.seeds = (!args.seeds.is_empty()).then(|| args.seeds.clone());
+    options.trajectories = (!args.trajectories.is_empty()).then(|| args.trajectories.clone());
+    options.updates = args.updates;
+    options.eval_episodes = args.episodes;
     if let Some(t) = options.tasks.iter().find(|t| !TASKS.contains(t)) {
         return Err(CliError::Usage(format!("{} is not one of the paper's tasks", t.id())));
     }

@@ -1,0 +1,87 @@
+"""ibc_gym.sweep: the jobs of ``ibc reproduce`` run from Python into the same
+cache, then aggregated by the binary. Runs without ray installed."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from ibc_gym import sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+#: A CI-sized plan: the two reference lines, the oracle and BC, one N, one seed.
+TINY = [
+    "--tasks", "cartpole", "--methods", "bc", "--seeds", "0",
+    "--trajectories", "1", "--updates", "50", "--episodes", "2",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ibc() -> str:
+    """``$IBC_BIN`` if set, else builds the ``ibc`` binary (dev profile, as
+    ``cargo test`` does) and returns its path."""
+    if os.environ.get("IBC_BIN"):
+        return os.environ["IBC_BIN"]
+    subprocess.run(["cargo", "build", "-q", "--locked", "-p", "ibc-agent", "--bin", "ibc"], cwd=ROOT, check=True)
+    meta = subprocess.run(
+        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
+    )
+    exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "ibc"
+    assert exe.exists(), exe
+    return str(exe)
+
+
+def test_plan_is_the_binarys(ibc):
+    jobs = sweep.plan(TINY, ibc)
+    assert [j.job["label"] for j in jobs] == ["expert", "random", "bc-plain", "bc"]
+    assert len({j.hash for j in jobs}) == 4
+    assert all(len(j.hash) == 16 for j in jobs)
+
+
+def test_local_sweep_fills_the_cache_resumes_and_aggregates(ibc, tmp_path):
+    out = tmp_path / "out"
+    first = sweep.sweep(TINY, out, ibc=ibc, workers=2)
+    assert first.planned == 4 and len(first.executed) == 4 and first.cached == []
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    # expert, random and the oracle on the plain task; BC in envs 0, 1 and 3.
+    assert sorted((r["label"], r["role"]) for r in rows) == sorted(
+        [("expert", "plain"), ("random", "plain"), ("bc-plain", "plain")]
+        + [("bc", "training"), ("bc", "training"), ("bc", "unseen")]
+    )
+    assert (out / "figures" / "fig4-cartpole.svg").exists()
+    assert (out / "summary.md").read_text().startswith("# ibc reproduce")
+
+    # A finished sweep runs nothing; a lost job file runs that job alone,
+    # and the binary's aggregation then finds everything cached.
+    assert sweep.sweep(TINY, out, ibc=ibc).executed == []
+    lost = first.executed[2]
+    (out / "jobs" / f"{lost}.json").unlink()
+    again = sweep.sweep(TINY, out, ibc=ibc, workers=2)
+    assert again.executed == [lost]
+    assert "0 ran, 4 cached" in again.summary
+    assert list(csv.DictReader((out / "results.csv").open())) == rows
+
+
+def test_truncated_job_file_is_rerun_by_the_binary(ibc, tmp_path):
+    out = tmp_path / "out"
+    jobs = sweep.plan(TINY, ibc)
+    sweep.run_job(jobs[1], out, ibc)
+    path = out / "jobs" / f"{jobs[1].hash}.json"
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])
+    assert not sweep.is_cached(out, jobs[1])
+    sweep.run_job(jobs[1], out, ibc)
+    # Rerun from the same job: the same returns.
+    assert json.loads(path.read_text())["outcome"]["scores"] == json.loads(text)["outcome"]["scores"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
+def test_ray_backend_needs_ray(ibc, tmp_path):
+    with pytest.raises(ImportError):
+        sweep.sweep(TINY, tmp_path / "out", ibc=ibc, backend="ray")
