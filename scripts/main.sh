@@ -2,8 +2,8 @@
 # The main job on the default embedded settings. Today it reproduces the
 # results so far: bit-exact parity with gymnasium, LunarLander's heuristic
 # scores beside Box2D's, the shipped experts' scores, the offline learners'
-# CartPole table of README ("Offline learners") and the throughput tables of
-# BENCHMARKS.md (`ibc reproduce` lands with its own issue).
+# CartPole table of README ("Offline learners"), the quick `ibc reproduce`
+# sweep and the throughput tables of BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -26,5 +26,9 @@ for method in bc bc-irm ccil; do
     ibc train --method "$method" --task cartpole --trajectories 10 --out "results/main/cartpole-$method.json"
     ibc eval --policy "results/main/cartpole-$method.json" --json "results/main/cartpole-$method-eval.json"
 done
+# The paper's sweep, CI-sized: every method, N and seed of the quick plan on
+# all three tasks (results/reproduce/: results.csv, results.json, summary.md,
+# figures/; job files are cached, so a rerun costs nothing).
+ibc reproduce --quick --out results/reproduce --quiet
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown

@@ -349,7 +349,9 @@ impl Profile {
 
 /// The configuration of `method` in a sweep that caps learners at
 /// `updates` Adam updates: the method's defaults, with the updates (and an
-/// IRM anneal step, kept at the same fraction of training: half) scaled.
+/// IRM anneal step, kept at the same fraction of training) scaled. A
+/// method with other budgets to shrink in the quick profile (IBC's phases)
+/// adds that here.
 pub fn method_config(method: Method, updates: Option<usize>) -> MethodConfig {
     let mut config = MethodConfig::default_for(method);
     if let Some(updates) = updates {
@@ -378,16 +380,18 @@ pub fn main_series(methods: &[Method], updates: Option<usize>) -> Vec<(String, M
 
 /// The ablation jobs of Table 2 (NF-iVAE against the factorized iVAE
 /// prior) and Fig. 5 (number of latent dims, parent threshold T) for
-/// `task` with the given trajectories, seeds and evaluation episodes.
+/// `task`, at the trajectories `ns` and with the profile's `settings`
+/// (seeds, evaluation episodes, updates).
 ///
 /// Empty until IBC lands: IBC's configuration fills it with jobs whose
 /// `study` names the ablation (`table2-prior`, `fig5-latent-dims`,
 /// `fig5-threshold`), `label` the variant (e.g. `ibc/ivae`) and
-/// `study.value` the varied parameter. Every job returned here is run,
-/// cached and tabulated like the others; [`figures`] draws one figure per
-/// study and `summary.md` gets one table per study.
-pub fn ablation_jobs(task: Task, trajectories: &[usize], seeds: &[u64], eval_episodes: usize) -> Vec<Job> {
-    let _ = (task, trajectories, seeds, eval_episodes);
+/// `study.value` the varied parameter (build them with [`Job::learner`],
+/// then set `study`). Every job returned here is run, cached and tabulated
+/// like the others; [`figures`] draws one figure per study and summary.md
+/// gets one table per study.
+pub fn ablation_jobs(task: Task, ns: &[usize], settings: &ProfileSettings) -> Vec<Job> {
+    let _ = (task, ns, settings);
     Vec::new()
 }
 
@@ -480,7 +484,7 @@ pub fn plan(options: &PlanOptions) -> Vec<Job> {
             }
         }
         if options.ablations {
-            jobs.extend(ablation_jobs(task, ns, &settings.seeds, settings.eval_episodes));
+            jobs.extend(ablation_jobs(task, ns, &settings));
         }
     }
     jobs
