@@ -329,3 +329,74 @@ fn score_regressions() {
     assert!(get(ll, "ccil", unseen) >= get(ll, "bc", unseen) + 40.0);
     assert!(get(ac, "bc-plain", plain) >= get(ac, "bc", unseen) + 8.0);
 }
+
+/// `ibc reproduce` killed mid-sweep resumes: the rerun finds the finished
+/// jobs' files and runs only the rest.
+#[test]
+fn killed_cli_sweep_resumes() {
+    let out = temp_dir("killed");
+    let args = [
+        "reproduce",
+        "--tasks",
+        "cartpole",
+        "--methods",
+        "bc",
+        "--seeds",
+        "0,1,2,3",
+        "--trajectories",
+        "1",
+        "--updates",
+        "200",
+        "--episodes",
+        "3",
+        "--threads",
+        "1",
+        "--quiet",
+        "--out",
+    ];
+    let total = 2 + 4 + 4; // expert, random, the oracle and BC at 4 seeds
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_ibc"))
+        .args(args)
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let job_files = || {
+        std::fs::read_dir(out.join("jobs"))
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.file_name().to_string_lossy().ends_with(".json"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    let start = std::time::Instant::now();
+    while job_files() < 3 && start.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let finished = job_files();
+    assert!(finished >= 3, "fewer than 3 jobs finished in 120 s");
+    assert!(finished < total, "the sweep ended before it was killed");
+    let rerun = std::process::Command::new(env!("CARGO_BIN_EXE_ibc"))
+        .args(args)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(rerun.status.success(), "{}", String::from_utf8_lossy(&rerun.stderr));
+    let stdout = String::from_utf8_lossy(&rerun.stdout);
+    let want = format!("{total} jobs: {} ran, {finished} cached, 0 rerun", total - finished);
+    println!("killed after {finished} jobs; rerun: {stdout}");
+    assert!(stdout.contains(&want), "expected {want:?} in:\n{stdout}");
+    assert_eq!(job_files(), total);
+    // And once more: nothing to do.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_ibc"))
+        .args(args)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&again.stdout).contains(&format!("{total} jobs: 0 ran, {total} cached")));
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -24,11 +24,17 @@ TINY = [
 
 @pytest.fixture(scope="module")
 def ibc() -> str:
-    """``$IBC_BIN`` if set, else builds the ``ibc`` binary (dev profile, as
-    ``cargo test`` does) and returns its path."""
+    """``$IBC_BIN`` if set, else builds the ``ibc`` binary and returns its path.
+
+    Built like test_fcit.py's ``fcit_cli``: the same packages and the dev
+    profile as ``cargo test --workspace --exclude ibc-py`` (scripts/test.sh),
+    which finds it fresh after that run.
+    """
     if os.environ.get("IBC_BIN"):
         return os.environ["IBC_BIN"]
-    subprocess.run(["cargo", "build", "-q", "--locked", "-p", "ibc-agent", "--bin", "ibc"], cwd=ROOT, check=True)
+    subprocess.run(
+        ["cargo", "build", "-q", "--locked", "--workspace", "--exclude", "ibc-py", "--bins"], cwd=ROOT, check=True
+    )
     meta = subprocess.run(
         ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
     )
