@@ -11,7 +11,8 @@ use ibc_agent::envs::Task;
 use ibc_agent::reproduce::cache::{self, CacheFault};
 use ibc_agent::reproduce::report::{self, write_outputs};
 use ibc_agent::reproduce::{
-    EnvRole, Job, JobPolicy, JobRecord, PlanOptions, Profile, SweepOptions, TASKS, method_config, plan, run_sweep,
+    EnvRole, Job, JobPolicy, JobRecord, PlanOptions, Profile, Study, SweepOptions, TASKS, method_config, plan,
+    run_sweep,
 };
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -252,6 +253,34 @@ fn cache_resumes_reruns_damaged_files_and_feeds_the_figures() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(json.as_array().unwrap().len(), jobs.len());
+
+    // Ablation jobs, when a plan has them, get a table and a figure each.
+    // (Stand-ins made from BC's records: IBC fills reproduce::ablation_jobs.)
+    let mut records = repaired.records.clone();
+    for (i, r) in repaired.records.iter().filter(|r| r.job.label == "bc").enumerate() {
+        for (variant, value) in [("ibc", 1.0), ("ibc/ivae", 0.0)] {
+            let mut r = r.clone();
+            r.job.label = variant.into();
+            r.job.study = Some(Study {
+                name: "table2-prior".into(),
+                parameter: "NF prior".into(),
+                value,
+            });
+            r.job.seed = i as u64;
+            r.hash = r.job.hash().unwrap();
+            records.push(r);
+        }
+    }
+    let out2 = out.join("with-studies");
+    let outputs = write_outputs(&out2, &records).unwrap();
+    assert!(outputs.figures.iter().any(|f| f.stem == "table2-prior-cartpole"));
+    let svg = std::fs::read_to_string(out2.join("figures/table2-prior-cartpole.svg")).unwrap();
+    assert!(svg.contains("ibc/ivae"));
+    let summary = std::fs::read_to_string(out2.join("summary.md")).unwrap();
+    assert!(summary.contains("### table2-prior (CartPole-v1)"));
+    // Three N merged per variant and value: 3 runs each.
+    assert!(summary.contains("| ibc/ivae | 0 | 3 |"), "{summary}");
+    assert!(!summary.contains("no ablation jobs"));
     std::fs::remove_dir_all(&out).unwrap();
 }
 
