@@ -336,3 +336,34 @@ pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, Re
         wall_seconds: start.elapsed().as_secs_f64(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::checkpoint::Method;
+    use crate::reproduce::method_config;
+    use ibc_envs::Task;
+
+    /// A job's demonstrations are the first N of a rollout of any larger
+    /// N, so its result does not depend on which other jobs share them.
+    #[test]
+    fn demonstrations_of_n_are_a_prefix_of_any_larger_rollout() {
+        let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 2, 1, 1);
+        for plain in [false, true] {
+            let demos = |episodes| {
+                let datasets = generate(&DemoRequest {
+                    job: job.clone(),
+                    plain,
+                    episodes,
+                })
+                .unwrap();
+                let refs: Vec<&Dataset> = datasets.iter().collect();
+                Demonstrations::from_datasets(&refs, Some(2)).unwrap()
+            };
+            let (small, large) = (demos(2), demos(4));
+            assert_eq!(small.observations(), large.observations(), "plain {plain}");
+            assert_eq!(small.actions(), large.actions());
+            assert_eq!(small.env_labels(), large.env_labels());
+        }
+    }
+}
