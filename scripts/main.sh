@@ -16,13 +16,13 @@ cargo run -q -p ibc-agent --bin ibc -- expert eval --task cartpole
 cargo run -q -p ibc-agent --bin ibc -- expert eval --task acrobot
 cargo run -q -p ibc-agent --bin ibc -- expert eval --task lunarlander
 
-# The offline learners on CartPole, 10 expert trajectories per training
+# The offline learners and IBC on CartPole, 10 expert trajectories per training
 # environment (policy files and JSON results under results/main/).
 ibc() { cargo run -q --release -p ibc-agent --bin ibc -- "$@"; }
 mkdir -p results/main
 ibc train --method bc --task cartpole --plain --trajectories 10 --out results/main/cartpole-bc-plain.json
 ibc eval --policy results/main/cartpole-bc-plain.json --json results/main/cartpole-bc-plain-eval.json
-for method in bc bc-irm ccil; do
+for method in bc bc-irm ccil ibc; do
     ibc train --method "$method" --task cartpole --trajectories 10 --out "results/main/cartpole-$method.json"
     ibc eval --policy "results/main/cartpole-$method.json" --json "results/main/cartpole-$method-eval.json"
 done

@@ -8,7 +8,8 @@
 //! in [`checkpoint`], one entry point in [`train`]), parallel evaluation
 //! ([`rollout`]), Invariant Behavioral Cloning ([`ibc`]: the NF-iVAE with
 //! SSM-VR, phase 2's parent discovery in [`parents`] on the FCIT test of
-//! [`fcit`], the invariant policy), and the `ibc` command-line tool.
+//! [`fcit`], the invariant policy), the paper's experiments as cached,
+//! parallel sweeps ([`reproduce`]), and the `ibc` command-line tool.
 
 #![warn(missing_docs)]
 
