@@ -37,12 +37,12 @@ fn acrobot_expert_reaches_the_paper_score() {
 #[test]
 fn lunarlander_expert_keeps_its_measured_score() {
     // All 100 evaluation episodes (seeds 0-99, ~30k steps, ~1.5 s in the
-    // test profile). Measured for the shipped file with `ibc expert eval
-    // --task lunarlander`: 255.96 ± 31.58, every episode >= 128 (4 hit the
-    // time limit), 95 of 100 >= 200 (README, "Experts"). That is below the
-    // paper's 271.71 ± 17.88 and issue 4's 272, which this expert does not
-    // reach; the thresholds guard against a regression in the env, the file
-    // or inference, with a little room.
+    // test profile). Measured for the shipped file (recipe seed 1) with
+    // `ibc expert eval --task lunarlander`: 268.89 ± 35.63, median 274.9,
+    // worst -15.7, 98 of 100 >= 200 (README, "Experts"). That is still
+    // below the paper's 271.71 ± 17.88 and issue 4's 272, which this expert
+    // does not reach; the thresholds guard against a regression in the env,
+    // the file or inference, with a little room.
     let s = eval(Task::LunarLander, None, 100);
     let returns = s.returns();
     let solved = returns.iter().filter(|&&r| r >= 200.0).count();
@@ -50,8 +50,8 @@ fn lunarlander_expert_keeps_its_measured_score() {
         "LunarLander expert: {:.2} ± {:.2}, {solved} of 100 >= 200",
         s.mean, s.std
     );
-    assert!(s.mean >= 250.0, "{:.2} ± {:.2}", s.mean, s.std);
-    assert!(solved >= 90, "{solved} of 100 episodes >= 200");
+    assert!(s.mean >= 265.0, "{:.2} ± {:.2}", s.mean, s.std);
+    assert!(solved >= 95, "{solved} of 100 episodes >= 200");
 }
 
 #[test]

@@ -32,7 +32,8 @@ pub struct TrainArgs {
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Seed of the run (environment, initial weights, exploration and
-    /// minibatches all derive from it) [default: 0, or the --config file's].
+    /// minibatches all derive from it) [default: the recipe's (0; LunarLander
+    /// 1), or the --config file's].
     #[arg(long, value_name = "S")]
     seed: Option<u64>,
     /// Double DQN: the online network picks the bootstrap action.
