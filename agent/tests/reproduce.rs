@@ -352,11 +352,12 @@ fn score_regressions() {
     let (cp, ac, ll) = (Task::CartPole, Task::Acrobot, Task::LunarLander);
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
     // Thresholds: the numbers measured by this test on 2026-12-13 (seed 0,
-    // 1,000 updates, 10 evaluation episodes; printed above), each with a
+    // 1,000 updates, 10 evaluation episodes; printed above; LunarLander with
+    // the seed-1 expert shipped that day), each with a
     // margin for floating-point differences between machines. The runs are
     // deterministic, so on one machine they reproduce exactly.
     //
-    // The shipped experts near the paper's (measured 500.00, -82.10, 254.00;
+    // The shipped experts near the paper's (measured 500.00, -82.10, 270.20;
     // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
     // -395.00).
     assert!(get(cp, "expert", plain) >= 495.0);
@@ -368,8 +369,8 @@ fn score_regressions() {
     // The oracle (BC on the plain task) near the expert on CartPole
     // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
     // On LunarLander 1,000 updates on 8 trajectories are not enough: it
-    // measured -9.36, normalized (R - R_random) / (R_expert - R_random) =
-    // 0.59, so only "well above random" is asserted there.
+    // measured -79.19, normalized (R - R_random) / (R_expert - R_random) =
+    // 0.47, so only "well above random" is asserted there.
     assert!(get(cp, "bc-plain", plain) >= 475.0);
     assert!(get(ac, "bc-plain", plain) >= -100.0);
     let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
@@ -380,19 +381,22 @@ fn score_regressions() {
     assert!(get(cp, "bc", unseen) <= 60.0);
     // Orderings in the unseen environment that these runs show by a wide
     // margin: CartPole CCIL 196.20 > BC 10.60 (its graph selection runs in
-    // env 3); LunarLander BC+IRMv1 -17.49 and CCIL -68.31 > BC -148.21;
-    // Acrobot oracle -84.80 > BC -102.60. (Measured but not asserted, too
-    // close at 10 episodes: Acrobot BC+IRMv1 -92.20, CCIL -97.40; CartPole
-    // BC+IRMv1 32.80, which also collapses in its training envs, 48.10 and
-    // 33.10, as README's CartPole table shows at 10k updates.)
+    // env 3); LunarLander BC -57.09 > CCIL -316.51 (which is also far below
+    // BC in its training envs, -324.57 and -275.88, at this budget); Acrobot
+    // oracle -84.80 > BC -102.60. (Measured but not asserted, too close at
+    // 10 episodes: Acrobot BC+IRMv1 -92.20, CCIL -97.40; LunarLander
+    // BC+IRMv1 -66.66; CartPole BC+IRMv1 32.80, which also collapses in its
+    // training envs, 48.10 and 33.10, as README's CartPole table shows at
+    // 10k updates. With the previous LunarLander expert's demonstrations
+    // BC+IRMv1 and CCIL were ahead of BC there: the ordering depends on the
+    // demonstrations.)
     assert!(get(cp, "ccil", unseen) >= get(cp, "bc", unseen) + 100.0);
-    assert!(get(ll, "bc-irm", unseen) >= get(ll, "bc", unseen) + 50.0);
-    assert!(get(ll, "ccil", unseen) >= get(ll, "bc", unseen) + 40.0);
+    assert!(get(ll, "bc", unseen) >= get(ll, "ccil", unseen) + 100.0);
     assert!(get(ac, "bc-plain", plain) >= get(ac, "bc", unseen) + 8.0);
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // 96.42 / 118.12 in training and 51.44 in env 3, far above BC's -148.21.
+    // 42.74 / 170.50 in training and 212.10 in env 3, far above BC's -57.09.
     // The orderings asserted are those two wide gaps, whichever way they go.
     assert!(get(cp, "ibc", training) >= 450.0);
     assert!(get(cp, "ibc", unseen) <= 60.0);

@@ -348,7 +348,7 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
         let studies = report::studies(records, task);
         if studies.is_empty() {
             notes.push(format!(
-                "Table 2 / Fig. 5 ({name}): skipped, the sweep has no ablation jobs (reproduce::ablation_jobs)"
+                "Table 2 / Fig. 5 ({name}): skipped, the sweep has no ablation jobs for this task (the paper's ablations are on CartPole and need IBC among the methods)"
             ));
         }
         for (study, parameter) in studies {
