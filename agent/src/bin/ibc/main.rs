@@ -106,6 +106,16 @@ pub fn parse_spurious(s: &str) -> Result<SpuriousConfig, String> {
     serde_json::from_str(&text).map_err(|e| format!("invalid injection scheme: {e}"))
 }
 
+/// A JSON file's value (`--config` and `--job` files): an I/O error names
+/// the file, bad JSON is a usage error naming it.
+pub fn read_json_file(path: &std::path::Path) -> Result<serde_json::Value, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))
+}
+
 /// The command line as typed, with the program shown as `ibc` (recorded in
 /// expert files so they say how to reproduce them).
 pub fn command_line() -> String {

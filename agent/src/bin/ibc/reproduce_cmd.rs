@@ -9,7 +9,7 @@ use ibc_agent::envs::Task;
 use ibc_agent::reproduce::report::write_outputs;
 use ibc_agent::reproduce::{Job, PlanOptions, Profile, SweepOptions, TASKS, plan, run_sweep};
 
-use crate::{CliError, command_line, parse_task};
+use crate::{CliError, command_line, parse_task, read_json_file};
 
 /// Arguments of `ibc reproduce`.
 #[derive(Debug, Args)]
@@ -66,12 +66,7 @@ pub struct ReproduceArgs {
 }
 
 fn read_job(path: &Path) -> Result<Job, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+    let value = read_json_file(path)?;
     let job = value.get("job").cloned().unwrap_or(value);
     serde_json::from_value(job).map_err(|e| CliError::Usage(format!("{}: not a job: {e}", path.display())))
 }

@@ -10,7 +10,7 @@ use ibc_agent::expert::shipped;
 use ibc_agent::learner::Demonstrations;
 use ibc_agent::train::{MethodConfig, demonstrations, train};
 
-use crate::{CliError, command_line, parse_spurious, parse_task};
+use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 
 /// Arguments of `ibc train`.
 #[derive(Debug, Args)]
@@ -72,12 +72,7 @@ pub struct TrainArgs {
 }
 
 fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+    let value = read_json_file(path)?;
     let tagged = serde_json::json!({"method": method.name(), "config": value});
     serde_json::from_value(tagged)
         .map_err(|e| CliError::Usage(format!("{}: not a {method} configuration: {e}", path.display())))
