@@ -305,9 +305,25 @@ fn cache_resumes_reruns_damaged_files_and_feeds_the_figures() {
     }
     let out2 = out.join("with-studies");
     let outputs = write_outputs(&out2, &records).unwrap();
-    assert!(outputs.figures.iter().any(|f| f.stem == "table2-prior-cartpole"));
+    // The study's figure is one line over its parameter: a point per
+    // variant, each over that variant's runs (3 N).
+    let table2 = outputs
+        .figures
+        .iter()
+        .find(|f| f.stem == "table2-prior-cartpole")
+        .unwrap();
+    assert_eq!(table2.lines.len(), 1);
+    let xs: Vec<(f64, usize)> = table2.lines[0].points.iter().map(|p| (p.x, p.runs)).collect();
+    assert_eq!(xs, [(0.0, 3), (1.0, 3)]);
+    let unseen_bc: Vec<f64> = records
+        .iter()
+        .filter(|r| r.job.label == "ibc/ivae")
+        .map(|r| r.outcome.mean_of(EnvRole::Unseen).unwrap())
+        .collect();
+    let expect = unseen_bc.iter().sum::<f64>() / unseen_bc.len() as f64;
+    assert!((table2.lines[0].points[0].mean - expect).abs() < 1e-9);
     let svg = std::fs::read_to_string(out2.join("figures/table2-prior-cartpole.svg")).unwrap();
-    assert!(svg.contains("ibc/ivae"));
+    assert!(svg.contains("IBC, unseen env"));
     let summary = std::fs::read_to_string(out2.join("summary.md")).unwrap();
     assert!(summary.contains("### table2-prior (CartPole-v1)"));
     // Three N merged per variant and value: 3 runs each.

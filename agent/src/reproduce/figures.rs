@@ -8,7 +8,8 @@
 //! - `fig4-<task>`: return in the unseen env against N for every learner
 //!   label (the oracle on the plain task), the expert and random lines.
 //! - `<study>-<task>` for every ablation study (Table 2, Fig. 5): return in
-//!   the unseen env against the study's parameter, one line per variant.
+//!   the unseen env against the study's parameter, one line whose points are
+//!   the study's variants.
 //!
 //! Every line is a series of [`report::series`]: the mean over seeds with a
 //! band of ± one standard deviation over seeds; the lines are labeled with
@@ -255,7 +256,8 @@ pub fn render(dir: &Path, stem: &str, plot: &Plot) -> Result<Figure, ReproduceEr
     })
 }
 
-fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, study: Option<&str>, name: String) -> Line {
+/// The main runs (x = N) of `label` on `task`, scored in `role`.
+fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, name: String) -> Line {
     Line {
         label: name,
         points: report::series(
@@ -264,7 +266,7 @@ fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, study: Op
                 task,
                 label,
                 role,
-                study,
+                study: None,
             },
         ),
     }
@@ -294,16 +296,9 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
     for task in report::tasks_of(records) {
         let name = crate::tasks::info(task).name;
         let fig3: Vec<Line> = [
-            line(
-                records,
-                task,
-                ORACLE,
-                EnvRole::Plain,
-                None,
-                "BC, plain task (oracle)".into(),
-            ),
-            line(records, task, BC, EnvRole::Training, None, "BC, training envs".into()),
-            line(records, task, BC, EnvRole::Unseen, None, "BC, unseen env".into()),
+            line(records, task, ORACLE, EnvRole::Plain, "BC, plain task (oracle)".into()),
+            line(records, task, BC, EnvRole::Training, "BC, training envs".into()),
+            line(records, task, BC, EnvRole::Unseen, "BC, unseen env".into()),
         ]
         .into_iter()
         .filter(|l| !l.points.is_empty())
@@ -335,7 +330,7 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
                 } else {
                     (EnvRole::Unseen, label.clone())
                 };
-                line(records, task, label, role, None, shown)
+                line(records, task, label, role, shown)
             })
             .filter(|l| !l.points.is_empty())
             .collect();
@@ -352,11 +347,12 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
             ));
         }
         for (study, parameter) in studies {
-            let lines = report::study_labels(records, task, &study)
-                .into_iter()
-                .map(|l| line(records, task, l, EnvRole::Unseen, Some(&study), l.to_string()))
-                .filter(|l| !l.points.is_empty())
-                .collect();
+            // One line over the parameter (the variants are its points; their
+            // labels are in summary.md's table).
+            let lines = vec![Line {
+                label: "IBC, unseen env".into(),
+                points: report::study_series(records, task, &study, EnvRole::Unseen),
+            }];
             plots.push((
                 format!("{study}-{name}"),
                 Plot {

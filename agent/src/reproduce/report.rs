@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use ibc_envs::Task;
 
-use super::{EnvRole, JobPolicy, JobRecord, ReproduceError, TASKS, figures};
+use super::{EnvRole, Job, JobPolicy, JobRecord, ReproduceError, TASKS, figures};
 use crate::atomic::write_atomic;
 
 /// The paper's expert and random scores (SPEC §5, Table 1), for
@@ -65,18 +65,36 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 /// The points of a series, sorted by x; runs without a score in the role
 /// are left out.
 pub fn series(records: &[JobRecord], key: &SeriesKey<'_>) -> Vec<Point> {
+    points(records, key.role, |job| {
+        if job.task != key.task || job.label != key.label {
+            return None;
+        }
+        match (&job.study, key.study) {
+            (None, None) => Some(job.trajectories as f64),
+            (Some(s), Some(name)) if s.name == name => Some(s.value),
+            _ => None,
+        }
+    })
+}
+
+/// Every run of `study` on `task` as one series over the study's parameter
+/// (whatever the variant's label), sorted by x: one point per value.
+pub fn study_series(records: &[JobRecord], task: Task, study: &str, role: EnvRole) -> Vec<Point> {
+    points(records, role, |job| match &job.study {
+        Some(s) if job.task == task && s.name == study => Some(s.value),
+        _ => None,
+    })
+}
+
+/// The mean ± std over the runs at each x that `x_of` gives (runs it maps
+/// to `None` are left out, and so are runs without a score in `role`).
+fn points(records: &[JobRecord], role: EnvRole, x_of: impl Fn(&Job) -> Option<f64>) -> Vec<Point> {
     let mut by_x: Vec<(f64, Vec<f64>)> = Vec::new();
     for r in records {
-        let job = &r.job;
-        if job.task != key.task || job.label != key.label {
+        let Some(x) = x_of(&r.job) else {
             continue;
-        }
-        let x = match (&job.study, key.study) {
-            (None, None) => job.trajectories as f64,
-            (Some(s), Some(name)) if s.name == name => s.value,
-            _ => continue,
         };
-        let Some(score) = r.outcome.mean_of(key.role) else {
+        let Some(score) = r.outcome.mean_of(role) else {
             continue;
         };
         match by_x.iter_mut().find(|(px, _)| *px == x) {
