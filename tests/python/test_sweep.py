@@ -1,5 +1,7 @@
 """ibc_gym.sweep: the jobs of ``ibc reproduce`` run from Python into the same
-cache, then aggregated by the binary. Runs without ray installed."""
+cache, then aggregated by the binary. The Ray backend is tested when ray is
+installed (``pip install ray``: a local Ray on this machine), and without it
+the backend must fail with ImportError."""
 
 from __future__ import annotations
 
@@ -91,3 +93,28 @@ def test_truncated_job_file_is_rerun_by_the_binary(ibc, tmp_path):
 def test_ray_backend_needs_ray(ibc, tmp_path):
     with pytest.raises(ImportError):
         sweep.sweep(TINY, tmp_path / "out", ibc=ibc, backend="ray")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
+def test_ray_backend_fills_the_same_cache_as_the_local_one(ibc, tmp_path):
+    import ray
+
+    local = tmp_path / "local"
+    sweep.sweep(TINY, local, ibc=ibc, workers=2)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        out = tmp_path / "ray"
+        result = sweep.sweep(TINY, out, ibc=ibc, backend="ray")
+        assert result.planned == 4 and sorted(result.executed) == sorted(j.hash for j in sweep.plan(TINY, ibc))
+        # The same job files (the cache is the binary's, whoever ran the job)
+        # and the same results as the local backend.
+        for job in result.executed:
+            ray_job = json.loads((out / "jobs" / f"{job}.json").read_text())
+            local_job = json.loads((local / "jobs" / f"{job}.json").read_text())
+            assert ray_job["outcome"]["scores"] == local_job["outcome"]["scores"]
+        assert (out / "results.csv").read_text() == (local / "results.csv").read_text()
+        assert "0 ran, 4 cached" in result.summary
+        # Resumes like the local backend: a finished sweep sends no task.
+        assert sweep.sweep(TINY, out, ibc=ibc, backend="ray").executed == []
+    finally:
+        ray.shutdown()
