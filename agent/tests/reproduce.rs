@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use ibc_agent::checkpoint::Method;
 use ibc_agent::envs::Task;
+use ibc_agent::reproduce;
 use ibc_agent::reproduce::cache::{self, CacheFault};
 use ibc_agent::reproduce::report::{self, write_outputs};
 use ibc_agent::reproduce::{
@@ -72,10 +73,11 @@ fn scores(records: &[JobRecord]) -> BTreeMap<String, Returns> {
 fn job_hash_is_stable() {
     // Computed once with this code (2026-12-13) and recorded: the hash must
     // not change between runs, builds or machines. It changes, legitimately,
-    // when a field or a default of Job, EnvSpec or BcConfig changes; then
-    // every cached job reruns and this value is updated.
+    // when a field or a default of Job, EnvSpec or BcConfig changes, or
+    // when experts/cartpole.json does; then every cached job reruns and this
+    // value is updated.
     let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 5, 3, 100);
-    assert_eq!(job.hash().unwrap(), "192df66f10ebe4f4");
+    assert_eq!(job.hash().unwrap(), "4056913ddd7ed343");
     // Any change to the job changes the hash; its own clone does not.
     assert_eq!(job.clone().hash().unwrap(), job.hash().unwrap());
     let mut other = job.clone();
@@ -84,6 +86,24 @@ fn job_hash_is_stable() {
     let mut other = job.clone();
     other.env.unseen_envs = vec![4];
     assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+    // The job names the expert its demonstrations come from: another expert
+    // file is another job, and a binary shipping another expert refuses it.
+    assert_eq!(job.expert, reproduce::expert_fingerprint(Task::CartPole));
+    assert_eq!(job.expert.as_ref().map(String::len), Some(16));
+    assert!(job.validate().is_ok());
+    let mut other = job.clone();
+    other.expert = Some("0123456789abcdef".into());
+    assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+    let err = other.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("0123456789abcdef") && err.contains("plan the sweep again"),
+        "{err}"
+    );
+    assert!(Job::reference(Task::CartPole, JobPolicy::Random, 10).expert.is_none());
+    assert_eq!(
+        Job::reference(Task::LunarLander, JobPolicy::Expert, 10).expert,
+        reproduce::expert_fingerprint(Task::LunarLander)
+    );
     // The plans hash every job differently.
     let jobs = plan(&PlanOptions::new(Profile::Full));
     let hashes: BTreeSet<String> = jobs.iter().map(|j| j.hash().unwrap()).collect();

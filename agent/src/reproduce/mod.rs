@@ -5,7 +5,8 @@
 //! - A [`Job`] is one run: a task, a method (a label and a
 //!   [`MethodConfig`], or a reference policy: the expert or uniform random
 //!   actions), the number of trajectories N per training environment, a
-//!   seed, the evaluation episodes and the environment settings. Its
+//!   seed, the evaluation episodes, the environment settings and the
+//!   [`expert_fingerprint`] of the expert it depends on. Its
 //!   [`Job::hash`] is [`hash::content_hash`] of its JSON (FNV-1a 64 of the
 //!   canonical text, 16 hex digits).
 //! - A [`Profile`] is a plan: [`Profile::Quick`] (CI-sized, what README
@@ -190,6 +191,11 @@ pub struct Job {
     pub env: EnvSettings,
     /// The ablation this job belongs to, if any.
     pub study: Option<Study>,
+    /// [`expert_fingerprint`] of the shipped expert whose demonstrations the
+    /// learner trains on (or who plays, for the expert line); `None` for the
+    /// random line. Part of the hash, so shipping a new expert makes new
+    /// jobs instead of reusing results of the old one.
+    pub expert: Option<String>,
 }
 
 impl Job {
@@ -213,14 +219,15 @@ impl Job {
             eval_episodes,
             env: EnvSettings::paper(task),
             study: None,
+            expert: expert_fingerprint(task),
         }
     }
 
     /// A reference job (expert or random) on the plain task.
     pub fn reference(task: Task, policy: JobPolicy, eval_episodes: usize) -> Self {
-        let label = match policy {
-            JobPolicy::Random => "random",
-            _ => "expert",
+        let (label, expert) = match policy {
+            JobPolicy::Random => ("random", None),
+            _ => ("expert", expert_fingerprint(task)),
         };
         Self {
             task,
@@ -231,6 +238,7 @@ impl Job {
             eval_episodes,
             env: EnvSettings::paper(task),
             study: None,
+            expert,
         }
     }
 
@@ -278,6 +286,15 @@ impl Job {
         if self.eval_episodes == 0 {
             return Err(bad("no evaluation episodes".into()));
         }
+        let uses_expert = !matches!(self.policy, JobPolicy::Random);
+        let shipped = expert_fingerprint(self.task);
+        if uses_expert && self.expert != shipped {
+            return Err(bad(format!(
+                "made for the expert file {}, but this binary ships {} (plan the sweep again with this binary)",
+                self.expert.as_deref().unwrap_or("none"),
+                shipped.as_deref().unwrap_or("none")
+            )));
+        }
         if let JobPolicy::Learner { plain, .. } = &self.policy {
             if self.trajectories == 0 || self.trajectories as u64 > DEMO_SEED_STRIDE {
                 return Err(bad(format!("N must be 1..={DEMO_SEED_STRIDE}")));
@@ -288,6 +305,12 @@ impl Job {
         }
         Ok(())
     }
+}
+
+/// FNV-1a 64 (16 hex digits) of the bytes of `task`'s shipped expert file
+/// (`experts/<task>.json`, built into the binary), if it has one.
+pub fn expert_fingerprint(task: Task) -> Option<String> {
+    crate::expert::shipped::json(task).map(|text| format!("{:016x}", hash::fnv1a64(text.as_bytes())))
 }
 
 /// The size of a sweep.
