@@ -319,10 +319,10 @@ fn json_error(e: serde_json::Error) -> ExpertError {
 /// episodes the greedy policy plays 100 selection episodes and the best is
 /// kept. CartPole stops at the first checkpoint scoring 500 on all of them
 /// (budget 4000 episodes); Acrobot trains the reference's 2000 episodes.
-/// LunarLander uses Double DQN for 2500 episodes with training seed 1 and
-/// evaluates checkpoints only once the moving average reaches 150 (earlier
-/// ones never came close and each costs up to 100,000 steps); see README,
-/// "Experts", for how this was chosen.
+/// LunarLander uses Double DQN with gamma 0.995 for 4000 episodes with
+/// training seed 1 and evaluates checkpoints only once the moving average
+/// reaches 200 (earlier ones never came close and each costs up to 100,000
+/// steps); see README, "Experts", for how this was chosen.
 pub fn recipe(task: Task) -> DqnConfig {
     let mut config = DqnConfig {
         selection: SelectionConfig {
@@ -339,8 +339,9 @@ pub fn recipe(task: Task) -> DqnConfig {
     if task == Task::LunarLander {
         config.seed = 1;
         config.double_dqn = true;
-        config.max_episodes = 2500;
-        config.selection.min_avg_return = Some(150.0);
+        config.gamma = 0.995;
+        config.max_episodes = 4000;
+        config.selection.min_avg_return = Some(200.0);
     }
     config
 }

@@ -35,14 +35,14 @@ fn acrobot_expert_reaches_the_paper_score() {
 }
 
 #[test]
-fn lunarlander_expert_keeps_its_measured_score() {
+fn lunarlander_expert_reaches_the_target() {
     // All 100 evaluation episodes (seeds 0-99, ~30k steps, ~1.5 s in the
-    // test profile). Measured for the shipped file (recipe seed 1) with
-    // `ibc expert eval --task lunarlander`: 268.89 ± 35.63, median 274.9,
-    // worst -15.7, 98 of 100 >= 200 (README, "Experts"). That is still
-    // below the paper's 271.71 ± 17.88 and issue 4's 272, which this expert
-    // does not reach; the thresholds guard against a regression in the env,
-    // the file or inference, with a little room.
+    // test profile). Measured for the shipped file (recipe: Double DQN,
+    // gamma 0.995, seed 1, 4000 episodes) with `ibc expert eval --task
+    // lunarlander`: 272.51 ± 17.66, worst 237.4, all 100 >= 200 (README,
+    // "Experts"). The mean threshold is issue 4's target (paper 271.71 ±
+    // 17.88); the episodes are deterministic, so it fails only if the env,
+    // the file or inference changes.
     let s = eval(Task::LunarLander, None, 100);
     let returns = s.returns();
     let solved = returns.iter().filter(|&&r| r >= 200.0).count();
@@ -50,8 +50,8 @@ fn lunarlander_expert_keeps_its_measured_score() {
         "LunarLander expert: {:.2} ± {:.2}, {solved} of 100 >= 200",
         s.mean, s.std
     );
-    assert!(s.mean >= 265.0, "{:.2} ± {:.2}", s.mean, s.std);
-    assert!(solved >= 95, "{solved} of 100 episodes >= 200");
+    assert!(s.mean >= 272.0, "{:.2} ± {:.2}", s.mean, s.std);
+    assert_eq!(solved, 100, "{solved} of 100 episodes >= 200");
 }
 
 #[test]
@@ -100,14 +100,41 @@ fn plain_and_burn_networks_pick_the_same_actions() {
         let dim = env.observation_space().dim();
         let n = actions.len();
         let q = burn_net
-            .forward(Tensor::<2>::from_data(TensorData::new(states, [n, dim]), &device))
+            .forward(Tensor::<2>::from_data(
+                TensorData::new(states.clone(), [n, dim]),
+                &device,
+            ))
             .into_data()
             .try_into_vec::<f32>()
             .unwrap();
         let k = q.len() / n;
-        let disagree = (0..n).filter(|&i| argmax(&q[i * k..(i + 1) * k]) != actions[i]).count();
-        println!("{task}: {n} states, {disagree} disagreements");
-        assert_eq!(disagree, 0, "{task}: {disagree} of {n} states");
+        // The two nets sum in different orders (gemm blocks against a plain
+        // dot product), so their Q-values agree only to float rounding, and
+        // their greedy actions may differ only where that rounding can flip
+        // the order of the two actions: dense[a] - dense[b] <= |dense[a] -
+        // burn[a]| + |dense[b] - burn[b]|. LunarLander's gamma-0.995 expert
+        // visits one such state of 5065.
+        let mut scratch = expert.q_net.scratch();
+        let (mut worst, mut flips) = (0.0f32, 0);
+        for i in 0..n {
+            let dense = expert.q_net.forward(&states[i * dim..(i + 1) * dim], &mut scratch);
+            let row = &q[i * k..(i + 1) * k];
+            for (a, b) in dense.iter().zip(row) {
+                worst = worst.max((a - b).abs() / a.abs().max(1.0));
+            }
+            let (a, b) = (actions[i], argmax(row));
+            if a != b {
+                flips += 1;
+                let rounding = (dense[a] - row[a]).abs() + (dense[b] - row[b]).abs();
+                assert!(
+                    dense[a] - dense[b] <= rounding,
+                    "{task}: state {i}: actions {a} and {b} differ by {} in Q, more than rounding ({rounding})",
+                    dense[a] - dense[b]
+                );
+            }
+        }
+        println!("{task}: {n} states, {flips} rounding flips, largest relative Q difference {worst:.2e}");
+        assert!(worst <= 1e-5, "{task}: Q-values differ by {worst}");
     }
 }
 

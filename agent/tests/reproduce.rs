@@ -389,11 +389,11 @@ fn score_regressions() {
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
     // Thresholds: the numbers measured by this test on 2026-12-13 (seed 0,
     // 1,000 updates, 10 evaluation episodes; printed above; LunarLander with
-    // the seed-1 expert shipped that day), each with a
+    // the gamma-0.995 expert shipped that day), each with a
     // margin for floating-point differences between machines. The runs are
     // deterministic, so on one machine they reproduce exactly.
     //
-    // The shipped experts near the paper's (measured 500.00, -82.10, 270.20;
+    // The shipped experts near the paper's (measured 500.00, -82.10, 266.71;
     // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
     // -395.00).
     assert!(get(cp, "expert", plain) >= 495.0);
@@ -405,8 +405,8 @@ fn score_regressions() {
     // The oracle (BC on the plain task) near the expert on CartPole
     // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
     // On LunarLander 1,000 updates on 8 trajectories are not enough: it
-    // measured -79.19, normalized (R - R_random) / (R_expert - R_random) =
-    // 0.47, so only "well above random" is asserted there.
+    // measured -20.28, normalized (R - R_random) / (R_expert - R_random) =
+    // 0.57, so only "well above random" is asserted there.
     assert!(get(cp, "bc-plain", plain) >= 475.0);
     assert!(get(ac, "bc-plain", plain) >= -100.0);
     let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
@@ -417,27 +417,30 @@ fn score_regressions() {
     assert!(get(cp, "bc", unseen) <= 60.0);
     // Orderings in the unseen environment that these runs show by a wide
     // margin: CartPole CCIL 196.20 > BC 10.60 (its graph selection runs in
-    // env 3); LunarLander BC -57.09 > CCIL -316.51 (which is also far below
-    // BC in its training envs, -324.57 and -275.88, at this budget); Acrobot
-    // oracle -84.80 > BC -102.60. (Measured but not asserted, too close at
-    // 10 episodes: Acrobot BC+IRMv1 -92.20, CCIL -97.40; LunarLander
-    // BC+IRMv1 -66.66; CartPole BC+IRMv1 32.80, which also collapses in its
-    // training envs, 48.10 and 33.10, as README's CartPole table shows at
-    // 10k updates. With the previous LunarLander expert's demonstrations
-    // BC+IRMv1 and CCIL were ahead of BC there: the ordering depends on the
-    // demonstrations.)
+    // env 3); LunarLander BC 117.03 > CCIL -314.87 (which is also far below
+    // BC in its training envs, -244.86 and -228.60 against 229.20 and
+    // 171.53, at this budget); Acrobot oracle -84.80 > BC -102.60. (Measured
+    // but not asserted: Acrobot BC+IRMv1 -92.20, CCIL -97.40, too close at
+    // 10 episodes; LunarLander BC+IRMv1 -462.44; CartPole BC+IRMv1 32.80,
+    // which also collapses in its training envs, 48.10 and 33.10, as
+    // README's CartPole table shows at 10k updates. With the two earlier
+    // LunarLander experts' demonstrations BC+IRMv1 and CCIL were once ahead
+    // of BC there and once behind: at this budget the LunarLander orderings
+    // depend on the demonstrations.)
     assert!(get(cp, "ccil", unseen) >= get(cp, "bc", unseen) + 100.0);
     assert!(get(ll, "bc", unseen) >= get(ll, "ccil", unseen) + 100.0);
     assert!(get(ac, "bc-plain", plain) >= get(ac, "bc", unseen) + 8.0);
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // 42.74 / 170.50 in training and 212.10 in env 3, far above BC's -57.09.
-    // The orderings asserted are those two wide gaps, whichever way they go.
+    // -254.87 / -325.07 in training and -157.27 in env 3, far below BC's
+    // 117.03 (with the previous expert's demonstrations IBC was far above
+    // BC there, 212.10 against -57.09). The orderings asserted are those two
+    // wide gaps, whichever way they go.
     assert!(get(cp, "ibc", training) >= 450.0);
     assert!(get(cp, "ibc", unseen) <= 60.0);
     assert!(get(ac, "bc", unseen) >= get(ac, "ibc", unseen) + 200.0);
-    assert!(get(ll, "ibc", unseen) >= get(ll, "bc", unseen) + 100.0);
+    assert!(get(ll, "bc", unseen) >= get(ll, "ibc", unseen) + 100.0);
 }
 
 /// `ibc reproduce` killed mid-sweep resumes: the rerun finds the finished
