@@ -612,3 +612,32 @@ fn train_and_eval_ibc() {
     assert!(err.contains("projections"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A reader that goes away (`ibc rollout ... | head -1`) ends the command
+/// quietly: exit code 0 and no panic message, like other Unix tools.
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ibc"))
+        .args([
+            "rollout",
+            "--task",
+            "cartpole",
+            "--policy",
+            "random",
+            "--episodes",
+            "2000",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read one line, then close the pipe while 2000 episode lines remain.
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 1];
+    std::io::Read::read_exact(&mut stdout, &mut first).unwrap();
+    drop(stdout);
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -92,13 +92,13 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
         let path = ds.write(&args.root, options)?;
         let episodes = ds.episodes();
         let mean = episodes.iter().map(|e| e.rewards().iter().sum::<f64>()).sum::<f64>() / episodes.len() as f64;
-        println!(
+        out!(
             "{}: {} episodes, {} steps, mean return {mean:.2} -> {}",
             ds.metadata().dataset_id,
             episodes.len(),
             ds.total_steps(),
             path.display()
-        );
+        )?;
     }
     Ok(())
 }

@@ -76,13 +76,13 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::Usage(format!("cannot start {:?} threads: {e}", args.threads)))?;
     let policy = checkpoint.policy();
     let mut results = Vec::new();
-    println!(
+    out!(
         "{} ({}), {} episodes per environment from seed {}",
         args.policy.display(),
         checkpoint.method,
         args.episodes,
         args.seed
-    );
+    )?;
     for e in targets {
         let spec = checkpoint.env_spec(e).unwrap_or_else(|| train_env.clone());
         let summary = pool.install(|| evaluate_parallel(&spec, &policy, args.episodes, args.seed))?;
@@ -91,10 +91,10 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
             None => "plain task".to_string(),
             Some(e) => format!("env {e} ({})", if training { "training" } else { "unseen" }),
         };
-        println!("{label:>22}: {:9.2} ± {:7.2}", summary.mean, summary.std);
+        out!("{label:>22}: {:9.2} ± {:7.2}", summary.mean, summary.std)?;
         if args.returns {
             let r: Vec<String> = summary.returns().iter().map(|r| format!("{r:.1}")).collect();
-            println!("{:>22}  {}", "returns", r.join(" "));
+            out!("{:>22}  {}", "returns", r.join(" "))?;
         }
         results.push(EnvResult {
             env_index: e,

@@ -112,7 +112,7 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
 
     let trained = train(a.task, &config, &TrainOptions { quiet: a.quiet })?;
     let r = &trained.report;
-    println!(
+    out!(
         "{}: {} episodes, {} steps, {} updates in {:.1} s ({:.0} steps/s; learning {:.1} s, {:.0} updates/s; \
          selection {:.1} s); moving average {:.2}, stop: {:?}",
         a.task,
@@ -126,12 +126,15 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
         r.selection_seconds,
         r.final_avg_return,
         r.stop
-    );
+    )?;
     if let Some(cp) = &r.selected {
-        println!(
+        out!(
             "selected the checkpoint of episode {}: {:.2} ± {:.2} on {} selection episodes",
-            cp.episode, cp.mean, cp.std, config.selection.episodes
-        );
+            cp.episode,
+            cp.mean,
+            cp.std,
+            config.selection.episodes
+        )?;
     }
     let notes = if config.selection.episodes > 0 {
         format!(
@@ -149,12 +152,12 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     };
     let mut expert = Expert::from_trained(trained, command_line(), notes);
     let eval = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, 100, EVAL_SEED)?;
-    println!(
+    out!(
         "greedy evaluation, 100 episodes, seeds {EVAL_SEED}..{}: {:.2} ± {:.2}",
         EVAL_SEED + 99,
         eval.mean,
         eval.std
-    );
+    )?;
     expert.training.evaluation = Some(Evaluation {
         episodes: 100,
         seed: EVAL_SEED,
@@ -162,7 +165,7 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
         std: eval.std,
     });
     expert.save(&out)?;
-    println!("wrote {}", out.display());
+    out!("wrote {}", out.display())?;
     Ok(())
 }
 
@@ -179,12 +182,14 @@ fn eval_cmd(a: &EvalArgs) -> Result<(), CliError> {
     };
     let last = last_seed(a.seed, a.episodes)?;
     let summary = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, a.episodes, a.seed)?;
-    println!(
+    out!(
         "{} expert {name}: greedy, {} episodes, seeds {}..{last}",
-        a.task, a.episodes, a.seed
-    );
+        a.task,
+        a.episodes,
+        a.seed
+    )?;
     let returns: Vec<String> = summary.returns().iter().map(|r| format!("{r}")).collect();
-    println!("returns: {}", returns.join(" "));
-    println!("mean {:.2} ± {:.2}", summary.mean, summary.std);
+    out!("returns: {}", returns.join(" "))?;
+    out!("mean {:.2} ± {:.2}", summary.mean, summary.std)?;
     Ok(())
 }

@@ -2,6 +2,16 @@
 //! experts (training and evaluation), demonstration datasets, and the
 //! offline learners (training and evaluation).
 
+/// `println!` that returns a failed write to stdout as
+/// [`CliError::Stdout`] instead of panicking (`ibc ... | head` closes the
+/// pipe early; [`main`] then exits quietly, like other Unix tools).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*).map_err($crate::CliError::Stdout)
+    }};
+}
+
 mod collect_cmd;
 mod eval_cmd;
 mod expert_cmd;
@@ -87,6 +97,9 @@ pub enum CliError {
     /// Inconsistent arguments.
     #[error("{0}")]
     Usage(String),
+    /// Standard output could not be written.
+    #[error("stdout: {0}")]
+    Stdout(std::io::Error),
 }
 
 /// Parses a task name (`cartpole`, `CartPole-v1`, `ibc_gym/Acrobot-v1`, ...).
@@ -142,6 +155,8 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader went away (`| head`): nothing left to tell anyone.
+        Err(CliError::Stdout(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

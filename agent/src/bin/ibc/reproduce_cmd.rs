@@ -97,12 +97,12 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     if let Some(path) = &args.job {
         let job = read_job(path)?;
         let report = run_sweep(std::slice::from_ref(&job), &sweep)?;
-        println!(
+        out!(
             "{} {} ({})",
             report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
             if report.executed.is_empty() { "cached" } else { "done" },
             job.describe()
-        );
+        )?;
         return Ok(());
     }
     let jobs = plan(&options);
@@ -135,21 +135,21 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         eprintln!("reran {hash}: {reason}");
     }
     let outputs = write_outputs(&args.out, &report.records)?;
-    println!(
+    out!(
         "{} jobs: {} ran, {} cached, {} rerun; {:.1} s",
         report.records.len(),
         report.executed.len(),
         report.cached,
         report.reruns.len(),
         report.wall_seconds
-    );
+    )?;
     for note in &outputs.notes {
-        println!("note: {note}");
+        out!("note: {note}")?;
     }
-    println!(
+    out!(
         "{} (results.csv, results.json, summary.md, {} figures in figures/)",
         args.out.display(),
         outputs.figures.len()
-    );
+    )?;
     Ok(())
 }

@@ -117,10 +117,11 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
         Some(inj) => format!("unseen environment {}", inj.env_index),
     };
     let last = last_seed(args.seed, episodes)?;
-    println!(
+    out!(
         "{}, {where_}, policy {policy_name}, seeds {}..{last}",
-        args.task, args.seed
-    );
+        args.task,
+        args.seed
+    )?;
 
     if let Some(dir) = &args.frames {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
@@ -153,25 +154,25 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
             Ok(())
         };
         let e = run_episode(env.as_mut(), policy.as_mut(), Some(seed), &mut record)?;
-        println!(
+        out!(
             "episode {ep:3}  seed {seed:<6}  return {:9.2}  steps {:4}  {}",
             e.ret,
             e.length,
             if e.terminated { "terminated" } else { "truncated" }
-        );
+        )?;
         results.push(e);
     }
     let summary = EvalSummary::new(args.seed, results);
-    println!("mean {:.2} ± {:.2} over {episodes} episodes", summary.mean, summary.std);
+    out!("mean {:.2} ± {:.2} over {episodes} episodes", summary.mean, summary.std)?;
 
     if let (Some(path), Some(g)) = (&args.gif, gif) {
         let frames = g.frames();
         let bytes = g.finish().map_err(io_err(path))?;
         write_atomic(path, |w| w.write_all(&bytes)).map_err(io_err(path))?;
-        println!("wrote {} ({frames} frames at {fps} fps)", path.display());
+        out!("wrote {} ({frames} frames at {fps} fps)", path.display())?;
     }
     if let Some(dir) = &args.frames {
-        println!("wrote PNG frames to {}", dir.display());
+        out!("wrote PNG frames to {}", dir.display())?;
     }
     Ok(())
 }

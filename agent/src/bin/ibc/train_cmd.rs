@@ -166,14 +166,17 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
     }
     checkpoint.save(&out)?;
     if let Some(graph) = checkpoint.report.get("selection") {
-        println!(
+        out!(
             "graph selection: mode {}, {} episodes in environment {}, graph {}",
-            graph["mode"], graph["episodes_used"], graph["env_index"], graph["graph"]
-        );
+            graph["mode"],
+            graph["episodes_used"],
+            graph["env_index"],
+            graph["graph"]
+        )?;
     }
     if let Some(kept) = checkpoint.report.get("kept") {
         let r = &checkpoint.report;
-        println!(
+        out!(
             "IBC: parents {} of {} latents{} ({} tests at level {:.3e}), identifiability MCC {}, \
              encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
             kept,
@@ -192,7 +195,7 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
             r["timings"]["phase1"].as_f64().unwrap_or(f64::NAN),
             r["timings"]["phase2"].as_f64().unwrap_or(f64::NAN),
             r["timings"]["phase3"].as_f64().unwrap_or(f64::NAN),
-        );
+        )?;
     }
     let accuracy = checkpoint
         .report
@@ -201,11 +204,11 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         .or_else(|| checkpoint.report.pointer("/policy/train_accuracy"))
         .and_then(serde_json::Value::as_f64)
         .unwrap_or(f64::NAN);
-    println!(
+    out!(
         "{} -> {} (training accuracy {:.4})",
         args.method,
         out.display(),
         accuracy
-    );
+    )?;
     Ok(())
 }
