@@ -111,6 +111,34 @@ fn bounds(plot: &Plot) -> (f64, f64, f64, f64) {
     (x0, x1, y0 - pad, y1 + pad)
 }
 
+/// Where the legend goes: the right-hand third (top, middle or bottom) with
+/// the fewest means, band edges and reference lines in the right half of the
+/// plot, so it covers the least data (ties go to the bottom, then the top).
+fn legend_corner(plot: &Plot) -> SeriesLabelPosition {
+    let (x0, x1, y0, y1) = bounds(plot);
+    let x_mid = (x0 + x1) / 2.0;
+    let mut counts = [0usize; 3]; // bottom, middle, top
+    let right = plot
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter())
+        .filter(|p| p.x >= x_mid)
+        .flat_map(|p| [p.mean - p.std, p.mean, p.mean + p.std])
+        .chain(plot.hlines.iter().map(|h| h.1));
+    for y in right {
+        let third = ((y - y0) / (y1 - y0) * 3.0).floor().clamp(0.0, 2.0) as usize;
+        counts[third] += 1;
+    }
+    let [bottom, middle, top] = counts;
+    if bottom <= middle && bottom <= top {
+        SeriesLabelPosition::LowerRight
+    } else if top <= middle {
+        SeriesLabelPosition::UpperRight
+    } else {
+        SeriesLabelPosition::MiddleRight
+    }
+}
+
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
@@ -169,7 +197,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
         .label_font((FAMILY, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
+        .position(legend_corner(plot))
         .draw()
         .map_err(err)?;
     root.present().map_err(err)
@@ -375,4 +403,46 @@ pub fn draw_all(dir: &Path, records: &[JobRecord]) -> Result<(Vec<Figure>, Vec<S
         .map(|(stem, plot)| render(dir, stem, plot))
         .collect::<Result<Vec<_>, _>>()?;
     Ok((figures, notes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(y: f64, xs: &[f64]) -> Line {
+        Line {
+            label: format!("at {y}"),
+            points: xs
+                .iter()
+                .map(|&x| Point {
+                    x,
+                    mean: y,
+                    std: 1.0,
+                    runs: 2,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn legend_goes_to_the_emptier_corner() {
+        let xs = [1.0, 5.0, 20.0];
+        let plot = |lines: Vec<Line>| Plot {
+            title: String::new(),
+            x_desc: String::new(),
+            lines,
+            hlines: vec![("expert".into(), 500.0), ("random".into(), 20.0)],
+        };
+        // Lines near the expert and near random: the middle is free.
+        let both = plot(vec![flat(10.0, &xs), flat(30.0, &xs), flat(490.0, &xs)]);
+        assert_eq!(legend_corner(&both), SeriesLabelPosition::MiddleRight);
+        // Lines in the middle and at the top: the bottom is free (the random
+        // line alone is there).
+        let high = plot(vec![flat(480.0, &xs), flat(250.0, &xs)]);
+        assert_eq!(legend_corner(&high), SeriesLabelPosition::LowerRight);
+        // Lines at the bottom and in the middle: the top is free but for the
+        // expert line.
+        let low = plot(vec![flat(10.0, &xs), flat(250.0, &xs), flat(260.0, &xs)]);
+        assert_eq!(legend_corner(&low), SeriesLabelPosition::UpperRight);
+    }
 }
