@@ -618,15 +618,7 @@ fn train_and_eval_ibc() {
 #[test]
 fn closed_stdout_is_not_a_panic() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_ibc"))
-        .args([
-            "rollout",
-            "--task",
-            "cartpole",
-            "--policy",
-            "random",
-            "--episodes",
-            "2000",
-        ])
+        .args("rollout --task cartpole --policy random --episodes 2000".split(' '))
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
