@@ -52,7 +52,17 @@ impl Activation {
     pub fn tensor<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
         match self {
             Activation::Relu => activation::relu(x),
-            Activation::Elu => activation::elu(x, 1.0),
+            Activation::Elu => {
+                // burn's `elu` also evaluates exp(x) on the branch it drops;
+                // for x > 88 that is inf, and its gradient (inf times the
+                // dropped branch's zero) is NaN, which poisons the weights
+                // of a net whose pre-activations grow (BC overfitting one
+                // trajectory). exp here only sees min(x, 0). The values and
+                // gradients are otherwise bit for bit burn's: each element
+                // takes one branch, the other adds an exact zero (at x = 0
+                // relu passes no gradient and the exp branch passes it once).
+                activation::relu(x.clone()) + x.clamp_max(0.0).exp().sub_scalar(1.0)
+            }
             Activation::Tanh => activation::tanh(x),
         }
     }
@@ -477,6 +487,38 @@ mod tests {
                     assert!((v - b).abs() <= 1e-5 * (1.0 + b.abs()), "{act:?} row {r}: {v} vs {b}");
                 }
             }
+        }
+    }
+
+    /// Values and input gradients of `f` at `xs` (the gradient of sum(f)).
+    fn value_and_grad(xs: &[f32], f: impl Fn(Tensor<1>) -> Tensor<1>) -> (Vec<f32>, Vec<f32>) {
+        let device = cpu().autodiff();
+        let x = Tensor::<1>::from_data(TensorData::new(xs.to_vec(), [xs.len()]), &device).require_grad();
+        let y = f(x.clone());
+        let grads = y.clone().sum().backward();
+        let g = x.grad(&grads).unwrap().into_data().try_into_vec::<f32>().unwrap();
+        (y.into_data().try_into_vec::<f32>().unwrap(), g)
+    }
+
+    #[test]
+    fn elu_is_burns_elu_without_its_nan_gradient() {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Where burn's elu is finite, the same values and gradients, bit
+        // for bit (0 and -0 included).
+        let xs = [
+            -30.0f32, -3.5, -1.0, -0.25, -1e-3, -1e-9, -0.0, 0.0, 1e-9, 1e-3, 0.7, 2.0, 40.0, 88.0,
+        ];
+        let ours = value_and_grad(&xs, |x| Activation::Elu.tensor(x));
+        let burns = value_and_grad(&xs, |x| activation::elu(x, 1.0));
+        assert_eq!(bits(&ours.0), bits(&burns.0));
+        assert_eq!(bits(&ours.1), bits(&burns.1));
+        // Above exp's range the value is x and the gradient 1, not NaN.
+        let (y, g) = value_and_grad(&[89.0, 100.0, 1e6], |x| Activation::Elu.tensor(x));
+        assert_eq!(y, [89.0, 100.0, 1e6]);
+        assert_eq!(g, [1.0, 1.0, 1.0]);
+        // The per-value form the dense nets use agrees.
+        for (&x, &v) in xs.iter().zip(&ours.0) {
+            assert!((Activation::Elu.apply(x) - v).abs() <= 1e-6 * (1.0 + v.abs()), "{x}");
         }
     }
 
