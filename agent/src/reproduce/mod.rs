@@ -37,6 +37,7 @@ pub mod report;
 mod run;
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use ibc_envs::{EnvSpec, Task};
 use serde::{Deserialize, Serialize};
@@ -310,7 +311,20 @@ impl Job {
 /// FNV-1a 64 (16 hex digits) of the bytes of `task`'s shipped expert file
 /// (`experts/<task>.json`, built into the binary), if it has one.
 pub fn expert_fingerprint(task: Task) -> Option<String> {
-    crate::expert::shipped::json(task).map(|text| format!("{:016x}", hash::fnv1a64(text.as_bytes())))
+    // Hashed once per process: every job of a plan carries it, and
+    // validation checks it again (a plan has over a thousand jobs).
+    static FINGERPRINTS: OnceLock<Vec<(Task, Option<String>)>> = OnceLock::new();
+    let all = FINGERPRINTS.get_or_init(|| {
+        Task::ALL
+            .into_iter()
+            .map(|t| {
+                let fingerprint =
+                    crate::expert::shipped::json(t).map(|text| format!("{:016x}", hash::fnv1a64(text.as_bytes())));
+                (t, fingerprint)
+            })
+            .collect()
+    });
+    all.iter().find(|(t, _)| *t == task).and_then(|(_, f)| f.clone())
 }
 
 /// The size of a sweep.
