@@ -54,12 +54,12 @@ def fcit_cli() -> str:
     """Builds the ``fcit_cli`` example and returns its path.
 
     ``cargo test --workspace --exclude ibc-py`` (scripts/test.sh) builds the
-    examples with the dev profile, so this build, with the same packages and
-    profile, finds them fresh after it (measured: another profile rebuilt the
-    dependency tree, about 4 minutes on CI).
+    examples with the ``test`` profile, so this build, with the same packages
+    and profile, finds them fresh after it. The dev profile (``cargo build``'s
+    default) would compile the workspace crates again: ~5 minutes of CI.
     """
     subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--workspace", "--exclude", "ibc-py", "--examples"],
+        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
         cwd=ROOT,
         check=True,
     )

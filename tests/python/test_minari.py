@@ -49,8 +49,13 @@ MINARI_IDS = [d[0] for d in MINARI_DATASETS]
 
 
 def cargo_datasets(*args: str) -> subprocess.CompletedProcess:
-    """Runs the Rust ``datasets`` example (built on first use)."""
-    cmd = ["cargo", "run", "-q", "--locked", "-p", "ibc-agent", "--example", "datasets", "--", *args]
+    """Runs the Rust ``datasets`` example (built on first use).
+
+    With the ``test`` profile, which ``cargo test`` (scripts/test.sh) built it
+    with, so it is fresh; the dev profile would compile the workspace again.
+    """
+    cmd = ["cargo", "run", "-q", "--locked", "--profile", "test", "-p", "ibc-agent", "--example", "datasets", "--"]
+    cmd += args
     return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=False)
 
 

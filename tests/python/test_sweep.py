@@ -28,18 +28,21 @@ TINY = [
 def ibc() -> str:
     """``$IBC_BIN`` if set, else builds the ``ibc`` binary and returns its path.
 
-    Built like test_fcit.py's ``fcit_cli``: the same packages and the dev
-    profile as ``cargo test --workspace --exclude ibc-py`` (scripts/test.sh),
-    which finds it fresh after that run.
+    Built like test_fcit.py's ``fcit_cli``: the same packages and the same
+    (``test``) profile as ``cargo test --workspace --exclude ibc-py``
+    (scripts/test.sh), which finds it fresh after that run.
     """
     if os.environ.get("IBC_BIN"):
         return os.environ["IBC_BIN"]
     subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--workspace", "--exclude", "ibc-py", "--bins"], cwd=ROOT, check=True
+        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--bins"],
+        cwd=ROOT,
+        check=True,
     )
     meta = subprocess.run(
         ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
     )
+    # The test profile writes to target/debug, as the dev profile does.
     exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "ibc"
     assert exe.exists(), exe
     return str(exe)
