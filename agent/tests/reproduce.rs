@@ -513,3 +513,82 @@ fn killed_cli_sweep_resumes() {
     assert!(String::from_utf8_lossy(&again.stdout).contains(&format!("{total} jobs: 0 ran, {total} cached")));
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn cached_flag_reports_the_finished_part_and_runs_nothing() {
+    let out = temp_dir("cached");
+    let args = [
+        "reproduce",
+        "--tasks",
+        "cartpole",
+        "--methods",
+        "bc",
+        "--seeds",
+        "0",
+        "--trajectories",
+        "1",
+        "--updates",
+        "100",
+        "--episodes",
+        "2",
+        "--threads",
+        "2",
+        "--quiet",
+        "--out",
+    ];
+    let ibc = |extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_ibc"))
+            .args(args)
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    // Nothing cached yet: an empty results folder, every job missing.
+    let (stdout, _) = ibc(&["--cached"]);
+    assert!(
+        stdout.contains("4 jobs: 0 cached, 4 missing, 0 unusable; nothing ran"),
+        "{stdout}"
+    );
+    assert!(!out.join("jobs").exists(), "--cached wrote job files");
+
+    let (stdout, _) = ibc(&[]);
+    assert!(stdout.contains("4 jobs: 4 ran, 0 cached"), "{stdout}");
+    let records: Vec<JobRecord> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let path_of = |label: &str| {
+        let r = records.iter().find(|r| r.job.label == label).unwrap();
+        cache::job_path(&out, &r.hash)
+    };
+    // BC's file gone, the oracle's truncated.
+    std::fs::remove_file(path_of("bc")).unwrap();
+    let oracle = std::fs::read_to_string(path_of("bc-plain")).unwrap();
+    std::fs::write(path_of("bc-plain"), &oracle[..oracle.len() / 3]).unwrap();
+
+    let (stdout, stderr) = ibc(&["--cached"]);
+    assert!(
+        stdout.contains("4 jobs: 2 cached, 1 missing, 1 unusable; nothing ran"),
+        "{stdout}"
+    );
+    assert!(stderr.contains("truncated"), "{stderr}");
+    assert!(!path_of("bc").exists(), "--cached ran the missing job");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("**Partial**: 2 of the plan's 4 jobs"), "{summary}");
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let labels: BTreeSet<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(2).unwrap()).collect();
+    assert_eq!(labels, ["expert", "random"].into_iter().collect());
+
+    // The sweep itself then runs exactly the two, and the summary is whole.
+    let (stdout, _) = ibc(&[]);
+    assert!(stdout.contains("4 jobs: 2 ran, 2 cached, 1 rerun"), "{stdout}");
+    let (stdout, _) = ibc(&["--cached"]);
+    assert!(stdout.contains("4 jobs: 4 cached, 0 missing, 0 unusable"), "{stdout}");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(!summary.contains("Partial"));
+    std::fs::remove_dir_all(&out).unwrap();
+}

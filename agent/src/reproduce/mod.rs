@@ -16,7 +16,9 @@
 //!   `<out>/jobs/<hash>.json` ([`cache`]), in parallel on rayon, and
 //!   returns every job's record; [`report::write_outputs`] writes
 //!   results.csv, results.json, summary.md and the figures
-//!   ([`figures`]).
+//!   ([`figures`]). [`cached_part`] runs nothing: it collects the jobs
+//!   already cached, and [`report::write_partial_outputs`] writes the same
+//!   folder from them, saying how much of the plan is missing.
 //!
 //! Seeds. Job `seed` s fixes everything random in it: the learner's seed
 //! (`BcConfig::seed = s`: initialization, minibatches, masks) and its
@@ -49,7 +51,7 @@ use crate::ibc::nfivae::PriorKind;
 use crate::parents::ParentRule;
 use crate::train::MethodConfig;
 
-pub use run::{SweepOptions, SweepReport, run_sweep};
+pub use run::{CachedPart, SweepOptions, SweepReport, cached_part, run_sweep};
 
 /// Errors of a sweep.
 #[derive(Debug, Error)]

@@ -265,8 +265,25 @@ fn fmt_norm(p: Option<Point>, refs: Option<(f64, f64)>) -> String {
 /// per label and N in the plain task, the training envs and the unseen
 /// env, with the normalized score of the unseen env (the plain task for
 /// the oracle); one table per ablation study; the figures written.
-pub fn summary_markdown(records: &[JobRecord], figures: &[figures::Figure], notes: &[String]) -> String {
+///
+/// `missing` is the number of the plan's jobs left out of `records` (0 for
+/// a finished sweep); when it is not 0 the summary says so first.
+pub fn summary_markdown(
+    records: &[JobRecord],
+    figures: &[figures::Figure],
+    notes: &[String],
+    missing: usize,
+) -> String {
     let mut md = String::from("# ibc reproduce: summary\n\n");
+    if missing > 0 {
+        let _ = writeln!(
+            md,
+            "**Partial**: {} of the plan's {} jobs, the ones in the cache; {missing} not run yet \
+             (the runs column says how many seeds each cell has).\n",
+            records.len(),
+            records.len() + missing
+        );
+    }
     let _ = writeln!(
         md,
         "{} runs. Each cell: mean ± std over seeds of a run's mean return (over its \
@@ -381,6 +398,13 @@ pub struct Outputs {
 /// Writes results.csv, results.json, summary.md and the figures (PNG and
 /// SVG, in `figures/`) under `out`.
 pub fn write_outputs(out: &Path, records: &[JobRecord]) -> Result<Outputs, ReproduceError> {
+    write_partial_outputs(out, records, 0)
+}
+
+/// [`write_outputs`] for a part of a plan: `records` are the jobs done so
+/// far and `missing` the number not done, which summary.md states at the
+/// top.
+pub fn write_partial_outputs(out: &Path, records: &[JobRecord], missing: usize) -> Result<Outputs, ReproduceError> {
     std::fs::create_dir_all(out).map_err(|source| ReproduceError::Io {
         path: out.to_path_buf(),
         source,
@@ -398,7 +422,7 @@ pub fn write_outputs(out: &Path, records: &[JobRecord]) -> Result<Outputs, Repro
         files.extend(f.files.iter().cloned());
     }
     let summary = out.join("summary.md");
-    write_text(&summary, &summary_markdown(records, &figs, &notes))?;
+    write_text(&summary, &summary_markdown(records, &figs, &notes, missing))?;
     files.push(summary);
     Ok(Outputs {
         files,

@@ -2,7 +2,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ibc_envs::{EnvSpec, make};
@@ -224,15 +224,10 @@ fn progress_bar(len: usize, show: bool) -> ProgressBar {
     bar
 }
 
-/// Runs every job of `jobs` that has no usable cache file under
-/// `options.out`, in parallel, writing each job file as soon as its job
-/// finishes (so an interrupted sweep resumes where it stopped). Returns
-/// every job's record; when jobs fail, the others are still cached and the
-/// error lists the failures.
-pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, ReproduceError> {
-    let start = Instant::now();
+/// Every job validated with its hash, in plan order, each hash once.
+fn validated(jobs: &[Job]) -> Result<Vec<(String, &Job)>, ReproduceError> {
     let mut seen = HashSet::new();
-    let mut planned: Vec<(String, &Job)> = Vec::with_capacity(jobs.len());
+    let mut planned = Vec::with_capacity(jobs.len());
     for job in jobs {
         job.validate()?;
         let hash = job.hash()?;
@@ -240,6 +235,58 @@ pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, Re
             planned.push((hash, job));
         }
     }
+    Ok(planned)
+}
+
+/// The part of a plan that is already in a results folder's cache.
+#[derive(Debug, Clone)]
+pub struct CachedPart {
+    /// The cached jobs' records, in plan order (duplicates of a hash once).
+    pub records: Vec<JobRecord>,
+    /// Hashes of the jobs without a job file.
+    pub missing: Vec<String>,
+    /// Jobs whose job file cannot be used, with the reason ([`run_sweep`]
+    /// would run them again).
+    pub unusable: Vec<(String, String)>,
+}
+
+impl CachedPart {
+    /// Jobs of the plan not in [`CachedPart::records`].
+    pub fn not_cached(&self) -> usize {
+        self.missing.len() + self.unusable.len()
+    }
+}
+
+/// Looks every job of `jobs` up in `out`'s cache and runs none: what a
+/// sweep has finished so far (say, while a cluster is still filling the
+/// cache), for [`super::report::write_partial_outputs`].
+pub fn cached_part(jobs: &[Job], out: &Path) -> Result<CachedPart, ReproduceError> {
+    let mut part = CachedPart {
+        records: Vec::new(),
+        missing: Vec::new(),
+        unusable: Vec::new(),
+    };
+    for (hash, _) in validated(jobs)? {
+        match cache::load(out, &hash)? {
+            Some(Ok(record)) => part.records.push(record),
+            Some(Err(fault)) => {
+                let why = format!("{}: {fault}", cache::job_path(out, &hash).display());
+                part.unusable.push((hash, why));
+            }
+            None => part.missing.push(hash),
+        }
+    }
+    Ok(part)
+}
+
+/// Runs every job of `jobs` that has no usable cache file under
+/// `options.out`, in parallel, writing each job file as soon as its job
+/// finishes (so an interrupted sweep resumes where it stopped). Returns
+/// every job's record; when jobs fail, the others are still cached and the
+/// error lists the failures.
+pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, ReproduceError> {
+    let start = Instant::now();
+    let planned = validated(jobs)?;
     let mut done: BTreeMap<String, JobRecord> = BTreeMap::new();
     let mut pending: Vec<(String, &Job)> = Vec::new();
     let mut reruns = Vec::new();

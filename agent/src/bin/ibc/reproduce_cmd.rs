@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use ibc_agent::checkpoint::Method;
 use ibc_agent::envs::Task;
-use ibc_agent::reproduce::report::write_outputs;
-use ibc_agent::reproduce::{Job, PlanOptions, Profile, SweepOptions, TASKS, plan, run_sweep};
+use ibc_agent::reproduce::report::{Outputs, write_outputs, write_partial_outputs};
+use ibc_agent::reproduce::{Job, PlanOptions, Profile, SweepOptions, TASKS, cached_part, plan, run_sweep};
 
 use crate::{CliError, command_line, parse_task, read_json_file};
 
@@ -60,6 +60,11 @@ pub struct ReproduceArgs {
     /// object, or the whole line) into --out's cache, and exit.
     #[arg(long, value_name = "FILE", conflicts_with = "plan")]
     job: Option<PathBuf>,
+    /// Run nothing: write the results folder from the plan's jobs already
+    /// in --out's cache and say how many are missing (a sweep in progress,
+    /// or one that another machine fills).
+    #[arg(long, conflicts_with_all = ["plan", "job"])]
+    cached: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -124,6 +129,21 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         }
         return Ok(());
     }
+    if args.cached {
+        let part = cached_part(&jobs, &args.out)?;
+        for (hash, reason) in &part.unusable {
+            eprintln!("unusable {hash}: {reason}");
+        }
+        let outputs = write_partial_outputs(&args.out, &part.records, part.not_cached())?;
+        out!(
+            "{} jobs: {} cached, {} missing, {} unusable; nothing ran",
+            part.records.len() + part.not_cached(),
+            part.records.len(),
+            part.missing.len(),
+            part.unusable.len()
+        )?;
+        return print_outputs(&args.out, &outputs);
+    }
     eprintln!(
         "{} jobs ({:?} profile) into {}",
         jobs.len(),
@@ -143,12 +163,17 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         report.reruns.len(),
         report.wall_seconds
     )?;
+    print_outputs(&args.out, &outputs)
+}
+
+/// The results folder's notes and what it holds, on stdout.
+fn print_outputs(out: &Path, outputs: &Outputs) -> Result<(), CliError> {
     for note in &outputs.notes {
         out!("note: {note}")?;
     }
     out!(
         "{} (results.csv, results.json, summary.md, {} figures in figures/)",
-        args.out.display(),
+        out.display(),
         outputs.figures.len()
     )?;
     Ok(())
