@@ -552,7 +552,7 @@ fn cached_flag_reports_the_finished_part_and_runs_nothing() {
     // Nothing cached yet: an empty results folder, every job missing.
     let (stdout, _) = ibc(&["--cached"]);
     assert!(
-        stdout.contains("4 jobs: 0 cached, 4 missing, 0 unusable; nothing ran"),
+        stdout.contains("4 jobs: 0 cached, 4 missing, 0 unusable, 0 shared; nothing ran"),
         "{stdout}"
     );
     assert!(!out.join("jobs").exists(), "--cached wrote job files");
@@ -572,7 +572,7 @@ fn cached_flag_reports_the_finished_part_and_runs_nothing() {
 
     let (stdout, stderr) = ibc(&["--cached"]);
     assert!(
-        stdout.contains("4 jobs: 2 cached, 1 missing, 1 unusable; nothing ran"),
+        stdout.contains("4 jobs: 2 cached, 1 missing, 1 unusable, 0 shared; nothing ran"),
         "{stdout}"
     );
     assert!(stderr.contains("truncated"), "{stderr}");
@@ -591,4 +591,62 @@ fn cached_flag_reports_the_finished_part_and_runs_nothing() {
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(!summary.contains("Partial"));
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn jobs_that_compute_the_same_run_share_it() {
+    let out = temp_dir("shared");
+    let main = learner(Task::CartPole, Method::Bc, false, 1, 0, 100, 2);
+    // A study's variant with the main series' configuration: only the label
+    // and the study differ, as Table 2's NF-iVAE against IBC at N = 5.
+    let mut variant = main.clone();
+    variant.label = "bc/same".into();
+    variant.study = Some(Study {
+        name: "same-config".into(),
+        parameter: "p".into(),
+        value: 0.0,
+    });
+    let mut other = main.clone();
+    other.seed = 1;
+    let (hm, hv) = (main.hash().unwrap(), variant.hash().unwrap());
+    assert_ne!(hm, hv);
+    assert_eq!(main.run_hash().unwrap(), variant.run_hash().unwrap());
+    assert_ne!(main.run_hash().unwrap(), other.run_hash().unwrap());
+
+    let jobs = [main.clone(), variant.clone(), other.clone()];
+    let first = run_sweep(&jobs, &options(&out, 2)).unwrap();
+    assert_eq!(first.executed.len(), 2, "the variant did not run");
+    assert_eq!(first.shared, std::slice::from_ref(&hv));
+    let record = |r: &[JobRecord], h: &str| r.iter().find(|r| r.hash == h).cloned().unwrap();
+    let (m, v) = (record(&first.records, &hm), record(&first.records, &hv));
+    assert_eq!(v.job, variant);
+    assert_eq!(v.outcome.same_run_as.as_deref(), Some(hm.as_str()));
+    assert_eq!(m.outcome.same_run_as, None);
+    assert_eq!(v.outcome.scores, m.outcome.scores);
+    // The copy is a job file of its own, and a finished sweep costs nothing.
+    let again = run_sweep(&jobs, &options(&out, 1)).unwrap();
+    assert!(again.executed.is_empty() && again.shared.is_empty());
+    assert_eq!(again.cached, 3);
+    assert_eq!(again.records, first.records);
+
+    // The variant ran on its own gives what the main job gave: the copy
+    // stands for a real run.
+    let alone = temp_dir("shared-alone");
+    let ran = run_sweep(std::slice::from_ref(&variant), &options(&alone, 2)).unwrap();
+    assert_eq!(ran.executed, std::slice::from_ref(&hv));
+    assert_eq!(ran.records[0].outcome.scores, m.outcome.scores);
+
+    // The main job's file lost: it is restored from the variant's copy, as
+    // its own run (no same_run_as pointing at itself).
+    std::fs::remove_file(cache::job_path(&out, &hm)).unwrap();
+    let part = ibc_agent::reproduce::cached_part(&jobs, &out).unwrap();
+    assert_eq!((part.records.len(), part.shared, part.missing.len()), (3, 1, 0));
+    let restored = run_sweep(&jobs, &options(&out, 2)).unwrap();
+    assert!(restored.executed.is_empty());
+    assert_eq!(restored.shared, std::slice::from_ref(&hm));
+    let m2 = record(&restored.records, &hm);
+    assert_eq!(m2.outcome.same_run_as, None);
+    assert_eq!(m2.outcome.scores, m.outcome.scores);
+    std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&alone).unwrap();
 }

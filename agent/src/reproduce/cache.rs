@@ -200,6 +200,7 @@ mod tests {
                     train_seconds: 0.0,
                     eval_seconds: 0.1,
                 },
+                same_run_as: None,
             },
         }
     }

@@ -256,6 +256,20 @@ impl Job {
         Ok(hash::content_hash(&self.to_value()?))
     }
 
+    /// The hash of what the job computes: [`Job::hash`] of the job without
+    /// its label and study, which name it in results and change nothing in
+    /// the run. Jobs with the same run hash have the same outcome (an
+    /// ablation's variant that equals the main series' configuration, say
+    /// Table 2's NF-iVAE at N = 5), so a sweep runs them once.
+    pub fn run_hash(&self) -> Result<String, ReproduceError> {
+        Job {
+            label: String::new(),
+            study: None,
+            ..self.clone()
+        }
+        .hash()
+    }
+
     /// Whether the job trains on the plain task or is a reference policy
     /// (evaluated on the plain task only).
     pub fn on_plain_task(&self) -> bool {
@@ -677,6 +691,11 @@ pub struct JobOutcome {
     pub train: serde_json::Value,
     /// Where the time went.
     pub timings: Timings,
+    /// The hash of the job whose run this outcome is a copy of, when the two
+    /// have the same [`Job::run_hash`] (its timings are that run's); absent
+    /// when the job ran itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub same_run_as: Option<String>,
 }
 
 impl JobOutcome {

@@ -44,6 +44,9 @@ pub struct SweepReport {
     pub executed: Vec<String>,
     /// How many jobs came from the cache.
     pub cached: usize,
+    /// Hashes of the jobs that took the outcome of another job with the
+    /// same [`Job::run_hash`] (cached or run now) instead of running.
+    pub shared: Vec<String>,
     /// Jobs whose cache file could not be used, with the reason; they ran
     /// again.
     pub reruns: Vec<(String, String)>,
@@ -168,6 +171,7 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
                     train_seconds: 0.0,
                     eval_seconds: start.elapsed().as_secs_f64(),
                 },
+                same_run_as: None,
             })
         }
         JobPolicy::Learner { config, plain } => {
@@ -206,6 +210,7 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
                     train_seconds,
                     eval_seconds: start.elapsed().as_secs_f64(),
                 },
+                same_run_as: None,
             })
         }
     }
@@ -238,11 +243,33 @@ fn validated(jobs: &[Job]) -> Result<Vec<(String, &Job)>, ReproduceError> {
     Ok(planned)
 }
 
+/// `source`'s outcome as the record of `job` (same run hash): marked with
+/// the job that ran it, unless that is `job` itself.
+fn copy_of(source: &JobRecord, hash: &str, job: &Job) -> JobRecord {
+    let ran = source
+        .outcome
+        .same_run_as
+        .clone()
+        .unwrap_or_else(|| source.hash.clone());
+    JobRecord {
+        hash: hash.to_string(),
+        job: job.clone(),
+        outcome: JobOutcome {
+            same_run_as: (ran != hash).then_some(ran),
+            ..source.outcome.clone()
+        },
+    }
+}
+
 /// The part of a plan that is already in a results folder's cache.
 #[derive(Debug, Clone)]
 pub struct CachedPart {
-    /// The cached jobs' records, in plan order (duplicates of a hash once).
+    /// The cached jobs' records, in plan order (duplicates of a hash once),
+    /// with those that [`run_sweep`] would copy from a cached job of the
+    /// same [`Job::run_hash`].
     pub records: Vec<JobRecord>,
+    /// How many of `records` are such copies (not stored).
+    pub shared: usize,
     /// Hashes of the jobs without a job file.
     pub missing: Vec<String>,
     /// Jobs whose job file cannot be used, with the reason ([`run_sweep`]
@@ -261,19 +288,39 @@ impl CachedPart {
 /// sweep has finished so far (say, while a cluster is still filling the
 /// cache), for [`super::report::write_partial_outputs`].
 pub fn cached_part(jobs: &[Job], out: &Path) -> Result<CachedPart, ReproduceError> {
+    let planned = validated(jobs)?;
+    let mut found: BTreeMap<String, Result<JobRecord, String>> = BTreeMap::new();
+    let mut runs: BTreeMap<String, String> = BTreeMap::new();
+    for (hash, job) in &planned {
+        match cache::load(out, hash)? {
+            Some(Ok(record)) => {
+                runs.entry(job.run_hash()?).or_insert_with(|| hash.clone());
+                found.insert(hash.clone(), Ok(record));
+            }
+            Some(Err(fault)) => {
+                let why = format!("{}: {fault}", cache::job_path(out, hash).display());
+                found.insert(hash.clone(), Err(why));
+            }
+            None => {}
+        }
+    }
     let mut part = CachedPart {
         records: Vec::new(),
+        shared: 0,
         missing: Vec::new(),
         unusable: Vec::new(),
     };
-    for (hash, _) in validated(jobs)? {
-        match cache::load(out, &hash)? {
-            Some(Ok(record)) => part.records.push(record),
-            Some(Err(fault)) => {
-                let why = format!("{}: {fault}", cache::job_path(out, &hash).display());
-                part.unusable.push((hash, why));
-            }
-            None => part.missing.push(hash),
+    for (hash, job) in &planned {
+        match found.get(hash) {
+            Some(Ok(record)) => part.records.push(record.clone()),
+            Some(Err(why)) => part.unusable.push((hash.clone(), why.clone())),
+            None => match runs.get(&job.run_hash()?).and_then(|source| found.get(source)) {
+                Some(Ok(source)) => {
+                    part.records.push(copy_of(source, hash, job));
+                    part.shared += 1;
+                }
+                _ => part.missing.push(hash.clone()),
+            },
         }
     }
     Ok(part)
@@ -281,7 +328,9 @@ pub fn cached_part(jobs: &[Job], out: &Path) -> Result<CachedPart, ReproduceErro
 
 /// Runs every job of `jobs` that has no usable cache file under
 /// `options.out`, in parallel, writing each job file as soon as its job
-/// finishes (so an interrupted sweep resumes where it stopped). Returns
+/// finishes (so an interrupted sweep resumes where it stopped). A job with
+/// the [`Job::run_hash`] of another takes that one's outcome (marked
+/// [`JobOutcome::same_run_as`]) instead of running. Returns
 /// every job's record; when jobs fail, the others are still cached and the
 /// error lists the failures.
 pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, ReproduceError> {
@@ -306,6 +355,26 @@ pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, Re
         }
     }
     let cached = done.len();
+
+    // A pending job that computes what another job computes (same run
+    // hash: they differ only in label and study) takes that job's outcome
+    // instead of running again.
+    let mut runs: BTreeMap<String, String> = BTreeMap::new();
+    for (hash, record) in &done {
+        runs.entry(record.job.run_hash()?).or_insert_with(|| hash.clone());
+    }
+    let mut copies: Vec<(String, &Job, String)> = Vec::new();
+    let mut to_run: Vec<(String, &Job)> = Vec::with_capacity(pending.len());
+    for (hash, job) in pending {
+        match runs.entry(job.run_hash()?) {
+            std::collections::btree_map::Entry::Occupied(source) => copies.push((hash, job, source.get().clone())),
+            std::collections::btree_map::Entry::Vacant(slot) => {
+                slot.insert(hash.clone());
+                to_run.push((hash, job));
+            }
+        }
+    }
+    let pending = to_run;
 
     // One demonstration rollout per key, of the largest N that needs it.
     let mut requests: BTreeMap<String, DemoRequest> = BTreeMap::new();
@@ -382,6 +451,16 @@ pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, Re
             Err(e) => errors.push(e),
         }
     }
+    let mut shared = Vec::with_capacity(copies.len());
+    for (hash, job, source) in copies {
+        let Some(record) = done.get(&source).map(|r| copy_of(r, &hash, job)) else {
+            errors.push(failed(job, &hash, format!("its run is job {source}'s, which failed")));
+            continue;
+        };
+        cache::store(&options.out, &record)?;
+        shared.push(hash.clone());
+        done.insert(hash, record);
+    }
     if !errors.is_empty() {
         return Err(ReproduceError::Failed(errors));
     }
@@ -390,6 +469,7 @@ pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, Re
         records,
         executed,
         cached,
+        shared,
         reruns,
         wall_seconds: start.elapsed().as_secs_f64(),
     })

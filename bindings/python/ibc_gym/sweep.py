@@ -39,10 +39,13 @@ __all__ = ["Job", "SweepResult", "find_ibc", "plan", "run_job", "sweep", "main"]
 
 @dataclass(frozen=True)
 class Job:
-    """One job of the plan: its content hash and its JSON description."""
+    """One job of the plan: its content hash, its JSON description, and the
+    hash of the run it computes (jobs that differ only in label and study,
+    such as Table 2's NF-iVAE and IBC at N = 5, share one run)."""
 
     hash: str
     job: dict
+    run_hash: str = ""
 
     def describe(self) -> str:
         j = self.job
@@ -56,6 +59,9 @@ class SweepResult:
     planned: int
     executed: list[str] = field(default_factory=list)
     cached: list[str] = field(default_factory=list)
+    #: Jobs whose run another job of the plan computes: not run here; the
+    #: aggregation step (``ibc reproduce``) copies that job's outcome.
+    shared: list[str] = field(default_factory=list)
     summary: str = ""
 
 
@@ -75,7 +81,7 @@ def plan(args: Sequence[str] = (), ibc: str | None = None) -> list[Job]:
     out = subprocess.run(
         [find_ibc(ibc), "reproduce", "--plan", *args], check=True, capture_output=True, text=True
     )
-    return [Job(d["hash"], d["job"]) for d in map(json.loads, out.stdout.splitlines()) if d]
+    return [Job(d["hash"], d["job"], d.get("run_hash", "")) for d in map(json.loads, out.stdout.splitlines()) if d]
 
 
 def is_cached(out: str | os.PathLike, job: Job) -> bool:
@@ -86,6 +92,25 @@ def is_cached(out: str | os.PathLike, job: Job) -> bool:
         return json.loads(path.read_text()).get("hash") == job.hash
     except (OSError, ValueError, AttributeError):
         return False
+
+
+def to_run(jobs: Sequence[Job], out: str | os.PathLike) -> tuple[list[Job], list[Job]]:
+    """Splits the jobs without a cache file into those to run and those
+    whose run (``run_hash``) a cached job or an earlier job to run already
+    computes; returns ``(run, shared)``."""
+    cached = {j.hash for j in jobs if is_cached(out, j)}
+    seen = {j.run_hash for j in jobs if j.hash in cached and j.run_hash}
+    run: list[Job] = []
+    shared: list[Job] = []
+    for j in jobs:
+        if j.hash in cached:
+            continue
+        if j.run_hash and j.run_hash in seen:
+            shared.append(j)
+        else:
+            seen.add(j.run_hash)
+            run.append(j)
+    return run, shared
 
 
 def run_job(job: Job, out: str | os.PathLike, ibc: str | None = None, threads: int = 1) -> str:
@@ -138,13 +163,17 @@ def sweep(
     the CPU count; ``"ray"``: one task per job on the cluster at
     ``ray_address``), then, with ``aggregate``, ``ibc reproduce ARGS --out
     OUT`` to write results.csv, results.json, summary.md and the figures
-    (every job then comes from the cache)."""
+    (every job then comes from the cache). A job whose run another job
+    computes (same ``run_hash``) is not run: the aggregation copies that
+    job's outcome into its cache file."""
     exe = find_ibc(ibc)
     out = str(out)
     jobs = plan(args, exe)
     result = SweepResult(planned=len(jobs))
-    pending = [j for j in jobs if not is_cached(out, j)]
-    result.cached = [j.hash for j in jobs if j not in pending]
+    pending, shared = to_run(jobs, out)
+    result.shared = [j.hash for j in shared]
+    not_cached = {j.hash for j in pending + shared}
+    result.cached = [j.hash for j in jobs if j.hash not in not_cached]
     if backend == "local":
         result.executed = _run_local(pending, out, exe, workers or os.cpu_count() or 1)
     elif backend == "ray":
@@ -182,7 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         workers=a.workers,
         ray_address=a.ray or None,
     )
-    print(f"{result.planned} jobs: {len(result.executed)} ran, {len(result.cached)} cached")
+    print(
+        f"{result.planned} jobs: {len(result.executed)} ran, {len(result.cached)} cached,"
+        f" {len(result.shared)} shared"
+    )
     print(result.summary, end="")
     return 0
 

@@ -53,7 +53,8 @@ pub struct ReproduceArgs {
     /// Worker threads (results do not depend on it) [default: all cores].
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
-    /// Print the plan's jobs as JSON lines ({"hash", "job"}) and exit.
+    /// Print the plan's jobs as JSON lines ({"hash", "run_hash", "job"};
+    /// jobs with one run_hash compute the same run) and exit.
     #[arg(long)]
     plan: bool,
     /// Run only the job in FILE (a job of --plan's output: the "job"
@@ -105,7 +106,13 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         out!(
             "{} {} ({})",
             report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
-            if report.executed.is_empty() { "cached" } else { "done" },
+            if !report.executed.is_empty() {
+                "done"
+            } else if !report.shared.is_empty() {
+                "shared"
+            } else {
+                "cached"
+            },
             job.describe()
         )?;
         return Ok(());
@@ -114,7 +121,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     if args.plan {
         let mut stdout = std::io::stdout().lock();
         for job in &jobs {
-            let line = serde_json::json!({"hash": job.hash()?, "job": job});
+            let line = serde_json::json!({"hash": job.hash()?, "run_hash": job.run_hash()?, "job": job});
             match writeln!(stdout, "{line}") {
                 Ok(()) => {}
                 // The reader stopped early (`| head`): nothing more to say.
@@ -136,11 +143,12 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         }
         let outputs = write_partial_outputs(&args.out, &part.records, part.not_cached())?;
         out!(
-            "{} jobs: {} cached, {} missing, {} unusable; nothing ran",
+            "{} jobs: {} cached, {} missing, {} unusable, {} shared; nothing ran",
             part.records.len() + part.not_cached(),
             part.records.len(),
             part.missing.len(),
-            part.unusable.len()
+            part.unusable.len(),
+            part.shared
         )?;
         return print_outputs(&args.out, &outputs);
     }
@@ -156,11 +164,12 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     }
     let outputs = write_outputs(&args.out, &report.records)?;
     out!(
-        "{} jobs: {} ran, {} cached, {} rerun; {:.1} s",
+        "{} jobs: {} ran, {} cached, {} rerun, {} shared; {:.1} s",
         report.records.len(),
         report.executed.len(),
         report.cached,
         report.reruns.len(),
+        report.shared.len(),
         report.wall_seconds
     )?;
     print_outputs(&args.out, &outputs)
