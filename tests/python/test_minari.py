@@ -9,6 +9,7 @@ identically through the Rust reader.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -48,15 +49,32 @@ MINARI_DATASETS = [
 MINARI_IDS = [d[0] for d in MINARI_DATASETS]
 
 
-def cargo_datasets(*args: str) -> subprocess.CompletedProcess:
-    """Runs the Rust ``datasets`` example (built on first use).
+@functools.cache
+def datasets_exe() -> Path:
+    """Builds the Rust ``datasets`` example once and returns its path.
 
-    With the ``test`` profile, which ``cargo test`` (scripts/test.sh) built it
-    with, so it is fresh; the dev profile would compile the workspace again.
+    With the packages and the (``test``) profile of ``cargo test --workspace
+    --exclude ibc-py`` (scripts/test.sh), which has just built it, so this
+    finds it fresh. ``cargo run -p ibc-agent`` would resolve other features
+    for the shared dependencies and compile them again (minutes on CI).
     """
-    cmd = ["cargo", "run", "-q", "--locked", "--profile", "test", "-p", "ibc-agent", "--example", "datasets", "--"]
-    cmd += args
-    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=False)
+    subprocess.run(
+        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
+        cwd=REPO,
+        check=True,
+    )
+    meta = subprocess.run(
+        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=REPO, check=True, capture_output=True, text=True
+    )
+    # The test profile writes to target/debug, as the dev profile does.
+    exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "examples" / "datasets"
+    assert exe.exists(), exe
+    return exe
+
+
+def cargo_datasets(*args: str) -> subprocess.CompletedProcess:
+    """Runs the Rust ``datasets`` example (built on first use)."""
+    return subprocess.run([datasets_exe(), *args], cwd=REPO, capture_output=True, text=True, check=False)
 
 
 def run_datasets(*args: str) -> str:

@@ -4,12 +4,14 @@ layout (``<out>/jobs/<hash>.json``), then aggregate with the binary.
 
 The plan and every job come from the ``ibc`` binary itself::
 
-    ibc reproduce --plan [ARGS]          # one JSON line per job: {"hash", "job"}
+    ibc reproduce --plan [ARGS]          # one JSON line per job: {"hash", "run_hash", "job"}
     ibc reproduce --job FILE --out DIR   # runs one job into DIR's cache
     ibc reproduce [ARGS] --out DIR       # every job cached: writes the results
 
 so the sweep computes exactly what ``ibc reproduce`` would, and a sweep
-started here can be finished there (and back). On Ray, ``out`` must be a
+started here can be finished there (and back). Jobs with one ``run_hash``
+compute the same run: one of them runs, and the aggregation copies its
+outcome to the others. On Ray, ``out`` must be a
 folder every node sees (a shared file system) and every node needs the
 binary at the same path.
 
@@ -34,7 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Job", "SweepResult", "find_ibc", "plan", "run_job", "sweep", "main"]
+__all__ = ["Job", "SweepResult", "find_ibc", "plan", "to_run", "run_job", "sweep", "main"]
 
 
 @dataclass(frozen=True)
