@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -15,6 +17,34 @@ BASE_DIM = {"CartPole-v1": 4, "Acrobot-v1": 6}
 N_ACTIONS = {"CartPole-v1": 2, "Acrobot-v1": 3}
 #: rgb_array frame shapes (gymnasium's).
 FRAME_SHAPE = {"CartPole-v1": (400, 600, 3), "Acrobot-v1": (500, 500, 3)}
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cargo_test_build(kind: str, name: str) -> Path:
+    """Builds the workspace's ``kind`` targets (``"bins"`` or ``"examples"``)
+    and returns the path of ``name``.
+
+    With the packages and the (``test``) profile of ``cargo test --workspace
+    --exclude ibc-py`` (scripts/test.sh), which has just built them, so this
+    finds them fresh. The dev profile, or ``cargo run -p ibc-agent`` (another
+    package selection resolves other features for shared dependencies),
+    would compile again: minutes on CI.
+    """
+    subprocess.run(
+        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", f"--{kind}"],
+        cwd=ROOT,
+        check=True,
+    )
+    meta = subprocess.run(
+        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
+    )
+    # The test profile writes to target/debug, as the dev profile does.
+    debug = Path(json.loads(meta.stdout)["target_directory"]) / "debug"
+    exe = debug / name if kind == "bins" else debug / "examples" / name
+    assert exe.exists(), exe
+    return exe
 
 
 def ibc(task: str) -> str:

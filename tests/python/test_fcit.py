@@ -31,7 +31,6 @@ import json
 import os
 import subprocess
 import warnings
-from pathlib import Path
 
 import joblib
 import numpy as np
@@ -39,8 +38,8 @@ import pytest
 from sklearn.model_selection import ShuffleSplit
 
 import fcit.fcit as F
+from helpers import cargo_test_build
 
-ROOT = Path(__file__).resolve().parents[2]
 ALPHA = 0.05
 NUM_PERM = 8
 FULL = os.environ.get("FCIT_FULL") == "1"
@@ -51,24 +50,9 @@ FULL = os.environ.get("FCIT_FULL") == "1"
 
 @pytest.fixture(scope="module")
 def fcit_cli() -> str:
-    """Builds the ``fcit_cli`` example and returns its path.
-
-    ``cargo test --workspace --exclude ibc-py`` (scripts/test.sh) builds the
-    examples with the ``test`` profile, so this build, with the same packages
-    and profile, finds them fresh after it. The dev profile (``cargo build``'s
-    default) would compile the workspace crates again: ~5 minutes of CI.
-    """
-    subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
-        cwd=ROOT,
-        check=True,
-    )
-    meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
-    )
-    exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "examples" / "fcit_cli"
-    assert exe.exists(), exe
-    return str(exe)
+    """Builds the ``fcit_cli`` example (``helpers.cargo_test_build``, fresh
+    after ``cargo test``) and returns its path."""
+    return str(cargo_test_build("examples", "fcit_cli"))
 
 
 def mat(a: np.ndarray | None) -> dict | None:

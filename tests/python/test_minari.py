@@ -22,6 +22,7 @@ import minari
 import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
+from helpers import cargo_test_build
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -51,25 +52,9 @@ MINARI_IDS = [d[0] for d in MINARI_DATASETS]
 
 @functools.cache
 def datasets_exe() -> Path:
-    """Builds the Rust ``datasets`` example once and returns its path.
-
-    With the packages and the (``test``) profile of ``cargo test --workspace
-    --exclude ibc-py`` (scripts/test.sh), which has just built it, so this
-    finds it fresh. ``cargo run -p ibc-agent`` would resolve other features
-    for the shared dependencies and compile them again (minutes on CI).
-    """
-    subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--examples"],
-        cwd=REPO,
-        check=True,
-    )
-    meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=REPO, check=True, capture_output=True, text=True
-    )
-    # The test profile writes to target/debug, as the dev profile does.
-    exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "examples" / "datasets"
-    assert exe.exists(), exe
-    return exe
+    """The Rust ``datasets`` example, built once (``helpers.cargo_test_build``,
+    fresh after ``cargo test``)."""
+    return cargo_test_build("examples", "datasets")
 
 
 def cargo_datasets(*args: str) -> subprocess.CompletedProcess:

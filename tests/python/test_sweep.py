@@ -9,14 +9,12 @@ import csv
 import importlib.util
 import json
 import os
-import subprocess
-from pathlib import Path
 
 import pytest
 
 from ibc_gym import sweep
+from helpers import cargo_test_build
 
-ROOT = Path(__file__).resolve().parents[2]
 #: A CI-sized plan: the two reference lines, the oracle and BC, one N, one seed.
 TINY = [
     "--tasks", "cartpole", "--methods", "bc", "--seeds", "0",
@@ -28,24 +26,11 @@ TINY = [
 def ibc() -> str:
     """``$IBC_BIN`` if set, else builds the ``ibc`` binary and returns its path.
 
-    Built like test_fcit.py's ``fcit_cli``: the same packages and the same
-    (``test``) profile as ``cargo test --workspace --exclude ibc-py``
-    (scripts/test.sh), which finds it fresh after that run.
+    Built by ``helpers.cargo_test_build``, fresh after ``cargo test``.
     """
     if os.environ.get("IBC_BIN"):
         return os.environ["IBC_BIN"]
-    subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", "--bins"],
-        cwd=ROOT,
-        check=True,
-    )
-    meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
-    )
-    # The test profile writes to target/debug, as the dev profile does.
-    exe = Path(json.loads(meta.stdout)["target_directory"]) / "debug" / "ibc"
-    assert exe.exists(), exe
-    return str(exe)
+    return str(cargo_test_build("bins", "ibc"))
 
 
 def test_plan_is_the_binarys(ibc):
