@@ -13,7 +13,8 @@
 //!
 //! Every line is a series of [`report::series`]: the mean over seeds with a
 //! band of ± one standard deviation over seeds; the lines are labeled with
-//! the series name in the legend.
+//! the series name in the legend. The N axis of Fig. 3 and 4 is on a log2
+//! scale when the counts span a factor of 16 or more ([`XScale`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -42,6 +43,38 @@ pub struct Line {
     pub points: Vec<Point>,
 }
 
+/// How the x axis maps its values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum XScale {
+    /// x as it is.
+    Linear,
+    /// log2(x), labeled at the powers of two; for positive x only.
+    Log2,
+}
+
+impl XScale {
+    /// The scale for the N axis of `lines`: log2 when every x is at least 1
+    /// and they span a factor of 16 or more (LunarLander's 2..128 would
+    /// otherwise crowd its small N into the left edge), else linear.
+    pub fn for_counts(lines: &[Line]) -> XScale {
+        let xs = lines.iter().flat_map(|l| l.points.iter().map(|p| p.x));
+        let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        if lo >= 1.0 && hi.is_finite() && hi >= 16.0 * lo {
+            XScale::Log2
+        } else {
+            XScale::Linear
+        }
+    }
+
+    /// Where `x` goes on the axis.
+    fn axis(self, x: f64) -> f64 {
+        match self {
+            XScale::Linear => x,
+            XScale::Log2 => x.log2(),
+        }
+    }
+}
+
 /// One figure's content.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plot {
@@ -49,6 +82,8 @@ pub struct Plot {
     pub title: String,
     /// x-axis description.
     pub x_desc: String,
+    /// How the x axis maps the points' x.
+    pub x_scale: XScale,
     /// Lines with a ± std band.
     pub lines: Vec<Line>,
     /// Horizontal reference lines (label, y).
@@ -89,8 +124,12 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
+/// The plotted range, x in axis units (see [`XScale`]).
 fn bounds(plot: &Plot) -> (f64, f64, f64, f64) {
-    let xs = plot.lines.iter().flat_map(|l| l.points.iter().map(|p| p.x));
+    let xs = plot
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| plot.x_scale.axis(p.x)));
     let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
     let ys = plot
         .lines
@@ -122,7 +161,7 @@ fn legend_corner(plot: &Plot) -> SeriesLabelPosition {
         .lines
         .iter()
         .flat_map(|l| l.points.iter())
-        .filter(|p| p.x >= x_mid)
+        .filter(|p| plot.x_scale.axis(p.x) >= x_mid)
         .flat_map(|p| [p.mean - p.std, p.mean, p.mean + p.std])
         .chain(plot.hlines.iter().map(|h| h.1));
     for y in right {
@@ -143,6 +182,8 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
     let (x0, x1, y0, y1) = bounds(plot);
+    let scale = plot.x_scale;
+    let ax = |x: f64| scale.axis(x);
     let mut chart = ChartBuilder::on(root)
         .caption(&plot.title, (FAMILY, 22))
         .margin(12)
@@ -150,18 +191,30 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(plot.x_desc.as_str())
+    // On a log2 axis, one label per whole power of two in range, printed as
+    // the count itself.
+    let log2_label = |v: &f64| {
+        let r = v.round();
+        if (v - r).abs() < 1e-6 {
+            format!("{}", 2f64.powf(r))
+        } else {
+            String::new()
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(plot.x_desc.as_str())
         .y_desc("return")
         .label_style((FAMILY, 14))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(err)?;
+        .light_line_style(RGBColor(235, 235, 235));
+    if scale == XScale::Log2 {
+        mesh.x_labels((x1 - x0).floor() as usize + 1)
+            .x_label_formatter(&log2_label);
+    }
+    mesh.draw().map_err(err)?;
     for (i, line) in plot.lines.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
-        let upper = line.points.iter().map(|p| (p.x, p.mean + p.std));
-        let lower = line.points.iter().rev().map(|p| (p.x, p.mean - p.std));
+        let upper = line.points.iter().map(|p| (ax(p.x), p.mean + p.std));
+        let lower = line.points.iter().rev().map(|p| (ax(p.x), p.mean - p.std));
         chart
             .draw_series(std::iter::once(Polygon::new(
                 upper.chain(lower).collect::<Vec<_>>(),
@@ -170,7 +223,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
             .map_err(err)?;
         chart
             .draw_series(LineSeries::new(
-                line.points.iter().map(|p| (p.x, p.mean)),
+                line.points.iter().map(|p| (ax(p.x), p.mean)),
                 color.stroke_width(2),
             ))
             .map_err(err)?
@@ -180,7 +233,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
             .draw_series(
                 line.points
                     .iter()
-                    .map(|p| Circle::new((p.x, p.mean), 3, color.filled())),
+                    .map(|p| Circle::new((ax(p.x), p.mean), 3, color.filled())),
             )
             .map_err(err)?;
     }
@@ -335,9 +388,15 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
             if lines.is_empty() {
                 notes.push(format!("{stem}: skipped, {empty}"));
             } else {
+                let x_scale = XScale::for_counts(&lines);
+                let x_desc = match x_scale {
+                    XScale::Linear => "trajectories per environment (N)",
+                    XScale::Log2 => "trajectories per environment (N, log scale)",
+                };
                 let plot = Plot {
                     title: format!("{}: {title}", task.id()),
-                    x_desc: "trajectories per environment (N)".into(),
+                    x_desc: x_desc.into(),
+                    x_scale,
                     lines,
                     hlines: reference_lines(records, task),
                 };
@@ -386,6 +445,7 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
                 Plot {
                     title: format!("{}: {study}", task.id()),
                     x_desc: parameter,
+                    x_scale: XScale::Linear,
                     lines,
                     hlines: reference_lines(records, task),
                 },
@@ -430,6 +490,7 @@ mod tests {
         let plot = |lines: Vec<Line>| Plot {
             title: String::new(),
             x_desc: String::new(),
+            x_scale: XScale::Linear,
             lines,
             hlines: vec![("expert".into(), 500.0), ("random".into(), 20.0)],
         };
@@ -444,5 +505,46 @@ mod tests {
         // expert line.
         let low = plot(vec![flat(10.0, &xs), flat(250.0, &xs), flat(260.0, &xs)]);
         assert_eq!(legend_corner(&low), SeriesLabelPosition::UpperRight);
+    }
+
+    #[test]
+    fn wide_counts_get_a_log2_axis_labeled_at_powers_of_two() {
+        let lander = [2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0];
+        assert_eq!(XScale::for_counts(&[flat(1.0, &lander)]), XScale::Log2);
+        assert_eq!(XScale::for_counts(&[flat(1.0, &[1.0, 5.0, 10.0])]), XScale::Linear);
+        assert_eq!(XScale::for_counts(&[flat(1.0, &[0.5, 64.0])]), XScale::Linear);
+        assert_eq!(XScale::for_counts(&[]), XScale::Linear);
+        let plot = Plot {
+            title: "t".into(),
+            x_desc: "N".into(),
+            x_scale: XScale::Log2,
+            lines: vec![flat(100.0, &lander)],
+            hlines: vec![("expert".into(), 250.0)],
+        };
+        assert_eq!(bounds(&plot).0, 1.0);
+        assert_eq!(bounds(&plot).1, 7.0);
+        let dir = std::env::temp_dir().join(format!("ibc-fig-log2-{}", std::process::id()));
+        let figure = render(&dir, "log2", &plot).unwrap();
+        let svg = std::fs::read_to_string(&figure.files[0]).unwrap();
+        // Tick labels are SVG text elements; the x ticks share one row (one
+        // y attribute): exactly the powers of two from 2 to 128.
+        let texts: Vec<(&str, &str)> = svg
+            .split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                t.split_once('>')
+                    .and_then(|(attrs, rest)| Some((attrs, rest.split_once("</text>")?.0)))
+            })
+            .map(|(attrs, inner)| (attrs.split(" dy=").next().unwrap_or(attrs), inner.trim()))
+            .collect();
+        let row = texts.iter().find(|t| t.1 == "2").expect("a tick label 2").0;
+        let row_y = row.split(" y=").nth(1).unwrap();
+        let ticks: Vec<&str> = texts
+            .iter()
+            .filter(|t| t.0.split(" y=").nth(1) == Some(row_y))
+            .map(|t| t.1)
+            .collect();
+        assert_eq!(ticks, ["2", "4", "8", "16", "32", "64", "128"]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
