@@ -33,6 +33,7 @@ use crate::learner::{
     cross_entropy, irm_scale_gradient, scalar,
 };
 use crate::nn;
+use crate::progress::{Progress, Silent};
 
 /// Seed stream of the initial weights.
 pub const STREAM_INIT: u128 = 0x696e_6974;
@@ -220,11 +221,17 @@ impl InputMap for Identity {
 
 /// Trains BC (or BC+IRMv1 when `config.irm` is set) on `demos`.
 pub fn train(demos: &Demonstrations, config: &BcConfig) -> Result<Fitted, LearnError> {
-    fit(demos, config, &mut Identity)
+    fit(demos, config, &mut Identity, &Silent)
 }
 
-/// The training loop of BC, BC+IRMv1 and CCIL (module docs).
-pub fn fit(demos: &Demonstrations, config: &BcConfig, input: &mut dyn InputMap) -> Result<Fitted, LearnError> {
+/// The training loop of BC, BC+IRMv1 and CCIL (module docs). Each Adam
+/// update advances `progress` by one; the caller announces the stage.
+pub fn fit(
+    demos: &Demonstrations,
+    config: &BcConfig,
+    input: &mut dyn InputMap,
+    progress: &dyn Progress,
+) -> Result<Fitted, LearnError> {
     config.validate()?;
     let start = Instant::now();
     let device = nn::cpu().autodiff();
@@ -301,6 +308,7 @@ pub fn fit(demos: &Demonstrations, config: &BcConfig, input: &mut dyn InputMap) 
         };
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optimizer.step(config.learning_rate, net, grads);
+        progress.advance(1);
 
         if (u + 1) % config.log_every == 0 || u + 1 == config.updates {
             let span = (u % config.log_every + 1) as f64;

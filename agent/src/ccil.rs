@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use crate::bc::{self, BcConfig, FitReport, InputMap};
 use crate::checkpoint::{LearnedPolicy, PolicyInput};
 use crate::learner::{self, Demonstrations, DensePolicyNet, LearnError};
+use crate::progress::Progress;
 use crate::rollout;
 
 /// Seed stream of the training masks.
@@ -185,7 +186,14 @@ impl InputMap for GraphMasks {
 
 /// Trains CCIL on `demos` and selects its graph in `selection_env` (the
 /// environment CCIL may interact with; unused without selection).
-pub fn train(demos: &Demonstrations, config: &CcilConfig, selection_env: &EnvSpec) -> Result<Trained, LearnError> {
+/// `progress` sees two stages: the policy's updates and the selection's
+/// episodes.
+pub fn train(
+    demos: &Demonstrations,
+    config: &CcilConfig,
+    selection_env: &EnvSpec,
+    progress: &dyn Progress,
+) -> Result<Trained, LearnError> {
     if config.bc.irm.is_some() {
         return Err(LearnError::Config(
             "CCIL trains without the IRM penalty (bc.irm must be null)".into(),
@@ -201,7 +209,8 @@ pub fn train(demos: &Demonstrations, config: &CcilConfig, selection_env: &EnvSpe
         rng: learner::stream(config.bc.seed, STREAM_MASK),
         prob: config.mask_prob,
     };
-    let fitted = bc::fit(demos, &config.bc, &mut masks)?;
+    progress.begin("CCIL policy", config.bc.updates as u64);
+    let fitted = bc::fit(demos, &config.bc, &mut masks, progress)?;
     let d = demos.dim();
     let selection = match &config.selection {
         GraphSelection::None => SelectionReport {
@@ -212,7 +221,10 @@ pub fn train(demos: &Demonstrations, config: &CcilConfig, selection_env: &EnvSpe
             weights: Vec::new(),
             graph: vec![true; d],
         },
-        GraphSelection::PolicyExecution(pe) => select_graph(&fitted.net, d, pe, selection_env, config.bc.seed)?,
+        GraphSelection::PolicyExecution(pe) => {
+            progress.begin("CCIL graph selection (episodes)", pe.episodes as u64);
+            select_graph(&fitted.net, d, pe, selection_env, config.bc.seed, progress)?
+        }
     };
     Ok(Trained {
         net: fitted.net,
@@ -231,6 +243,7 @@ pub fn select_graph(
     config: &PolicyExecution,
     env_spec: &EnvSpec,
     seed: u64,
+    progress: &dyn Progress,
 ) -> Result<SelectionReport, LearnError> {
     if config.episodes == 0 {
         return Err(LearnError::Config("selection needs at least one episode".into()));
@@ -264,6 +277,7 @@ pub fn select_graph(
         })?;
         episodes.push(SelectionEpisode { graph, ret: ep.ret });
         w = fit_linear_q(&episodes, d, config.ridge);
+        progress.advance(1);
     }
     let graph = w.iter().map(|&wj| wj > 0.0).collect();
     Ok(SelectionReport {

@@ -28,6 +28,7 @@ pub mod learner;
 pub mod nn;
 pub mod parents;
 pub mod policy;
+pub mod progress;
 pub mod reproduce;
 pub mod rollout;
 pub mod tasks;

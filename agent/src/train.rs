@@ -16,6 +16,7 @@ use crate::dataset::{CollectConfig, Dataset, PolicyAction, collect};
 use crate::ibc::{self, IbcConfig};
 use crate::learner::{Demonstrations, LearnError};
 use crate::policy::Policy;
+use crate::progress::{Progress, Silent};
 
 /// A method and its full configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,6 +130,21 @@ pub fn train(
     selection_env: Option<u32>,
     command: &str,
 ) -> Result<PolicyCheckpoint, LearnError> {
+    train_with_progress(demos, config, env, selection_env, command, &Silent)
+}
+
+/// [`train`], reporting its stages to `progress` (BC and BC+IRMv1: one
+/// stage of `updates` steps; CCIL: its policy, then its selection
+/// episodes; IBC: its three phases). The policy does not depend on the
+/// sink.
+pub fn train_with_progress(
+    demos: &Demonstrations,
+    config: &MethodConfig,
+    env: Option<&EnvSpec>,
+    selection_env: Option<u32>,
+    command: &str,
+    progress: &dyn Progress,
+) -> Result<PolicyCheckpoint, LearnError> {
     let config_json =
         serde_json::to_value(config).map_err(|e| LearnError::Config(format!("config does not serialize: {e}")))?;
     let (net, input, report) = match config {
@@ -144,7 +160,8 @@ pub fn train(
                     }
                 )));
             }
-            let fitted = bc::train(demos, c)?;
+            progress.begin(config.method().name(), c.updates as u64);
+            let fitted = bc::fit(demos, c, &mut bc::Identity, progress)?;
             let report = serde_json::to_value(&fitted.report);
             (fitted.net, PolicyInput::Full, report)
         }
@@ -154,7 +171,7 @@ pub fn train(
                 env_index: selection_env,
                 ..env.clone()
             };
-            let trained = ccil::train(demos, c, &selection)?;
+            let trained = ccil::train(demos, c, &selection, progress)?;
             let input = trained.input();
             let report = serde_json::to_value(&trained.report);
             (trained.net, input, report)
@@ -162,7 +179,7 @@ pub fn train(
         MethodConfig::Ibc(c) => {
             // The true state is the first dims of the observation.
             let true_dims = env.map(|e| e.task.obs_dim());
-            let trained = ibc::train(demos, c, true_dims)?;
+            let trained = ibc::train(demos, c, true_dims, progress)?;
             let input = trained.input();
             let report = serde_json::to_value(&trained.report);
             (trained.net, input, report)
@@ -179,4 +196,47 @@ pub fn train(
         report,
         command: command.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use ibc_envs::Task;
+
+    use super::*;
+    use crate::dataset::Dataset;
+    use crate::progress::record::Recorder;
+
+    #[test]
+    fn every_method_reports_its_stages_in_full_and_the_sink_changes_nothing() {
+        let family = EnvSpec::new(Task::CartPole);
+        let mut expert = crate::expert::shipped::load(Task::CartPole).unwrap().policy();
+        let datasets = demonstrations(&family, &[0, 1], 2, 1000, &mut expert).unwrap();
+        let refs: Vec<&Dataset> = datasets.iter().collect();
+        let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+        let env = family.with_env_index(0);
+        for method in [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc] {
+            let mut config = MethodConfig::default_for(method);
+            config.bc_mut().updates = 40;
+            if let MethodConfig::Ibc(c) = &mut config {
+                c.phase1.updates = 30;
+                c.encoder.updates = 20;
+                c.phase2_rows = Some(300);
+            }
+            let recorder = Recorder::default();
+            let seen = train_with_progress(&demos, &config, Some(&env), Some(3), "test", &recorder).unwrap();
+            let silent = train(&demos, &config, Some(&env), Some(3), "test").unwrap();
+            assert_eq!((&seen.net, &seen.input), (&silent.net, &silent.input), "{method}");
+            let stages = recorder.stages.into_inner().unwrap();
+            let totals: Vec<u64> = stages.iter().map(|s| s.1).collect();
+            let expected: Vec<u64> = match method {
+                Method::Bc | Method::BcIrm => vec![40],
+                Method::Ccil => vec![40, 20],
+                Method::Ibc => vec![30, 1, 40 + 20],
+            };
+            assert_eq!(totals, expected, "{method}: {stages:?}");
+            for (name, total, done) in &stages {
+                assert_eq!(done, total, "{method}: stage {name}");
+            }
+        }
+    }
 }

@@ -50,7 +50,7 @@ fn parse_rollout(stdout: &str) -> (Vec<f64>, f64, f64) {
 
 #[test]
 fn help_explains_every_flag() {
-    let cases: [(&[&str], &[&str]); 4] = [
+    let cases: [(&[&str], &[&str]); 5] = [
         (&["--help"], &["rollout", "expert", "collect", "train", "eval"]),
         (
             &["rollout", "--help"],
@@ -80,6 +80,21 @@ fn help_explains_every_flag() {
         (
             &["expert", "eval", "--help"],
             &["--task", "--weights", "--episodes", "--seed"],
+        ),
+        (
+            &["train", "--help"],
+            &[
+                "--method",
+                "--task",
+                "--trajectories",
+                "--envs",
+                "--data",
+                "--config",
+                "--seed",
+                "--updates",
+                "--out",
+                "--quiet",
+            ],
         ),
     ];
     for (args, flags) in cases {
@@ -458,9 +473,13 @@ fn train_eval_and_rollout_a_learned_policy() {
         "200",
         "--out",
         mem.to_str().unwrap(),
+        "--quiet",
     ]);
     let cp_mem = ibc_agent::checkpoint::PolicyCheckpoint::load(&mem).unwrap();
-    assert_eq!(cp_mem.net, cp.net, "same demonstrations, same seed, same weights");
+    assert_eq!(
+        cp_mem.net, cp.net,
+        "same demonstrations, same seed, same weights (with or without progress bars)"
+    );
 
     let json = dir.join("eval.json");
     let out = ok(&[

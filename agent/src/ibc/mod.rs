@@ -37,6 +37,7 @@ use crate::checkpoint::{LatentEncoder, PolicyInput};
 use crate::learner::{self, BatchSampler, Demonstrations, DensePolicyNet, LearnError, scalar};
 use crate::nn::{self, Activation, DenseMlp, Mlp, MlpConfig};
 use crate::parents::{self, ParentConfig, ParentReport};
+use crate::progress::Progress;
 
 use self::mcc::Mcc;
 use self::nfivae::{NfIvae, Phase1Config, Phase1Report, standardize};
@@ -248,12 +249,22 @@ impl Trained {
 
 /// Runs IBC on `demos`. `true_dims`: the first that many observation dims
 /// are the true state (for the identifiability report), when known.
-pub fn train(demos: &Demonstrations, config: &IbcConfig, true_dims: Option<usize>) -> Result<Trained, LearnError> {
+///
+/// `progress` sees three stages: phase 1's updates, phase 2 (one step: the
+/// tests), and phase 3's policy and encoder updates together (they run on
+/// two threads).
+pub fn train(
+    demos: &Demonstrations,
+    config: &IbcConfig,
+    true_dims: Option<usize>,
+    progress: &dyn Progress,
+) -> Result<Trained, LearnError> {
     config.validate()?;
     let start = Instant::now();
 
     // Phase 1: latents.
-    let (model, phase1) = nfivae::train(demos, &config.phase1)?;
+    progress.begin("IBC phase 1 (latents)", config.phase1.updates as u64);
+    let (model, phase1) = nfivae::train(demos, &config.phase1, progress)?;
     let d = model.latent_dim();
     let means = model.means(demos)?;
     let identifiability = true_dims.filter(|&t| t <= d && t <= demos.dim()).and_then(|t| {
@@ -282,8 +293,10 @@ pub fn train(demos: &Demonstrations, config: &IbcConfig, true_dims: Option<usize
         .flat_map(|&i| means[i * d..(i + 1) * d].iter().copied())
         .collect();
     let sub_actions: Vec<i64> = rows.iter().map(|&i| demos.actions()[i]).collect();
+    progress.begin("IBC phase 2 (parents)", 1);
     let parents = parents::discover(&sub_means, d, &sub_actions, &config.parents)
         .map_err(|e| LearnError::Config(format!("phase 2: {e}")))?;
+    progress.advance(1);
     let fallback = parents.parents.is_empty();
     let kept: Vec<usize> = if fallback {
         (0..d).collect()
@@ -309,9 +322,13 @@ pub fn train(demos: &Demonstrations, config: &IbcConfig, true_dims: Option<usize
     )?;
     let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
     // The policy and the encoder do not depend on each other: one thread each.
+    progress.begin(
+        "IBC phase 3 (policy, encoder)",
+        (config.policy.updates + config.encoder.updates) as u64,
+    );
     let (fitted, regression) = rayon::join(
-        || bc::train(&latent_demos, &config.policy),
-        || fit_regression(&x, demos.dim(), &targets, k, &config.encoder),
+        || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
+        || fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
     );
     let (fitted, (regression, encoder_report)) = (fitted?, regression?);
     let encoder = LatentEncoder::new(model.x_mean.clone(), model.x_scale.clone(), regression, kept.clone())
@@ -342,13 +359,15 @@ pub fn train(demos: &Demonstrations, config: &IbcConfig, true_dims: Option<usize
     })
 }
 
-/// Fits an MLP `x [n, dx] -> y [n, dy]` (row-major) by mean squared error.
+/// Fits an MLP `x [n, dx] -> y [n, dy]` (row-major) by mean squared error;
+/// each Adam update advances `progress` by one.
 pub fn fit_regression(
     x: &[f32],
     dx: usize,
     y: &[f32],
     dy: usize,
     config: &RegressionConfig,
+    progress: &dyn Progress,
 ) -> Result<(DenseMlp, RegressionReport), LearnError> {
     let n = y.len() / dy.max(1);
     if dx == 0 || dy == 0 || n == 0 || x.len() != n * dx || y.len() != n * dy {
@@ -380,6 +399,7 @@ pub fn fit_regression(
         sum += scalar(loss.clone().detach())?;
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optimizer.step(config.learning_rate, net, grads);
+        progress.advance(1);
         if (u + 1) % log_every == 0 || u + 1 == config.updates {
             losses.push(RegressionPoint {
                 update: u + 1,
@@ -405,6 +425,7 @@ pub fn fit_regression(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::progress::Silent;
 
     #[test]
     fn parent_scores_count_the_assigned_latents() {
@@ -432,10 +453,10 @@ mod tests {
             updates: 1500,
             ..RegressionConfig::default()
         };
-        let (net, report) = fit_regression(&x, 2, &y, 2, &config).unwrap();
+        let (net, report) = fit_regression(&x, 2, &y, 2, &config, &Silent).unwrap();
         assert_eq!((net.input_dim(), net.output_dim()), (2, 2));
         assert!(report.r2 > 0.95, "R^2 {}", report.r2);
         assert!(report.final_mse < report.losses[0].mse, "{report:?}");
-        assert!(fit_regression(&x, 3, &y, 2, &config).is_err());
+        assert!(fit_regression(&x, 3, &y, 2, &config, &Silent).is_err());
     }
 }

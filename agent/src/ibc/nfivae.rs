@@ -52,6 +52,7 @@ use serde::{Deserialize, Serialize};
 use super::jet::{self, Jet};
 use crate::learner::{self, BatchSampler, Demonstrations, LearnError, scalar};
 use crate::nn::{self, Activation, Mlp, MlpConfig};
+use crate::progress::Progress;
 
 /// Seed stream of the initial weights.
 const STREAM_INIT: u128 = 0x7031_696e;
@@ -537,8 +538,13 @@ impl NfIvae {
     }
 }
 
-/// Trains phase 1 on `demos` (module docs).
-pub fn train(demos: &Demonstrations, config: &Phase1Config) -> Result<(NfIvae, Phase1Report), LearnError> {
+/// Trains phase 1 on `demos` (module docs); each Adam update advances
+/// `progress` by one (the caller announces the stage).
+pub fn train(
+    demos: &Demonstrations,
+    config: &Phase1Config,
+    progress: &dyn Progress,
+) -> Result<(NfIvae, Phase1Report), LearnError> {
     config.validate()?;
     let start = Instant::now();
     let (n, dx) = (demos.len(), demos.dim());
@@ -650,6 +656,7 @@ pub fn train(demos: &Demonstrations, config: &Phase1Config) -> Result<(NfIvae, P
             vae = vae_opt.step(config.learning_rate, vae, vae_grads);
             prior = prior_opt.step(config.learning_rate, prior, prior_grads);
         }
+        progress.advance(1);
 
         if (update + 1) % config.eval_every == 0 || update + 1 == config.updates {
             let span = (update % config.eval_every + 1) as f64;

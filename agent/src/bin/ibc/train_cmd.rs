@@ -1,6 +1,8 @@
 //! `ibc train`: an offline learner on expert demonstrations.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use clap::Args;
 use ibc_agent::checkpoint::Method;
@@ -8,7 +10,9 @@ use ibc_agent::dataset::{Dataset, dataset_id};
 use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
 use ibc_agent::expert::shipped;
 use ibc_agent::learner::Demonstrations;
-use ibc_agent::train::{MethodConfig, demonstrations, train};
+use ibc_agent::progress::Progress;
+use ibc_agent::train::{MethodConfig, demonstrations, train_with_progress};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 
@@ -69,6 +73,65 @@ pub struct TrainArgs {
     /// Output policy file [default: policies/TASK-METHOD-nN-sSEED.json].
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
+    /// No progress bars (they show only on a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// One progress bar per stage of training on stderr; a finished stage's bar
+/// stays on screen as a line of the log.
+struct StageBars {
+    show: bool,
+    current: Mutex<Option<ProgressBar>>,
+}
+
+impl StageBars {
+    fn new(show: bool) -> Self {
+        StageBars {
+            show: show && std::io::stderr().is_terminal(),
+            current: Mutex::new(None),
+        }
+    }
+
+    fn finish(&self) {
+        if let Ok(mut current) = self.current.lock()
+            && let Some(bar) = current.take()
+        {
+            bar.finish();
+            // indicatif leaves the cursor at the end of the finished bar's
+            // line: the next bar, or stdout, starts on a line of its own.
+            if self.show {
+                eprintln!();
+            }
+        }
+    }
+}
+
+impl Progress for StageBars {
+    fn begin(&self, stage: &str, total: u64) {
+        self.finish();
+        let target = if self.show {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        };
+        let bar = ProgressBar::with_draw_target(Some(total), target);
+        if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(stage.to_string());
+        if let Ok(mut current) = self.current.lock() {
+            *current = Some(bar);
+        }
+    }
+
+    fn advance(&self, n: u64) {
+        if let Ok(current) = self.current.lock()
+            && let Some(bar) = current.as_ref()
+        {
+            bar.inc(n);
+        }
+    }
 }
 
 fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
@@ -147,7 +210,10 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         demos.env_indices(),
         config.bc().updates
     );
-    let checkpoint = train(&demos, &config, Some(&env), selection_env, &command_line())?;
+    let bars = StageBars::new(!args.quiet);
+    let trained = train_with_progress(&demos, &config, Some(&env), selection_env, &command_line(), &bars);
+    bars.finish();
+    let checkpoint = trained?;
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "policies/{}-{}{}-n{}-s{}.json",
