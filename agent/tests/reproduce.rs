@@ -3,7 +3,7 @@
 //! detected and rerun), figures that carry results.csv's series, and score
 //! regressions of CI-sized fixed-seed runs of every method on every task.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
 use ibc_agent::checkpoint::Method;
@@ -155,6 +155,26 @@ fn plans_cover_every_method_n_and_seed() {
             "{study} {label}"
         );
     }
+    // Variants equal to IBC's own configuration share the main series' run
+    // at N = 5: Table 2's NF-iVAE and the latent dim that is dim(x) = 8
+    // (CartPole's 4 state dims, 3 spurious dims and the indicator).
+    let run_of = |label: &str, seed: u64| {
+        full.iter()
+            .find(|j| j.label == label && j.seed == seed && j.trajectories == 5)
+            .unwrap_or_else(|| panic!("no {label} job at N = 5, seed {seed}"))
+            .run_hash()
+            .unwrap()
+    };
+    for seed in [0, 9] {
+        let main = run_of("ibc", seed);
+        assert_eq!(run_of("ibc/nf-ivae", seed), main);
+        assert_eq!(run_of("ibc/latent-8", seed), main);
+        assert_ne!(run_of("ibc/latent-6", seed), main);
+        assert_ne!(run_of("ibc/threshold-2", seed), main);
+    }
+    let runs: HashSet<String> = full.iter().map(|j| j.run_hash().unwrap()).collect();
+    assert_eq!(full.len() - runs.len(), 2 * settings.seeds.len());
+
     // The quick profile shrinks IBC's phase-1 budget; the full one does not.
     let phase1 = |jobs: &[Job]| -> u64 {
         let job = jobs.iter().find(|j| j.label == "ibc").unwrap();

@@ -65,24 +65,28 @@ def test_local_sweep_fills_the_cache_resumes_and_aggregates(ibc, tmp_path):
 
 
 def test_jobs_of_one_run_are_run_once(ibc, tmp_path):
-    # IBC's quick ablations at N = 5: Table 2's NF-iVAE variant is IBC's own
-    # configuration, so the two jobs differ only in label and study.
+    # IBC's quick ablations at N = 5: Table 2's NF-iVAE variant and Fig. 5's
+    # 8 latents (phase 1's default, dim(x)) are IBC's own configuration, so
+    # those jobs differ from IBC's only in label and study.
     args = ["--tasks", "cartpole", "--methods", "ibc", "--seeds", "0", "--trajectories", "5", "--no-oracle"]
     jobs = sweep.plan(args, ibc)
     by_label = {j.job["label"]: j for j in jobs}
-    assert by_label["ibc/nf-ivae"].run_hash == by_label["ibc"].run_hash
-    assert by_label["ibc/nf-ivae"].hash != by_label["ibc"].hash
-    assert len({j.run_hash for j in jobs}) == len(jobs) - 1
+    copies = ["ibc/nf-ivae", "ibc/latent-8"]
+    for label in copies:
+        assert by_label[label].run_hash == by_label["ibc"].run_hash
+        assert by_label[label].hash != by_label["ibc"].hash
+    assert by_label["ibc/latent-4"].run_hash != by_label["ibc"].run_hash
+    assert len({j.run_hash for j in jobs}) == len(jobs) - 2
     run, shared = sweep.to_run(jobs, tmp_path)
-    assert [j.job["label"] for j in shared] == ["ibc/nf-ivae"]
-    assert [j.hash for j in run] == [j.hash for j in jobs if j.job["label"] != "ibc/nf-ivae"]
-    # With IBC's job cached, the variant is still not run: the binary's
+    assert sorted(j.job["label"] for j in shared) == sorted(copies)
+    assert [j.hash for j in run] == [j.hash for j in jobs if j.job["label"] not in copies]
+    # With IBC's job cached, the variants are still not run: the binary's
     # aggregation copies the cached outcome.
     (tmp_path / "jobs").mkdir()
     (tmp_path / "jobs" / f"{by_label['ibc'].hash}.json").write_text(json.dumps({"hash": by_label["ibc"].hash}))
     run, shared = sweep.to_run(jobs, tmp_path)
-    assert [j.job["label"] for j in shared] == ["ibc/nf-ivae"]
-    assert "ibc" not in [j.job["label"] for j in run] and len(run) == len(jobs) - 2
+    assert sorted(j.job["label"] for j in shared) == sorted(copies)
+    assert "ibc" not in [j.job["label"] for j in run] and len(run) == len(jobs) - 3
 
 
 def test_truncated_job_file_is_rerun_by_the_binary(ibc, tmp_path):

@@ -489,9 +489,19 @@ pub fn ablation_jobs(task: Task, ns: &[usize], settings: &ProfileSettings) -> Ve
             c,
         ));
     }
+    // Phase 1's default latent dim is dim(x) of the paper's injection: the
+    // variant at that value is IBC's own configuration, so it shares the
+    // main series' run at N = 5 (Job::run_hash).
+    let default_dims = EnvSettings::paper(task)
+        .family
+        .with_env_index(0)
+        .injection()
+        .ok()
+        .flatten()
+        .map(|injection| injection.obs_dim());
     for &dims in &settings.ablation_latent_dims {
         let mut c = (*base).clone();
-        c.phase1.latent_dim = Some(dims);
+        c.phase1.latent_dim = (Some(dims) != default_dims).then_some(dims);
         variants.push((
             format!("ibc/latent-{dims}"),
             Study {
