@@ -26,14 +26,13 @@
 //! exploration, minibatch sampling), and burn's Flex backend runs on one
 //! thread, so a seed fixes the trained weights bit for bit.
 
-use std::io::IsTerminal;
 use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use ibc_envs::{Action, EnvError, EnvSpec, Pcg64, ResetOptions, SeedSequence, Space, Task, make};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -595,14 +594,11 @@ pub fn evaluate_greedy(spec: &EnvSpec, q_net: &DenseMlp, episodes: usize, seed: 
 }
 
 fn progress_bar(len: usize, quiet: bool) -> ProgressBar {
-    if quiet || !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len as u64);
-    if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] ep {pos}/{len} | {msg}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
+    crate::progress::terminal_bar(
+        len as u64,
+        !quiet,
+        "{elapsed_precise} [{bar:30}] ep {pos}/{len} | {msg}",
+    )
 }
 
 #[cfg(test)]

@@ -7,6 +7,26 @@
 //! stage whose steps run on two threads at once (IBC's phase 3) is announced
 //! once with both counts, and both threads advance it.
 
+use std::io::IsTerminal;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// An indicatif bar of `len` steps in `template`'s style on stderr, drawn
+/// only when `show` and stderr is a terminal (hidden otherwise): the one
+/// bar of `expert train`, `train` and `reproduce`.
+pub fn terminal_bar(len: u64, show: bool, template: &str) -> ProgressBar {
+    let target = if show && std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(len), target);
+    if let Ok(style) = ProgressStyle::with_template(template) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
 /// Receives a learner's progress. Implementations must be cheap: `advance`
 /// is called once per Adam update.
 pub trait Progress: Sync {

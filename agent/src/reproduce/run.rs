@@ -1,12 +1,11 @@
 //! Running a plan: cache look-ups, shared demonstrations, parallel jobs.
 
 use std::collections::{BTreeMap, HashSet};
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ibc_envs::{EnvSpec, make};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde_json::Value;
 
@@ -217,16 +216,11 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
 }
 
 fn progress_bar(len: usize, show: bool) -> ProgressBar {
-    let target = if show && std::io::stderr().is_terminal() {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    };
-    let bar = ProgressBar::with_draw_target(Some(len as u64), target);
-    if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} jobs (eta {eta}) {msg}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
+    crate::progress::terminal_bar(
+        len as u64,
+        show,
+        "{elapsed_precise} [{bar:30}] {pos}/{len} jobs (eta {eta}) {msg}",
+    )
 }
 
 /// Every job validated with its hash, in plan order, each hash once.

@@ -10,9 +10,9 @@ use ibc_agent::dataset::{Dataset, dataset_id};
 use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
 use ibc_agent::expert::shipped;
 use ibc_agent::learner::Demonstrations;
-use ibc_agent::progress::Progress;
+use ibc_agent::progress::{Progress, terminal_bar};
 use ibc_agent::train::{MethodConfig, demonstrations, train_with_progress};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 
 use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 
@@ -110,15 +110,11 @@ impl StageBars {
 impl Progress for StageBars {
     fn begin(&self, stage: &str, total: u64) {
         self.finish();
-        let target = if self.show {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        };
-        let bar = ProgressBar::with_draw_target(Some(total), target);
-        if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})") {
-            bar.set_style(style.progress_chars("=> "));
-        }
+        let bar = terminal_bar(
+            total,
+            self.show,
+            "{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})",
+        );
         bar.set_message(stage.to_string());
         if let Ok(mut current) = self.current.lock() {
             *current = Some(bar);
