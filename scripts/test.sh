@@ -17,8 +17,12 @@ cargo fmt --all --check
 phase "clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 phase "rustdoc"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --exclude ibc-py --no-deps --locked -q
-# ibc-py is a Python extension module: it is tested through pytest below.
+# The package and target selection of clippy above (the examples bring in the
+# dev-dependencies, as --all-targets does), so the dependencies resolve the
+# same features and rustdoc reuses clippy's metadata instead of checking some
+# 80 crates again.
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --lib --bins --examples --no-deps --locked -q
+# ibc-py is a Python extension module: its tests run through pytest below.
 phase "cargo test"
 cargo test --workspace --exclude ibc-py --locked
 

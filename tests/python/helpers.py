@@ -22,29 +22,52 @@ FRAME_SHAPE = {"CartPole-v1": (400, 600, 3), "Acrobot-v1": (500, 500, 3)}
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def cargo_test_build(kind: str, name: str) -> Path:
-    """Builds the workspace's ``kind`` targets (``"bins"`` or ``"examples"``)
-    and returns the path of ``name``.
+def cargo_test_executable(kind: str, name: str) -> Path:
+    """Returns the path of the workspace's ``name`` target, ``kind`` being
+    ``"bins"`` or ``"examples"``, as ``cargo test --workspace --exclude
+    ibc-py`` (scripts/test.sh) built it.
 
-    With the packages and the (``test``) profile of ``cargo test --workspace
-    --exclude ibc-py`` (scripts/test.sh), which has just built them, so this
-    finds them fresh. The dev profile, or ``cargo run -p ibc-agent`` (another
-    package selection resolves other features for shared dependencies),
-    would compile again: minutes on CI.
+    Asks ``cargo test --no-run`` with the same package selection, which has
+    just built every bin and example with the features the tests resolve, so
+    this compiles nothing on CI. A ``cargo build --bins`` instead leaves the
+    dev-dependencies out of feature resolution, which gives shared
+    dependencies (burn among them) other features and recompiles them:
+    about six minutes on a fresh CI clone.
     """
-    subprocess.run(
-        ["cargo", "build", "-q", "--locked", "--profile", "test", "--workspace", "--exclude", "ibc-py", f"--{kind}"],
+    out = subprocess.run(
+        [
+            "cargo",
+            "test",
+            "--no-run",
+            "-q",
+            "--locked",
+            "--workspace",
+            "--exclude",
+            "ibc-py",
+            "--message-format",
+            "json",
+        ],
         cwd=ROOT,
         check=True,
-    )
-    meta = subprocess.run(
-        ["cargo", "metadata", "--format-version", "1", "--no-deps"], cwd=ROOT, check=True, capture_output=True, text=True
-    )
-    # The test profile writes to target/debug, as the dev profile does.
-    debug = Path(json.loads(meta.stdout)["target_directory"]) / "debug"
-    exe = debug / name if kind == "bins" else debug / "examples" / name
-    assert exe.exists(), exe
-    return exe
+        capture_output=True,
+        text=True,
+    ).stdout
+    target_kind = {"bins": "bin", "examples": "example"}[kind]
+    for line in out.splitlines():
+        msg = json.loads(line)
+        target = msg.get("target", {})
+        if (
+            msg.get("reason") == "compiler-artifact"
+            and target.get("name") == name
+            and target_kind in target.get("kind", [])
+            # Not the target's unit-test harness, which has its name too.
+            and not msg["profile"]["test"]
+            and msg.get("executable")
+        ):
+            exe = Path(msg["executable"])
+            assert exe.exists(), exe
+            return exe
+    raise AssertionError(f"cargo test --no-run built no {target_kind} named {name!r}")
 
 
 def ibc(task: str) -> str:

@@ -38,7 +38,7 @@ import pytest
 from sklearn.model_selection import ShuffleSplit
 
 import fcit.fcit as F
-from helpers import cargo_test_build
+from helpers import cargo_test_executable
 
 ALPHA = 0.05
 NUM_PERM = 8
@@ -50,9 +50,9 @@ FULL = os.environ.get("FCIT_FULL") == "1"
 
 @pytest.fixture(scope="module")
 def fcit_cli() -> str:
-    """Builds the ``fcit_cli`` example (``helpers.cargo_test_build``, fresh
+    """Builds the ``fcit_cli`` example (``helpers.cargo_test_executable``, fresh
     after ``cargo test``) and returns its path."""
-    return str(cargo_test_build("examples", "fcit_cli"))
+    return str(cargo_test_executable("examples", "fcit_cli"))
 
 
 def mat(a: np.ndarray | None) -> dict | None:

@@ -22,7 +22,7 @@ import minari
 import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
-from helpers import cargo_test_build
+from helpers import cargo_test_executable
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -52,9 +52,9 @@ MINARI_IDS = [d[0] for d in MINARI_DATASETS]
 
 @functools.cache
 def datasets_exe() -> Path:
-    """The Rust ``datasets`` example, built once (``helpers.cargo_test_build``,
+    """The Rust ``datasets`` example, built once (``helpers.cargo_test_executable``,
     fresh after ``cargo test``)."""
-    return cargo_test_build("examples", "datasets")
+    return cargo_test_executable("examples", "datasets")
 
 
 def cargo_datasets(*args: str) -> subprocess.CompletedProcess:

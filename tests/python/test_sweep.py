@@ -13,7 +13,7 @@ import os
 import pytest
 
 from ibc_gym import sweep
-from helpers import cargo_test_build
+from helpers import cargo_test_executable
 
 #: A CI-sized plan: the two reference lines, the oracle and BC, one N, one seed.
 TINY = [
@@ -26,11 +26,11 @@ TINY = [
 def ibc() -> str:
     """``$IBC_BIN`` if set, else builds the ``ibc`` binary and returns its path.
 
-    Built by ``helpers.cargo_test_build``, fresh after ``cargo test``.
+    Built by ``helpers.cargo_test_executable``, fresh after ``cargo test``.
     """
     if os.environ.get("IBC_BIN"):
         return os.environ["IBC_BIN"]
-    return str(cargo_test_build("bins", "ibc"))
+    return str(cargo_test_executable("bins", "ibc"))
 
 
 def test_plan_is_the_binarys(ibc):
