@@ -71,13 +71,14 @@ fn scores(records: &[JobRecord]) -> BTreeMap<String, Returns> {
 
 #[test]
 fn job_hash_is_stable() {
-    // Computed once with this code (2026-12-13) and recorded: the hash must
+    // Computed once with this code (2026-12-14) and recorded: the hash must
     // not change between runs, builds or machines. It changes, legitimately,
-    // when a field or a default of Job, EnvSpec or BcConfig changes, or
-    // when experts/cartpole.json does; then every cached job reruns and this
+    // when a field or a default of Job, EnvSpec or BcConfig changes, when
+    // experts/cartpole.json does, or when CartPole's simulation or injection
+    // does (the dynamics fingerprint); then every cached job reruns and this
     // value is updated.
     let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 5, 3, 100);
-    assert_eq!(job.hash().unwrap(), "4056913ddd7ed343");
+    assert_eq!(job.hash().unwrap(), "baa4813ce3427fb9");
     // Any change to the job changes the hash; its own clone does not.
     assert_eq!(job.clone().hash().unwrap(), job.hash().unwrap());
     let mut other = job.clone();
@@ -104,10 +105,72 @@ fn job_hash_is_stable() {
         Job::reference(Task::LunarLander, JobPolicy::Expert, 10).expert,
         reproduce::expert_fingerprint(Task::LunarLander)
     );
+    // The job names the dynamics of its environments as this build
+    // simulates them: a job planned by a build with other physics (here a
+    // forged fingerprint, or none, as in plans made before the field) is
+    // another job, and this build refuses it.
+    let simulated = reproduce::dynamics_fingerprint(&job.env).unwrap();
+    assert_eq!(job.dynamics.as_deref(), Some(simulated.as_str()));
+    assert_eq!(simulated.len(), 16);
+    for forged in [Some("fedcba9876543210".to_string()), None] {
+        let mut other = job.clone();
+        other.dynamics = forged.clone();
+        assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+        let err = other.validate().unwrap_err().to_string();
+        let named = forged.as_deref().unwrap_or("none");
+        assert!(
+            err.contains(named) && err.contains(&simulated) && err.contains("plan the sweep again"),
+            "{err}"
+        );
+    }
     // The plans hash every job differently.
     let jobs = plan(&PlanOptions::new(Profile::Full));
     let hashes: BTreeSet<String> = jobs.iter().map(|j| j.hash().unwrap()).collect();
     assert_eq!(hashes.len(), jobs.len());
+}
+
+/// The fingerprint follows what the environments do: another task, another
+/// environment index, a small change of LunarLander's gravity (a physics
+/// change the rollouts must see) each give another value; environments that
+/// do not build are an error, not a fingerprint.
+#[test]
+fn dynamics_fingerprint_tells_worlds_apart() {
+    use ibc_agent::envs::LunarLanderConfig;
+    use reproduce::{EnvSettings, ReproduceError, dynamics_fingerprint};
+
+    let paper = |task| dynamics_fingerprint(&EnvSettings::paper(task)).unwrap();
+    let all: BTreeSet<String> = TASKS.into_iter().map(paper).collect();
+    assert_eq!(all.len(), TASKS.len());
+    // The same settings, built again, give the same value.
+    assert_eq!(
+        paper(Task::Acrobot),
+        dynamics_fingerprint(&EnvSettings::paper(Task::Acrobot)).unwrap()
+    );
+
+    let mut unseen4 = EnvSettings::paper(Task::CartPole);
+    unseen4.unseen_envs = vec![4];
+    assert_ne!(dynamics_fingerprint(&unseen4).unwrap(), paper(Task::CartPole));
+
+    let with_gravity = |gravity| {
+        let mut settings = EnvSettings::paper(Task::LunarLander);
+        settings.family.lunar_lander = LunarLanderConfig {
+            gravity,
+            ..LunarLanderConfig::default()
+        };
+        settings
+    };
+    assert_eq!(
+        dynamics_fingerprint(&with_gravity(-10.0)).unwrap(),
+        paper(Task::LunarLander)
+    );
+    assert_ne!(
+        dynamics_fingerprint(&with_gravity(-9.99)).unwrap(),
+        paper(Task::LunarLander)
+    );
+
+    let err = dynamics_fingerprint(&with_gravity(0.0)).unwrap_err();
+    assert!(matches!(err, ReproduceError::Env { env_index: None, .. }), "{err}");
+    assert!(err.to_string().contains("gravity"), "{err}");
 }
 
 #[test]

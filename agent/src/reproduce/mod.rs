@@ -5,8 +5,10 @@
 //! - A [`Job`] is one run: a task, a method (a label and a
 //!   [`MethodConfig`], or a reference policy: the expert or uniform random
 //!   actions), the number of trajectories N per training environment, a
-//!   seed, the evaluation episodes, the environment settings and the
-//!   [`expert_fingerprint`] of the expert it depends on. Its
+//!   seed, the evaluation episodes, the environment settings, the
+//!   [`expert_fingerprint`] of the expert it depends on and the
+//!   [`dynamics_fingerprint`] of its environments as the build simulates
+//!   them. Its
 //!   [`Job::hash`] is [`hash::content_hash`] of its JSON (FNV-1a 64 of the
 //!   canonical text, 16 hex digits).
 //! - A [`Profile`] is a plan: [`Profile::Quick`] (CI-sized, what README
@@ -39,9 +41,9 @@ pub mod report;
 mod run;
 
 use std::path::PathBuf;
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock, PoisonError};
 
-use ibc_envs::{EnvSpec, Task};
+use ibc_envs::{Action, EnvError, EnvSpec, Pcg64, ResetOptions, Space, Task};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -91,6 +93,16 @@ pub enum ReproduceError {
     /// The rayon pool could not start.
     #[error("cannot start the thread pool: {0}")]
     Threads(String),
+    /// An environment of a job does not build or step.
+    #[error("environment {task} (env index {env_index:?}): {source}")]
+    Env {
+        /// The task's id.
+        task: &'static str,
+        /// The environment index (`None`: the plain task).
+        env_index: Option<u32>,
+        /// The cause.
+        source: EnvError,
+    },
 }
 
 /// First reset seed of the demonstrations of seed 0; seed s starts at
@@ -199,6 +211,12 @@ pub struct Job {
     /// random line. Part of the hash, so shipping a new expert makes new
     /// jobs instead of reusing results of the old one.
     pub expert: Option<String>,
+    /// [`dynamics_fingerprint`] of [`Job::env`] in the build that planned
+    /// the job (`None` if its environments do not build). Part of the hash:
+    /// a build that simulates another world (a physics or injection change
+    /// that no configuration field shows) makes new jobs instead of reusing
+    /// results of the old one, and refuses jobs planned by the other build.
+    pub dynamics: Option<String>,
 }
 
 impl Job {
@@ -213,6 +231,7 @@ impl Job {
         eval_episodes: usize,
     ) -> Self {
         config.set_seed(seed);
+        let env = EnvSettings::paper(task);
         Self {
             task,
             label: label.to_string(),
@@ -220,7 +239,8 @@ impl Job {
             trajectories,
             seed,
             eval_episodes,
-            env: EnvSettings::paper(task),
+            dynamics: dynamics_fingerprint(&env).ok(),
+            env,
             study: None,
             expert: expert_fingerprint(task),
         }
@@ -232,6 +252,7 @@ impl Job {
             JobPolicy::Random => ("random", None),
             _ => ("expert", expert_fingerprint(task)),
         };
+        let env = EnvSettings::paper(task);
         Self {
             task,
             label: label.to_string(),
@@ -239,7 +260,8 @@ impl Job {
             trajectories: 0,
             seed: 0,
             eval_episodes,
-            env: EnvSettings::paper(task),
+            dynamics: dynamics_fingerprint(&env).ok(),
+            env,
             study: None,
             expert,
         }
@@ -312,6 +334,14 @@ impl Job {
                 shipped.as_deref().unwrap_or("none")
             )));
         }
+        let simulated = dynamics_fingerprint(&self.env)?;
+        if self.dynamics.as_deref() != Some(simulated.as_str()) {
+            return Err(bad(format!(
+                "planned for environments with the dynamics fingerprint {}, but this binary simulates {simulated} \
+                 (another physics or injection; plan the sweep again with this binary)",
+                self.dynamics.as_deref().unwrap_or("none"),
+            )));
+        }
         if let JobPolicy::Learner { plain, .. } = &self.policy {
             if self.trajectories == 0 || self.trajectories as u64 > DEMO_SEED_STRIDE {
                 return Err(bad(format!("N must be 1..={DEMO_SEED_STRIDE}")));
@@ -341,6 +371,87 @@ pub fn expert_fingerprint(task: Task) -> Option<String> {
             .collect()
     });
     all.iter().find(|(t, _)| *t == task).and_then(|(_, f)| f.clone())
+}
+
+/// Steps of each rollout of [`dynamics_fingerprint`]: several episodes of
+/// every task under random actions (a LunarLander one crashes after about
+/// 100 steps; CartPole's end after about 20).
+pub const FINGERPRINT_STEPS: usize = 500;
+
+/// What `env`'s environments do in this build, as FNV-1a 64 (16 hex
+/// digits): for the plain task and every environment index `env` names
+/// (training, unseen, selection), in that order, a fixed rollout of
+/// [`FINGERPRINT_STEPS`] steps (reset with seed 0, uniform random actions
+/// from a generator seeded with 0, unseeded resets at episode ends) whose
+/// observations, rewards and episode-end flags are hashed bit for bit.
+///
+/// A job's configuration names its environments, not the code that
+/// simulates them; this names the code's behaviour. Equal fingerprints do
+/// not prove equal dynamics (a change that shows only in states the
+/// rollouts never reach goes unseen), but a change to the physics, the
+/// reward or the injection almost always moves some bit of the 2,000 steps
+/// of the paper's settings (the plain task and environments 0, 1 and 3).
+/// Computed once per settings and process.
+pub fn dynamics_fingerprint(env: &EnvSettings) -> Result<String, ReproduceError> {
+    static MEMO: Mutex<Vec<(EnvSettings, String)>> = Mutex::new(Vec::new());
+    let mut memo = MEMO.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some((_, fingerprint)) = memo.iter().find(|(settings, _)| settings == env) {
+        return Ok(fingerprint.clone());
+    }
+    let mut indices: Vec<u32> = env.train_envs.iter().chain(&env.unseen_envs).copied().collect();
+    indices.extend(env.selection_env);
+    indices.sort_unstable();
+    indices.dedup();
+    let mut h = hash::Fnv1a64::new();
+    for env_index in std::iter::once(None).chain(indices.into_iter().map(Some)) {
+        let spec = EnvSpec {
+            env_index,
+            ..env.family.clone()
+        };
+        fingerprint_rollout(&spec, &mut h).map_err(|source| ReproduceError::Env {
+            task: env.family.task.id(),
+            env_index,
+            source,
+        })?;
+    }
+    let fingerprint = format!("{:016x}", h.finish());
+    memo.push((env.clone(), fingerprint.clone()));
+    Ok(fingerprint)
+}
+
+/// Feeds one rollout of [`dynamics_fingerprint`] into `h`.
+fn fingerprint_rollout(spec: &EnvSpec, h: &mut hash::Fnv1a64) -> Result<(), EnvError> {
+    fn write_obs(h: &mut hash::Fnv1a64, obs: &[f32]) {
+        for x in obs {
+            h.write(&x.to_bits().to_le_bytes());
+        }
+    }
+    let mut env = ibc_envs::make(spec)?;
+    let space = env.action_space().clone();
+    let mut rng = Pcg64::from_seed(0);
+    let mut continuous = match &space {
+        Space::Box(b) => vec![0.0; b.dim()],
+        Space::Discrete(_) => Vec::new(),
+    };
+    let (obs, _) = env.reset(Some(0), &ResetOptions::default())?;
+    write_obs(h, obs);
+    for _ in 0..FINGERPRINT_STEPS {
+        let step = match &space {
+            Space::Discrete(d) => env.step(Action::Discrete(d.sample(&mut rng)))?,
+            Space::Box(b) => {
+                b.sample_into(&mut rng, &mut continuous);
+                env.step(Action::Continuous(&continuous))?
+            }
+        };
+        write_obs(h, step.obs);
+        h.write(&step.reward.to_bits().to_le_bytes());
+        h.write(&[u8::from(step.terminated), u8::from(step.truncated)]);
+        if step.terminated || step.truncated {
+            let (obs, _) = env.reset(None, &ResetOptions::default())?;
+            write_obs(h, obs);
+        }
+    }
+    Ok(())
 }
 
 /// The size of a sweep.
