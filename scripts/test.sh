@@ -22,8 +22,8 @@ phase "rustdoc"
 # same features and rustdoc reuses clippy's metadata instead of checking some
 # 80 crates again.
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --lib --bins --examples --no-deps --locked -q
-# ibc-py is a Python extension module: its tests run through pytest below.
 phase "cargo test"
+# ibc-py is a Python extension module: its tests run through pytest below.
 cargo test --workspace --exclude ibc-py --locked
 
 # The package under test is built with the `pytest` profile: release

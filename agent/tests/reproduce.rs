@@ -71,12 +71,13 @@ fn scores(records: &[JobRecord]) -> BTreeMap<String, Returns> {
 
 #[test]
 fn job_hash_is_stable() {
-    // Computed once with this code (2026-12-14) and recorded: the hash must
-    // not change between runs, builds or machines. It changes, legitimately,
-    // when a field or a default of Job, EnvSpec or BcConfig changes, when
-    // experts/cartpole.json does, or when CartPole's simulation or injection
-    // does (the dynamics fingerprint); then every cached job reruns and this
-    // value is updated.
+    // Computed once with this code (2026-12-14, x86-64 Linux, glibc) and
+    // recorded: the hash must not change between runs, builds or machines of
+    // that platform. It changes, legitimately, when a field or a default of
+    // Job, EnvSpec or BcConfig changes, when experts/cartpole.json does, or
+    // when CartPole's simulated bits do (the dynamics fingerprint: a physics
+    // or injection change, or a maths library that rounds differently); then
+    // every cached job reruns and this value is updated.
     let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 5, 3, 100);
     assert_eq!(job.hash().unwrap(), "baa4813ce3427fb9");
     // Any change to the job changes the hash; its own clone does not.
@@ -138,14 +139,11 @@ fn dynamics_fingerprint_tells_worlds_apart() {
     use ibc_agent::envs::LunarLanderConfig;
     use reproduce::{EnvSettings, ReproduceError, dynamics_fingerprint};
 
+    // (That the same settings give the same value in every process is what
+    // `job_hash_is_stable`'s recorded hash checks.)
     let paper = |task| dynamics_fingerprint(&EnvSettings::paper(task)).unwrap();
     let all: BTreeSet<String> = TASKS.into_iter().map(paper).collect();
     assert_eq!(all.len(), TASKS.len());
-    // The same settings, built again, give the same value.
-    assert_eq!(
-        paper(Task::Acrobot),
-        dynamics_fingerprint(&EnvSettings::paper(Task::Acrobot)).unwrap()
-    );
 
     let mut unseen4 = EnvSettings::paper(Task::CartPole);
     unseen4.unseen_envs = vec![4];
@@ -170,7 +168,8 @@ fn dynamics_fingerprint_tells_worlds_apart() {
 
     let err = dynamics_fingerprint(&with_gravity(0.0)).unwrap_err();
     assert!(matches!(err, ReproduceError::Env { env_index: None, .. }), "{err}");
-    assert!(err.to_string().contains("gravity"), "{err}");
+    let text = err.to_string();
+    assert!(text.contains("gravity") && text.contains("the plain task"), "{text}");
 }
 
 #[test]

@@ -32,9 +32,10 @@ def cargo_test_executable(kind: str, name: str) -> Path:
     this compiles nothing on CI. A ``cargo build --bins`` instead leaves the
     dev-dependencies out of feature resolution, which gives shared
     dependencies (burn among them) other features and recompiles them:
-    about six minutes on a fresh CI clone.
+    about six minutes on a fresh CI clone. Run outside scripts/test.sh, it
+    builds every test target of the workspace first.
     """
-    out = subprocess.run(
+    done = subprocess.run(
         [
             "cargo",
             "test",
@@ -48,13 +49,16 @@ def cargo_test_executable(kind: str, name: str) -> Path:
             "json",
         ],
         cwd=ROOT,
-        check=True,
         capture_output=True,
         text=True,
-    ).stdout
+    )
+    messages = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    if done.returncode != 0:
+        # The compiler's diagnostics are in the JSON on stdout, not on stderr.
+        rendered = [m["message"].get("rendered") or "" for m in messages if m.get("reason") == "compiler-message"]
+        raise AssertionError("cargo test --no-run failed:\n" + "".join(rendered) + done.stderr)
     target_kind = {"bins": "bin", "examples": "example"}[kind]
-    for line in out.splitlines():
-        msg = json.loads(line)
+    for msg in messages:
         target = msg.get("target", {})
         if (
             msg.get("reason") == "compiler-artifact"

@@ -94,7 +94,7 @@ pub enum ReproduceError {
     #[error("cannot start the thread pool: {0}")]
     Threads(String),
     /// An environment of a job does not build or step.
-    #[error("environment {task} (env index {env_index:?}): {source}")]
+    #[error("environment {task} ({}): {source}", env_index.map_or("the plain task".to_string(), |e| format!("env {e}")))]
     Env {
         /// The task's id.
         task: &'static str,
@@ -373,14 +373,15 @@ pub fn expert_fingerprint(task: Task) -> Option<String> {
     all.iter().find(|(t, _)| *t == task).and_then(|(_, f)| f.clone())
 }
 
-/// Steps of each rollout of [`dynamics_fingerprint`]: several episodes of
-/// every task under random actions (a LunarLander one crashes after about
-/// 100 steps; CartPole's end after about 20).
+/// Steps of each rollout of [`dynamics_fingerprint`]. Under random actions
+/// that is about 25 CartPole episodes, about 5 LunarLander ones (a crash
+/// after about 100 steps) and one Acrobot episode (which runs to its
+/// 500-step limit).
 pub const FINGERPRINT_STEPS: usize = 500;
 
 /// What `env`'s environments do in this build, as FNV-1a 64 (16 hex
-/// digits): for the plain task and every environment index `env` names
-/// (training, unseen, selection), in that order, a fixed rollout of
+/// digits): for the plain task, then each distinct environment index `env`
+/// names (training, unseen, selection) in ascending order, a fixed rollout of
 /// [`FINGERPRINT_STEPS`] steps (reset with seed 0, uniform random actions
 /// from a generator seeded with 0, unseeded resets at episode ends) whose
 /// observations, rewards and episode-end flags are hashed bit for bit.
@@ -391,7 +392,11 @@ pub const FINGERPRINT_STEPS: usize = 500;
 /// rollouts never reach goes unseen), but a change to the physics, the
 /// reward or the injection almost always moves some bit of the 2,000 steps
 /// of the paper's settings (the plain task and environments 0, 1 and 3).
-/// Computed once per settings and process.
+/// The bits are those of this platform: the tasks call the system maths
+/// library (as numpy does, for parity with gymnasium), so a platform whose
+/// library rounds differently simulates another world, gets another
+/// fingerprint, and does not share a cache with this one. Computed once per
+/// settings and process.
 pub fn dynamics_fingerprint(env: &EnvSettings) -> Result<String, ReproduceError> {
     static MEMO: Mutex<Vec<(EnvSettings, String)>> = Mutex::new(Vec::new());
     let mut memo = MEMO.lock().unwrap_or_else(PoisonError::into_inner);
