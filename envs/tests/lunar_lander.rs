@@ -323,8 +323,8 @@ fn check_physics(stats: &PhysicsStats, max_depth: f64, max_centre_below: f64) {
 }
 
 /// 20,000 random steps (40 s of play per seed). A shape may sink into the
-/// ground when the lander tumbles at 20-30 rad/s (rapier's soft contacts;
-/// Box2D keeps every vertex above the surface). Measured: 9 steps deeper
+/// ground on a hard impact (rapier's soft contacts; Box2D keeps every
+/// vertex above the surface). Measured: 9 steps deeper
 /// than 2 cm, at most 0.075 m, every body centre at least 0.085 m above the
 /// terrain line. Bounds: less than a leg's width, every centre above.
 #[test]
@@ -335,7 +335,8 @@ fn random_actions_stay_physical() {
 /// The 10^6 random steps. Measured (release): no NaN, joints at most
 /// 0.19 rad past a limit, 613 steps (0.06%) deeper than 2 cm, at most
 /// 0.256 m, and a leg's centre once 0.239 m below the terrain line (a leg
-/// of a fast-spinning lander pushed into a steep face). That last one is a
+/// resting on the ground that sinks within one step of a hard impact; see
+/// BENCHMARKS.md, "Physics stability"). That last one is a
 /// real defect against Box2D, which never lets a vertex below the surface;
 /// it is recorded in BENCHMARKS.md and the bounds here are the measured
 /// extremes rounded up, so a regression shows.
