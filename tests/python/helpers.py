@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -22,19 +23,10 @@ FRAME_SHAPE = {"CartPole-v1": (400, 600, 3), "Acrobot-v1": (500, 500, 3)}
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def cargo_test_executable(kind: str, name: str) -> Path:
-    """Returns the path of the workspace's ``name`` target, ``kind`` being
-    ``"bins"`` or ``"examples"``, as ``cargo test --workspace --exclude
-    ibc-py`` (scripts/test.sh) built it.
-
-    Asks ``cargo test --no-run`` with the same package selection, which has
-    just built every bin and example with the features the tests resolve, so
-    this compiles nothing on CI. A ``cargo build --bins`` instead leaves the
-    dev-dependencies out of feature resolution, which gives shared
-    dependencies (burn among them) other features and recompiles them:
-    about six minutes on a fresh CI clone. Run outside scripts/test.sh, it
-    builds every test target of the workspace first.
-    """
+@functools.cache
+def _cargo_test_artifacts() -> tuple[dict, ...]:
+    """The compiler artifacts ``cargo test --no-run`` reports, asked once per
+    session (see ``cargo_test_executable``)."""
     done = subprocess.run(
         [
             "cargo",
@@ -57,12 +49,27 @@ def cargo_test_executable(kind: str, name: str) -> Path:
         # The compiler's diagnostics are in the JSON on stdout, not on stderr.
         rendered = [m["message"].get("rendered") or "" for m in messages if m.get("reason") == "compiler-message"]
         raise AssertionError("cargo test --no-run failed:\n" + "".join(rendered) + done.stderr)
+    return tuple(m for m in messages if m.get("reason") == "compiler-artifact")
+
+
+def cargo_test_executable(kind: str, name: str) -> Path:
+    """Returns the path of the workspace's ``name`` target, ``kind`` being
+    ``"bins"`` or ``"examples"``, as ``cargo test --workspace --exclude
+    ibc-py`` (scripts/test.sh) built it.
+
+    Asks ``cargo test --no-run`` with the same package selection, which has
+    just built every bin and example with the features the tests resolve, so
+    this compiles nothing on CI. A ``cargo build --bins`` instead leaves the
+    dev-dependencies out of feature resolution, which gives shared
+    dependencies (burn among them) other features and recompiles them:
+    about six minutes on a fresh CI clone. Run outside scripts/test.sh, it
+    builds every test target of the workspace first.
+    """
     target_kind = {"bins": "bin", "examples": "example"}[kind]
-    for msg in messages:
+    for msg in _cargo_test_artifacts():
         target = msg.get("target", {})
         if (
-            msg.get("reason") == "compiler-artifact"
-            and target.get("name") == name
+            target.get("name") == name
             and target_kind in target.get("kind", [])
             # Not the target's unit-test harness, which has its name too.
             and not msg["profile"]["test"]

@@ -8,6 +8,8 @@
 //! `serde_json`'s `preserve_order` feature, so the same job hashes the same
 //! on every run and every machine.
 
+use std::hash::Hasher;
+
 use serde_json::Value;
 
 /// FNV-1a's 64-bit offset basis.
@@ -22,7 +24,7 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
     h.finish()
 }
 
-/// A 64-bit FNV-1a hash fed piece by piece: [`Fnv1a64::finish`] after
+/// A 64-bit FNV-1a hash fed piece by piece, as a [`Hasher`]: `finish` after
 /// writing `a` then `b` is [`fnv1a64`] of their concatenation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Fnv1a64(u64);
@@ -38,16 +40,16 @@ impl Fnv1a64 {
     pub fn new() -> Self {
         Self(FNV_OFFSET)
     }
+}
 
-    /// Feeds `bytes`.
-    pub fn write(&mut self, bytes: &[u8]) {
+impl Hasher for Fnv1a64 {
+    fn write(&mut self, bytes: &[u8]) {
         self.0 = bytes
             .iter()
             .fold(self.0, |h, &b| (h ^ u64::from(b)).wrapping_mul(FNV_PRIME));
     }
 
-    /// The hash of everything written so far.
-    pub fn finish(&self) -> u64 {
+    fn finish(&self) -> u64 {
         self.0
     }
 }

@@ -40,6 +40,7 @@ pub mod hash;
 pub mod report;
 mod run;
 
+use std::hash::Hasher;
 use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock, PoisonError};
 
