@@ -243,10 +243,18 @@ struct PhysicsStats {
     steps: u64,
     /// Largest joint-limit violation (rad).
     worst_joint: f64,
-    /// Deepest ground penetration of any shape (m, skins excluded).
-    deepest: f64,
-    /// Steps with a penetration deeper than 2 cm.
-    deep_steps: u64,
+    /// Deepest vertex of a leg below the terrain line (m).
+    leg_deepest: f64,
+    /// Steps with a leg vertex more than 2 cm below the terrain line.
+    leg_deep_steps: u64,
+    /// Deepest vertex of the lander body below the terrain line (m). The
+    /// body touching the ground ends the episode (game over), so this is
+    /// the depth of crashes.
+    body_deepest: f64,
+    /// Steps with a body vertex more than 2 cm below the terrain line.
+    body_deep_steps: u64,
+    /// Of those, the steps more than one step before their episode ended.
+    body_deep_before_crash: u64,
     /// Highest a body's centre got below the terrain line (m; negative
     /// means every centre stayed above it).
     centre_below: f64,
@@ -265,7 +273,10 @@ fn random_action_physics(total_steps: u64) -> PhysicsStats {
     while out.steps < total_steps {
         env.reset(Some(seed), &ResetOptions::default()).unwrap();
         seed += 1;
+        let mut body_deep_at = Vec::new();
+        let mut t = 0u64;
         loop {
+            t += 1;
             let st = env.step(Action::Discrete(rng.integers(0, 4))).unwrap();
             assert!(st.obs.iter().all(|x| x.is_finite()), "seed {seed}: {:?}", st.obs);
             assert!(st.reward.is_finite());
@@ -277,14 +288,15 @@ fn random_action_physics(total_steps: u64) -> PhysicsStats {
                 .into_iter()
                 .fold(0.0, f64::max);
             out.worst_joint = out.worst_joint.max(violation);
-            let depth = d
-                .contact_distances()
-                .unwrap()
-                .into_iter()
-                .flatten()
-                .fold(0.0f64, |m, dist| m.max(-f64::from(dist)));
-            out.deepest = out.deepest.max(depth);
-            out.deep_steps += u64::from(depth > 0.02);
+            let [body, leg0, leg1] = d.ground_penetrations().unwrap();
+            let leg = leg0.max(leg1);
+            out.leg_deepest = out.leg_deepest.max(leg);
+            out.leg_deep_steps += u64::from(leg > 0.02);
+            out.body_deepest = out.body_deepest.max(body);
+            if body > 0.02 {
+                out.body_deep_steps += 1;
+                body_deep_at.push(t);
+            }
             let terrain = d.terrain().unwrap();
             for b in d.bodies().unwrap() {
                 let [x, y] = b.position;
@@ -293,6 +305,7 @@ fn random_action_physics(total_steps: u64) -> PhysicsStats {
                 }
             }
             if done || truncated {
+                out.body_deep_before_crash += body_deep_at.iter().filter(|&&d| d + 1 < t).count() as u64;
                 break;
             }
         }
@@ -310,40 +323,50 @@ const JOINT_TOLERANCE: f64 = 0.25;
 /// Half-width of a leg (m).
 const LEG_HALF_WIDTH: f64 = 2.0 / 30.0;
 
-/// Checks a run: no joint far past its limit, sinking into the ground rare
-/// (at most 0.1% of steps deeper than 2 cm), and no shape deeper than
-/// `max_depth` nor a body centre more than `max_centre_below` below the
-/// terrain line.
-fn check_physics(stats: &PhysicsStats, max_depth: f64, max_centre_below: f64) {
+/// Checks a run: no joint far past its limit, legs sinking into the ground
+/// rare (at most 0.1% of steps with a vertex more than 2 cm below the
+/// terrain line), no leg vertex deeper than `max_leg_depth`, no vertex of the
+/// lander body deeper than `max_body_depth` nor more than 2 cm deep except
+/// in the last two steps of an episode (the body touching the ground is a
+/// crash, which ends the episode), and no body centre more than
+/// `max_centre_below` below the terrain line.
+fn check_physics(stats: &PhysicsStats, max_leg_depth: f64, max_body_depth: f64, max_centre_below: f64) {
     println!("{stats:?}");
     assert!(stats.worst_joint <= JOINT_TOLERANCE, "{stats:?}");
-    assert!(stats.deep_steps * 1000 < stats.steps, "{stats:?}");
-    assert!(stats.deepest < max_depth, "{stats:?}");
+    assert!(stats.leg_deep_steps * 1000 < stats.steps, "{stats:?}");
+    assert!(stats.leg_deepest < max_leg_depth, "{stats:?}");
+    assert!(stats.body_deepest < max_body_depth, "{stats:?}");
+    assert_eq!(stats.body_deep_before_crash, 0, "{stats:?}");
     assert!(stats.centre_below < max_centre_below, "{stats:?}");
 }
 
 /// 20,000 random steps (40 s of play per seed). A shape may sink into the
-/// ground on a hard impact (rapier's soft contacts; Box2D keeps every
-/// vertex above the surface). Measured: 9 steps deeper
-/// than 2 cm, at most 0.075 m, every body centre at least 0.085 m above the
-/// terrain line. Bounds: less than a leg's width, every centre above.
+/// ground on a hard impact (Box2D keeps every vertex above the surface; see
+/// BENCHMARKS.md, "Physics stability"). Measured (vertex depths below the
+/// terrain line): 9 steps with a leg deeper than 2 cm, at most 0.075 m; the
+/// lander body at most 0.021 m, on its crash; every body centre at least
+/// 0.085 m above the terrain line. Bounds: less than a leg's width, every
+/// centre above.
 #[test]
 fn random_actions_stay_physical() {
-    check_physics(&random_action_physics(20_000), 2.0 * LEG_HALF_WIDTH, 0.0);
+    let width = 2.0 * LEG_HALF_WIDTH;
+    check_physics(&random_action_physics(20_000), width, width, 0.0);
 }
 
-/// The 10^6 random steps. Measured (release): no NaN, joints at most
-/// 0.19 rad past a limit, 613 steps (0.06%) deeper than 2 cm, at most
-/// 0.256 m, and a leg's centre once 0.239 m below the terrain line (a leg
-/// resting on the ground that sinks within one step of a hard impact; see
-/// BENCHMARKS.md, "Physics stability"). That last one is a
-/// real defect against Box2D, which never lets a vertex below the surface;
-/// it is recorded in BENCHMARKS.md and the bounds here are the measured
-/// extremes rounded up, so a regression shows.
+/// The 10^6 random steps. Measured (release, vertex depths below the
+/// terrain line): no NaN, joints at most 0.19 rad past a limit, 673 steps
+/// (0.07%) with a leg deeper than 2 cm, the deepest leg vertex 0.464 m down
+/// (most of the leg's 0.53 m length), the lander body at most 0.068 m (73
+/// steps deeper than 2 cm, each in the last two steps of a crash),
+/// and a leg's centre once 0.239 m below the terrain line. The legs are a
+/// real defect against Box2D, which never lets a vertex below the surface
+/// (BENCHMARKS.md, "Physics stability", says where it comes from and what
+/// was tried); the bounds here are the measured extremes rounded up, so a
+/// regression shows.
 #[test]
 #[ignore = "10^6 steps: run in release with --ignored --nocapture"]
 fn random_actions_stay_physical_one_million_steps() {
-    check_physics(&random_action_physics(1_000_000), 0.3, 0.3);
+    check_physics(&random_action_physics(1_000_000), 0.5, 0.1, 0.3);
 }
 
 #[test]

@@ -58,6 +58,13 @@
 //! with a ground edge begins, cleared when one ends). See
 //! [`solver_parameters`] for the solver settings.
 //!
+//! Known deviation: on a hard impact a leg can be flung about its hinge at
+//! over 20 m/s within one step, and rapier computes contacts once per step,
+//! so the leg can sweep into the ground between two contact updates (a leg
+//! vertex more than 2 cm down in 0.07% of random-action steps, once 0.46 m;
+//! Box2D keeps every vertex above the surface).
+//! [`LunarLander::ground_penetrations`] measures it.
+//!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
 //! and added wind; v1 added leg contact to the observation.
@@ -153,8 +160,9 @@ pub const SOLVER_ITERATIONS: usize = 8;
 const MOTOR_DAMPING: f32 = 1.0e4;
 /// How far ahead (m) rapier predicts contacts of the lander and legs when
 /// they move fast (soft CCD). Box2D sweeps every dynamic body against the
-/// ground; without this a leg of a lander spinning at 20-30 rad/s can sink
-/// into a steep terrain face (seen in 1% of random-action steps).
+/// ground; without this, legs sank more than 2 cm into the ground in 1% of
+/// random-action steps, with it in 0.07% (BENCHMARKS.md, "Physics
+/// stability").
 const SOFT_CCD_PREDICTION: f32 = 0.5;
 /// Distance (rad) from a leg's inner joint limit within which the motor
 /// holds the leg instead of driving it (see `World::set_leg_motors`).
@@ -324,17 +332,36 @@ impl World {
         );
     }
 
-    /// The smallest contact distance of `collider` to the ground (negative
-    /// when penetrating), if any contact point is within the prediction
-    /// distance. The skins are not included.
-    fn contact_distance(&self, collider: ColliderHandle) -> Option<f32> {
-        self.narrow_phase
-            .contact_pairs_with(collider)
-            .filter_map(|pair| pair.rigid())
-            .flat_map(|r| r.manifolds.iter())
-            .flat_map(|m| m.points.iter())
-            .map(|p| p.dist)
-            .reduce(f32::min)
+    /// How far (m) the deepest vertex of `collider`'s shape lies below the
+    /// terrain line at the bodies' current poses (0 when every vertex is on
+    /// or above it; vertices beyond the terrain's ends are not counted).
+    /// Computed from the shapes, not read from the narrow phase, whose
+    /// manifolds date from the start of the last step.
+    fn vertex_depth(&self, collider: ColliderHandle, terrain: &Terrain) -> f64 {
+        let Some(co) = self.colliders.get(collider) else {
+            return 0.0;
+        };
+        let pose = co.position();
+        let shape = co.shape();
+        let corners;
+        let local: &[Vector] = if let Some(c) = shape.as_cuboid() {
+            let h = c.half_extents;
+            corners = [v(-1.0, -1.0) * h, v(1.0, -1.0) * h, v(1.0, 1.0) * h, v(-1.0, 1.0) * h];
+            &corners
+        } else if let Some(p) = shape.as_convex_polygon() {
+            p.points()
+        } else {
+            &[]
+        };
+        let mut depth = 0.0f64;
+        for &p in local {
+            let q = pose * p;
+            let (x, y) = (f64::from(q.x), f64::from(q.y));
+            if (0.0..=W).contains(&x) {
+                depth = depth.max(terrain.height_at(x) - y);
+            }
+        }
+        depth
     }
 
     /// Box2D's joint angle of leg `k` (see [`LunarLander::joint_angles`]).
@@ -636,15 +663,16 @@ impl LunarLander {
         Some([get(w.lander)?, get(w.legs[0])?, get(w.legs[1])?])
     }
 
-    /// The smallest distance (m, skins not included) between the ground and
-    /// the lander body, `legs[0]` and `legs[1]`, for each that has a contact
-    /// point within the prediction distance, if reset.
-    pub fn contact_distances(&self) -> Option<[Option<f32>; 3]> {
-        let w = &self.episode.as_ref()?.world;
+    /// How far (m) the deepest vertex of the lander body, `legs[0]` and
+    /// `legs[1]` lies below the terrain line (0 when none does), if reset. A
+    /// diagnostic: gymnasium's Box2D keeps every vertex above the surface.
+    pub fn ground_penetrations(&self) -> Option<[f64; 3]> {
+        let e = self.episode.as_ref()?;
+        let w = &e.world;
         Some([
-            w.contact_distance(w.lander_collider),
-            w.contact_distance(w.leg_colliders[0]),
-            w.contact_distance(w.leg_colliders[1]),
+            w.vertex_depth(w.lander_collider, &e.terrain),
+            w.vertex_depth(w.leg_colliders[0], &e.terrain),
+            w.vertex_depth(w.leg_colliders[1], &e.terrain),
         ])
     }
 
@@ -1102,6 +1130,57 @@ mod tests {
         assert!(com.x.abs() < 1e-5 && (com.y - 0.1013).abs() < 1e-3, "com {com:?}");
         let leg = &w.bodies[w.legs[0]];
         assert!((leg.mass() - 4.0 * (2.0 / 30.0) * (8.0 / 30.0)).abs() < 1e-4);
+    }
+
+    /// The penetration diagnostic reads the shapes: each body pushed a known
+    /// distance into the terrain reads that depth, the others 0.
+    #[test]
+    fn ground_penetrations_measure_the_overlap() {
+        let mut env = TaskEnv::new(LunarLander::default());
+        env.reset(Some(3), &ResetOptions::default()).unwrap();
+        assert_eq!(env.dynamics().ground_penetrations(), Some([0.0; 3]));
+        let e = env.dynamics_mut().episode.as_mut().unwrap();
+        let terrain = e.terrain.clone();
+        let w = &mut e.world;
+        // Put each body upright with its lowest point 0.1 m below the flat
+        // ground between the flags (0.99 of the helipad height: gymnasium
+        // smooths with 0.33); the others far above.
+        let x = 0.5 * (terrain.helipad_x1 + terrain.helipad_x2);
+        let surface = terrain.height_at(x);
+        let lowest = |w: &World, h: RigidBodyHandle| {
+            let c = w.bodies[h].colliders()[0];
+            w.colliders[c].compute_aabb().mins.y
+        };
+        for (k, h) in [w.lander, w.legs[0], w.legs[1]].into_iter().enumerate() {
+            for (j, other) in [w.lander, w.legs[0], w.legs[1]].into_iter().enumerate() {
+                let b = &mut w.bodies[other];
+                b.set_rotation(Rotation::IDENTITY, false);
+                b.set_translation(v(x, if j == k { 1.0 } else { 10.0 + j as f64 }), false);
+            }
+            for b in [w.lander, w.legs[0], w.legs[1]] {
+                let pose = *w.bodies[b].position();
+                for c in w.bodies[b].colliders().to_vec() {
+                    w.colliders[c].set_position(pose);
+                }
+            }
+            let dy = f64::from(lowest(w, h)) - (surface - 0.1);
+            let b = &mut w.bodies[h];
+            let t = b.translation();
+            b.set_translation(Vector::new(t.x, t.y - dy as f32), false);
+            let pose = *w.bodies[h].position();
+            for c in w.bodies[h].colliders().to_vec() {
+                w.colliders[c].set_position(pose);
+            }
+            let depths = [
+                w.vertex_depth(w.lander_collider, &terrain),
+                w.vertex_depth(w.leg_colliders[0], &terrain),
+                w.vertex_depth(w.leg_colliders[1], &terrain),
+            ];
+            for (j, d) in depths.into_iter().enumerate() {
+                let want = if j == k { 0.1 } else { 0.0 };
+                assert!((d - want).abs() < 1e-5, "body {k}: depths {depths:?}");
+            }
+        }
     }
 
     #[test]
