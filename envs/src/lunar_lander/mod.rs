@@ -43,7 +43,10 @@
 //! joints with limits, ground edges), friction is combined by geometric mean
 //! and restitution by maximum as in Box2D, and continuous collision detection
 //! is enabled on the lander and legs (Box2D always sweeps dynamic bodies
-//! against static ones). Every shape carries Box2D's 0.01 m polygon skin.
+//! against static ones). On the legs, multibody links whose poses rapier
+//! recomputes from the joint angles, its motion clamping has no effect: 10^6
+//! random steps without it give the same statistics. Every shape carries
+//! Box2D's 0.01 m polygon skin.
 //! The legs hang on multibody (joint-space) revolute joints with the
 //! reference angle pybox2d gives them, so the 40 N m motors act with the
 //! legs' real inertia about the joint (see `World::set_leg_motors`).
