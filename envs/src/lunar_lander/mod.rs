@@ -1142,43 +1142,33 @@ mod tests {
         let mut env = TaskEnv::new(LunarLander::default());
         env.reset(Some(3), &ResetOptions::default()).unwrap();
         assert_eq!(env.dynamics().ground_penetrations(), Some([0.0; 3]));
-        let e = env.dynamics_mut().episode.as_mut().unwrap();
-        let terrain = e.terrain.clone();
-        let w = &mut e.world;
-        // Put each body upright with its lowest point 0.1 m below the flat
-        // ground between the flags (0.99 of the helipad height: gymnasium
-        // smooths with 0.33); the others far above.
-        let x = 0.5 * (terrain.helipad_x1 + terrain.helipad_x2);
-        let surface = terrain.height_at(x);
-        let lowest = |w: &World, h: RigidBodyHandle| {
-            let c = w.bodies[h].colliders()[0];
-            w.colliders[c].compute_aabb().mins.y
-        };
-        for (k, h) in [w.lander, w.legs[0], w.legs[1]].into_iter().enumerate() {
-            for (j, other) in [w.lander, w.legs[0], w.legs[1]].into_iter().enumerate() {
-                let b = &mut w.bodies[other];
-                b.set_rotation(Rotation::IDENTITY, false);
-                b.set_translation(v(x, if j == k { 1.0 } else { 10.0 + j as f64 }), false);
-            }
-            for b in [w.lander, w.legs[0], w.legs[1]] {
-                let pose = *w.bodies[b].position();
-                for c in w.bodies[b].colliders().to_vec() {
-                    w.colliders[c].set_position(pose);
-                }
-            }
-            let dy = f64::from(lowest(w, h)) - (surface - 0.1);
+        // Puts body `h` upright at (x, y), its collider with it.
+        fn place(w: &mut World, h: RigidBodyHandle, x: f64, y: f64) {
             let b = &mut w.bodies[h];
-            let t = b.translation();
-            b.set_translation(Vector::new(t.x, t.y - dy as f32), false);
-            let pose = *w.bodies[h].position();
-            for c in w.bodies[h].colliders().to_vec() {
+            b.set_rotation(Rotation::IDENTITY, false);
+            b.set_translation(v(x, y), false);
+            let pose = *b.position();
+            for c in b.colliders().to_vec() {
                 w.colliders[c].set_position(pose);
             }
-            let depths = [
-                w.vertex_depth(w.lander_collider, &terrain),
-                w.vertex_depth(w.leg_colliders[0], &terrain),
-                w.vertex_depth(w.leg_colliders[1], &terrain),
-            ];
+        }
+        for k in 0..3 {
+            // Body k upright with its lowest point 0.1 m below the flat
+            // ground between the flags (0.99 of the helipad height:
+            // gymnasium smooths with 0.33); the others far above.
+            let e = env.dynamics_mut().episode.as_mut().unwrap();
+            let x = 0.5 * (e.terrain.helipad_x1 + e.terrain.helipad_x2);
+            let surface = e.terrain.height_at(x);
+            let w = &mut e.world;
+            let bodies = [w.lander, w.legs[0], w.legs[1]];
+            for (j, &h) in bodies.iter().enumerate() {
+                place(w, h, x, 10.0 + j as f64);
+            }
+            place(w, bodies[k], x, 1.0);
+            let c = w.bodies[bodies[k]].colliders()[0];
+            let lowest = f64::from(w.colliders[c].compute_aabb().mins.y);
+            place(w, bodies[k], x, 1.0 - (lowest - (surface - 0.1)));
+            let depths = env.dynamics().ground_penetrations().unwrap();
             for (j, d) in depths.into_iter().enumerate() {
                 let want = if j == k { 0.1 } else { 0.0 };
                 assert!((d - want).abs() < 1e-5, "body {k}: depths {depths:?}");
