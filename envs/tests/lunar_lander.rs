@@ -258,6 +258,10 @@ struct PhysicsStats {
     /// Highest a body's centre got below the terrain line (m; negative
     /// means every centre stayed above it).
     centre_below: f64,
+    /// Widest gap between a leg hinge's two anchors (m).
+    worst_gap: f64,
+    /// Steps ending with a hinge open by more than 0.1 mm.
+    gap_steps: u64,
 }
 
 /// Random actions over many seeds. Panics on a non-finite observation or
@@ -288,6 +292,9 @@ fn random_action_physics(total_steps: u64) -> PhysicsStats {
                 .into_iter()
                 .fold(0.0, f64::max);
             out.worst_joint = out.worst_joint.max(violation);
+            let gap = d.joint_gaps().unwrap().into_iter().fold(0.0, f64::max);
+            out.worst_gap = out.worst_gap.max(gap);
+            out.gap_steps += u64::from(gap > 1e-4);
             let [body, leg0, leg1] = d.ground_penetrations().unwrap();
             let leg = leg0.max(leg1);
             out.leg_deepest = out.leg_deepest.max(leg);
@@ -328,10 +335,14 @@ const LEG_HALF_WIDTH: f64 = 2.0 / 30.0;
 /// terrain line), no leg vertex deeper than `max_leg_depth`, no vertex of the
 /// lander body deeper than `max_body_depth` nor more than 2 cm deep except
 /// in the last two steps of an episode (the body touching the ground is a
-/// crash, which ends the episode), and no body centre more than
-/// `max_centre_below` below the terrain line.
-fn check_physics(stats: &PhysicsStats, max_leg_depth: f64, max_body_depth: f64, max_centre_below: f64) {
+/// crash, which ends the episode), no body centre more than
+/// `max_centre_below` below the terrain line, and hinges opened by rapier's
+/// CCD (see `LunarLander::joint_gaps`) in at most 0.5% of steps, never wider
+/// than `max_gap`.
+fn check_physics(stats: &PhysicsStats, max_leg_depth: f64, max_body_depth: f64, max_centre_below: f64, max_gap: f64) {
     println!("{stats:?}");
+    assert!(stats.gap_steps * 200 < stats.steps, "{stats:?}");
+    assert!(stats.worst_gap < max_gap, "{stats:?}");
     assert!(stats.worst_joint <= JOINT_TOLERANCE, "{stats:?}");
     assert!(stats.leg_deep_steps * 1000 < stats.steps, "{stats:?}");
     assert!(stats.leg_deepest < max_leg_depth, "{stats:?}");
@@ -345,12 +356,13 @@ fn check_physics(stats: &PhysicsStats, max_leg_depth: f64, max_body_depth: f64, 
 /// BENCHMARKS.md, "Physics stability"). Measured (vertex depths below the
 /// terrain line): 9 steps with a leg deeper than 2 cm, at most 0.075 m; the
 /// lander body at most 0.021 m, on its crash; every body centre at least
-/// 0.085 m above the terrain line. Bounds: less than a leg's width, every
-/// centre above.
+/// 0.085 m above the terrain line; 57 steps ending with a hinge open, at
+/// most 0.171 m. Bounds: less than a leg's width, every centre above, a
+/// hinge gap under 0.2 m.
 #[test]
 fn random_actions_stay_physical() {
     let width = 2.0 * LEG_HALF_WIDTH;
-    check_physics(&random_action_physics(20_000), width, width, 0.0);
+    check_physics(&random_action_physics(20_000), width, width, 0.0, 0.2);
 }
 
 /// The 10^6 random steps. Measured (release, vertex depths below the
@@ -358,7 +370,8 @@ fn random_actions_stay_physical() {
 /// (0.07%) with a leg deeper than 2 cm, the deepest leg vertex 0.464 m down
 /// (most of the leg's 0.53 m length), the lander body at most 0.068 m (73
 /// steps deeper than 2 cm, each in the last two steps of a crash),
-/// and a leg's centre once 0.239 m below the terrain line. The legs are a
+/// a leg's centre once 0.239 m below the terrain line, and 2,735 steps
+/// (0.27%) ending with a hinge opened by CCD, at most 0.202 m. The legs are a
 /// real defect against Box2D, which never lets a vertex below the surface
 /// (BENCHMARKS.md, "Physics stability", says where it comes from and what
 /// was tried); the bounds here are the measured extremes rounded up, so a
@@ -366,7 +379,7 @@ fn random_actions_stay_physical() {
 #[test]
 #[ignore = "10^6 steps: run in release with --ignored --nocapture"]
 fn random_actions_stay_physical_one_million_steps() {
-    check_physics(&random_action_physics(1_000_000), 0.5, 0.1, 0.3);
+    check_physics(&random_action_physics(1_000_000), 0.5, 0.1, 0.3, 0.25);
 }
 
 #[test]

@@ -43,9 +43,8 @@
 //! joints with limits, ground edges), friction is combined by geometric mean
 //! and restitution by maximum as in Box2D, and continuous collision detection
 //! is enabled on the lander and legs (Box2D always sweeps dynamic bodies
-//! against static ones). On the legs, multibody links whose poses rapier
-//! recomputes from the joint angles, its motion clamping has no effect: 10^6
-//! random steps without it give the same statistics. Every shape carries
+//! against static ones; rapier 0.36 sweeps every fast body whatever the
+//! flag says). Every shape carries
 //! Box2D's 0.01 m polygon skin.
 //! The legs hang on multibody (joint-space) revolute joints with the
 //! reference angle pybox2d gives them, so the 40 N m motors act with the
@@ -61,12 +60,16 @@
 //! with a ground edge begins, cleared when one ends). See
 //! [`solver_parameters`] for the solver settings.
 //!
-//! Known deviation: on a hard impact a leg can be flung about its hinge at
-//! over 20 m/s within one step, and rapier computes contacts once per step,
-//! so the leg can sweep into the ground between two contact updates (a leg
-//! vertex more than 2 cm down in 0.07% of random-action steps, once 0.46 m;
-//! Box2D keeps every vertex above the surface).
-//! [`LunarLander::ground_penetrations`] measures it.
+//! Known deviation: on a hard impact rapier's CCD stops a fast leg at its
+//! time of impact by moving the leg's pose alone, not the joint angle the
+//! multibody keeps, which opens the leg's hinge (in 0.27% of random-action
+//! steps, by up to 0.20 m); the next step re-poses the leg from the joint
+//! angle, deep in the ground, with no contact to stop it (a leg vertex more
+//! than 2 cm down in 0.07% of random-action steps, once 0.46 m; Box2D keeps
+//! every vertex above the surface). [`LunarLander::joint_gaps`] and
+//! [`LunarLander::ground_penetrations`] measure it; BENCHMARKS.md ("Physics
+//! stability") gives a measured fix that is not applied yet, because it
+//! changes the LunarLander results.
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
@@ -317,6 +320,20 @@ struct World {
 }
 
 impl World {
+    /// The distance (m) between the two ends of leg `k`'s hinge: its anchor
+    /// on the lander and its anchor on the leg, at the bodies' current
+    /// poses. The multibody keeps it zero; a pose moved by anything else
+    /// (CCD's motion clamping) opens it.
+    fn joint_gap(&self, k: usize) -> Option<f64> {
+        let (mb, link) = self.multibody_joints.get(self.joints[k])?;
+        let data = &mb.link(link)?.joint.data;
+        let lander = self.bodies.get(self.lander)?;
+        let leg = self.bodies.get(self.legs[k])?;
+        let a1 = *lander.position() * data.local_anchor1();
+        let a2 = *leg.position() * data.local_anchor2();
+        Some(f64::from((a1 - a2).length()))
+    }
+
     fn step(&mut self) {
         self.pipeline.0.step(
             Vector::new(0.0, self.gravity),
@@ -677,6 +694,15 @@ impl LunarLander {
             w.vertex_depth(w.leg_colliders[0], &e.terrain),
             w.vertex_depth(w.leg_colliders[1], &e.terrain),
         ])
+    }
+
+    /// For each leg, the distance (m) between its hinge's anchor on the
+    /// lander and its anchor on the leg at the current poses, if reset. The
+    /// joint should keep it zero; rapier's CCD opens it on a hard impact
+    /// (see the module docs).
+    pub fn joint_gaps(&self) -> Option<[f64; 2]> {
+        let w = &self.episode.as_ref()?.world;
+        Some([w.joint_gap(0)?, w.joint_gap(1)?])
     }
 
     /// Box2D joint angles of the two legs (leg angle minus lander angle minus
@@ -1174,6 +1200,22 @@ mod tests {
                 assert!((d - want).abs() < 1e-5, "body {k}: depths {depths:?}");
             }
         }
+    }
+
+    #[test]
+    fn joint_gaps_measure_a_leg_moved_off_its_hinge() {
+        let mut env = TaskEnv::new(LunarLander::default());
+        env.reset(Some(3), &ResetOptions::default()).unwrap();
+        let closed = env.dynamics().joint_gaps().unwrap();
+        assert!(closed.iter().all(|&g| g < 1e-5), "{closed:?}");
+        // Moves leg 1's pose alone, as CCD's motion clamping does.
+        let w = &mut env.dynamics_mut().episode.as_mut().unwrap().world;
+        let leg = &mut w.bodies[w.legs[1]];
+        let t = leg.translation();
+        leg.set_translation(t + v(0.03, -0.04), false);
+        let gaps = env.dynamics().joint_gaps().unwrap();
+        assert!(gaps[0] < 1e-5, "{gaps:?}");
+        assert!((gaps[1] - 0.05).abs() < 1e-5, "{gaps:?}");
     }
 
     #[test]
