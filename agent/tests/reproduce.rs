@@ -471,28 +471,30 @@ fn score_regressions() {
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
     // Thresholds: the numbers measured by this test on 2026-12-13 (seed 0,
     // 1,000 updates, 10 evaluation episodes; printed above; LunarLander with
-    // the gamma-0.995 expert shipped that day), each with a
+    // the gamma-0.995 expert shipped that day, and its crashing runs
+    // measured again on 2026-12-14 once a step that ends unphysical is re-run
+    // in finer rapier steps: random, BC+IRMv1 and IBC moved), each with a
     // margin for floating-point differences between machines. The runs are
     // deterministic, so on one machine they reproduce exactly.
     //
     // The shipped experts near the paper's (measured 500.00, -82.10, 266.71;
     // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
-    // -395.00).
+    // -210.55).
     assert!(get(cp, "expert", plain) >= 495.0);
     assert!(get(ac, "expert", plain) >= -100.0);
     assert!(get(ll, "expert", plain) >= 230.0);
     assert!(get(cp, "random", plain) <= 40.0);
     assert!(get(ac, "random", plain) <= -450.0);
-    assert!(get(ll, "random", plain) <= -200.0);
+    assert!(get(ll, "random", plain) <= -150.0);
     // The oracle (BC on the plain task) near the expert on CartPole
     // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
     // On LunarLander 1,000 updates on 8 trajectories are not enough: it
     // measured -20.28, normalized (R - R_random) / (R_expert - R_random) =
-    // 0.57, so only "well above random" is asserted there.
+    // 0.399, so only "well above random" is asserted there.
     assert!(get(cp, "bc-plain", plain) >= 475.0);
     assert!(get(ac, "bc-plain", plain) >= -100.0);
     let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
-    assert!(norm(ll, get(ll, "bc-plain", plain)) >= 0.4);
+    assert!(norm(ll, get(ll, "bc-plain", plain)) >= 0.3);
     // BC degraded in the unseen environment of CartPole: 471.20 in the
     // training envs (442.40, 500.00), 10.60 in env 3.
     assert!(get(cp, "bc", training) >= 400.0);
@@ -503,7 +505,7 @@ fn score_regressions() {
     // BC in its training envs, -244.86 and -228.60 against 229.20 and
     // 171.53, at this budget); Acrobot oracle -84.80 > BC -102.60. (Measured
     // but not asserted: Acrobot BC+IRMv1 -92.20, CCIL -97.40, too close at
-    // 10 episodes; LunarLander BC+IRMv1 -462.44; CartPole BC+IRMv1 32.80,
+    // 10 episodes; LunarLander BC+IRMv1 -216.96; CartPole BC+IRMv1 32.80,
     // which also collapses in its training envs, 48.10 and 33.10, as
     // README's CartPole table shows at 10k updates. With the two earlier
     // LunarLander experts' demonstrations BC+IRMv1 and CCIL were once ahead
@@ -515,7 +517,7 @@ fn score_regressions() {
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // -254.87 / -325.07 in training and -157.27 in env 3, far below BC's
+    // -254.87 / -325.07 in training and -161.27 in env 3, far below BC's
     // 117.03 (with the previous expert's demonstrations IBC was far above
     // BC there, 212.10 against -57.09). The orderings asserted are those two
     // wide gaps, whichever way they go.

@@ -327,9 +327,6 @@ fn random_action_physics(total_steps: u64) -> PhysicsStats {
 /// Measured here: at most 0.14 rad over 20,000 steps.
 const JOINT_TOLERANCE: f64 = 0.25;
 
-/// Half-width of a leg (m).
-const LEG_HALF_WIDTH: f64 = 2.0 / 30.0;
-
 /// Checks a run: no joint far past its limit, legs sinking into the ground
 /// rare (at most 0.1% of steps with a vertex more than 2 cm below the
 /// terrain line), no leg vertex deeper than `max_leg_depth`, no vertex of the
@@ -351,35 +348,30 @@ fn check_physics(stats: &PhysicsStats, max_leg_depth: f64, max_body_depth: f64, 
     assert!(stats.centre_below < max_centre_below, "{stats:?}");
 }
 
-/// 20,000 random steps (40 s of play per seed). A shape may sink into the
-/// ground on a hard impact (Box2D keeps every vertex above the surface; see
-/// BENCHMARKS.md, "Physics stability"). Measured (vertex depths below the
-/// terrain line): 9 steps with a leg deeper than 2 cm, at most 0.075 m; the
-/// lander body at most 0.021 m, on its crash; every body centre at least
-/// 0.085 m above the terrain line; 57 steps ending with a hinge open, at
-/// most 0.171 m. Bounds: less than a leg's width, every centre above, a
-/// hinge gap under 0.2 m.
+/// 20,000 random steps (40 s of play per seed). Measured (vertex depths
+/// below the terrain line): no leg deeper than 0.013 m, the lander body at
+/// most 0.016 m, every body centre at least 0.083 m above the terrain line,
+/// hinges open by at most 2e-6 m. Bounds: no vertex deeper than the 2 cm at
+/// which a step is re-run in finer rapier steps, every centre above, every
+/// hinge closed.
 #[test]
 fn random_actions_stay_physical() {
-    let width = 2.0 * LEG_HALF_WIDTH;
-    check_physics(&random_action_physics(20_000), width, width, 0.0, 0.2);
+    check_physics(&random_action_physics(20_000), 0.02, 0.02, 0.0, 1e-4);
 }
 
 /// The 10^6 random steps. Measured (release, vertex depths below the
-/// terrain line): no NaN, joints at most 0.19 rad past a limit, 673 steps
-/// (0.07%) with a leg deeper than 2 cm, the deepest leg vertex 0.464 m down
-/// (most of the leg's 0.53 m length), the lander body at most 0.068 m (73
-/// steps deeper than 2 cm, each in the last two steps of a crash),
-/// a leg's centre once 0.239 m below the terrain line, and 2,735 steps
-/// (0.27%) ending with a hinge opened by CCD, at most 0.202 m. The legs are a
-/// real defect against Box2D, which never lets a vertex below the surface
-/// (BENCHMARKS.md, "Physics stability", says where it comes from and what
-/// was tried); the bounds here are the measured extremes rounded up, so a
-/// regression shows.
+/// terrain line): no NaN, joints at most 0.11 rad past a limit, hinges open
+/// by at most 2e-6 m, 11 steps with a leg deeper than 2 cm (the re-runs in
+/// finer rapier steps fix all others: six are 2.0-4.8 cm deep, five are
+/// one leg that came round the terrain's open left end), the deepest leg
+/// vertex once 0.523 m below the terrain line (that leg), the lander body
+/// at most 0.020 m, and a leg's centre once 0.270 m below the line. Box2D never lets a vertex below the surface
+/// (BENCHMARKS.md, "Physics stability"); the bounds are the measured
+/// extremes rounded up, so a regression shows.
 #[test]
 #[ignore = "10^6 steps: run in release with --ignored --nocapture"]
 fn random_actions_stay_physical_one_million_steps() {
-    check_physics(&random_action_physics(1_000_000), 0.5, 0.1, 0.3, 0.25);
+    check_physics(&random_action_physics(1_000_000), 0.55, 0.03, 0.3, 1e-4);
 }
 
 #[test]

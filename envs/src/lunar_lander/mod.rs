@@ -60,16 +60,23 @@
 //! with a ground edge begins, cleared when one ends). See
 //! [`solver_parameters`] for the solver settings.
 //!
-//! Known deviation: on a hard impact rapier's CCD stops a fast leg at its
-//! time of impact by moving the leg's pose alone, not the joint angle the
-//! multibody keeps, which opens the leg's hinge (in 0.27% of random-action
-//! steps, by up to 0.20 m); the next step re-poses the leg from the joint
-//! angle, deep in the ground, with no contact to stop it (a leg vertex more
-//! than 2 cm down in 0.07% of random-action steps, once 0.46 m; Box2D keeps
-//! every vertex above the surface). [`LunarLander::joint_gaps`] and
-//! [`LunarLander::ground_penetrations`] measure it; BENCHMARKS.md ("Physics
-//! stability") gives a measured fix that is not applied yet, because it
-//! changes the LunarLander results.
+//! Rapier's CCD stops a fast leg at its time of impact by moving the leg's
+//! pose alone, not the joint angle the multibody keeps, so the next step
+//! would re-pose the leg from that angle deep in the ground (without the
+//! fix below: a vertex more than 2 cm down in 0.07% of random-action steps,
+//! once 0.46 m). A step whose outcome has a vertex more than 2 cm below the
+//! terrain line or a hinge opened is therefore run again from the same
+//! state in 4, 16 or 64 shorter rapier steps, where contacts stop the leg
+//! (see `World::simulate_step`); steps that come out physical are not
+//! changed. The copy of the world kept for a re-run is made only before a
+//! step that may reach the ground, and it allocates.
+//!
+//! Known deviation: a few steps stay deep after the finest re-run (11 of
+//! 10^6 random-action steps have a leg vertex more than 2 cm below the
+//! terrain line: six 2.0-4.8 cm, and five of one leg that came round the
+//! terrain's open left end, up to 0.52 m; Box2D keeps every vertex above
+//! the surface). [`LunarLander::ground_penetrations`] and
+//! [`LunarLander::joint_gaps`] measure it.
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
@@ -170,6 +177,20 @@ const MOTOR_DAMPING: f32 = 1.0e4;
 /// random-action steps, with it in 0.07% (BENCHMARKS.md, "Physics
 /// stability").
 const SOFT_CCD_PREDICTION: f32 = 0.5;
+/// Finer rapier steps per env step, tried in turn for a step whose outcome
+/// is not physical (see `World::simulate_step`). Measured over 10^6 random steps
+/// (BENCHMARKS.md, "Physics stability"): 2,618 steps re-run, 11 of them
+/// still with a leg more than 2 cm deep after the finest.
+const REDO_PASSES: [usize; 3] = [4, 16, 64];
+/// Clearance (m) above the terrain line within which a vertex is near the
+/// ground whatever its speed (`World::may_reach_ground`): a resting leg sits
+/// at its skins, 0.02 m.
+const NEAR_GROUND: f64 = 0.05;
+/// Depth (m) below the terrain line of a vertex that makes a step be re-run.
+const REDO_DEPTH: f64 = 0.02;
+/// Gap (m) between a hinge's two anchors that makes a step be re-run (the
+/// multibody keeps it below a micrometre).
+const JOINT_GAP_TOLERANCE: f64 = 1.0e-4;
 /// Distance (rad) from a leg's inner joint limit within which the motor
 /// holds the leg instead of driving it (see `World::set_leg_motors`).
 const LIMIT_TOLERANCE: f64 = 0.005;
@@ -317,9 +338,104 @@ struct World {
     ground: Vec<ColliderHandle>,
     /// The legs' joints.
     joints: [MultibodyJointHandle; 2],
+    /// Tests only: one rapier step per env step, never re-run, to compare
+    /// with what [`World::simulate_step`] does.
+    #[cfg(test)]
+    #[serde(skip)]
+    single_pass: bool,
 }
 
 impl World {
+    /// The physics of one env step: a rapier step of `1 / FPS` s with the
+    /// leg motors set, re-run from the same state in finer rapier steps
+    /// (each of [`REDO_PASSES`] in turn) while its outcome is not physical
+    /// ([`World::is_physical`]).
+    ///
+    /// Why: on a hard impact rapier's CCD stops a fast leg at its time of
+    /// impact by moving the leg's pose alone, not the joint angle the
+    /// multibody keeps; the next step re-poses the leg from that angle, deep
+    /// in the ground, with no contact to push it out. Shorter rapier steps
+    /// let the contacts, recomputed at every one, stop the leg instead, as
+    /// Box2D's sub-stepping at the time of impact does. Steps that were
+    /// physical the first time are not touched, so the backup is the only
+    /// cost on them.
+    fn simulate_step(&mut self, terrain: &Terrain) {
+        #[cfg(test)]
+        if self.single_pass {
+            self.run(1);
+            return;
+        }
+        if !self.may_reach_ground(terrain) {
+            self.run(1);
+            return;
+        }
+        let backup = self.clone();
+        self.run(1);
+        for passes in REDO_PASSES {
+            if self.is_physical(terrain) {
+                return;
+            }
+            *self = backup.clone();
+            self.run(passes);
+        }
+    }
+
+    /// Whether a vertex of the lander or a leg could reach the terrain line
+    /// in this step: one that moving on at twice its current speed, in any
+    /// direction, would come within [`NEAR_GROUND`] of it. Only such a step
+    /// can end deep in the ground or with a leg clamped by CCD, so only such
+    /// a step needs a backup (a clone of the world, the one allocation of a
+    /// step). The height above the line is turned into a lower bound on the
+    /// distance to it with the terrain's steepest slope, since a leg can hit
+    /// a steep chunk from the side.
+    fn may_reach_ground(&self, terrain: &Terrain) -> bool {
+        let dt = f64::from(self.params.dt);
+        let slope = terrain.steepest_slope();
+        let to_distance = 1.0 / (1.0 + slope * slope).sqrt();
+        [
+            (self.lander, self.lander_collider),
+            (self.legs[0], self.leg_colliders[0]),
+            (self.legs[1], self.leg_colliders[1]),
+        ]
+        .into_iter()
+        .any(|(body, collider)| {
+            let (Some(rb), Some(co)) = (self.bodies.get(body), self.colliders.get(collider)) else {
+                return false;
+            };
+            let (com, linvel, angvel) = (rb.center_of_mass(), rb.linvel(), f64::from(rb.angvel()));
+            let pose = co.position();
+            shape_vertices(co.shape(), |p| {
+                let q = pose * p;
+                let (x, y) = (f64::from(q.x), f64::from(q.y));
+                let r = q - com;
+                let speed = f64::from((linvel + v(-angvel * f64::from(r.y), angvel * f64::from(r.x))).length());
+                (y - terrain.height_at(x)) * to_distance < 2.0 * speed * dt + NEAR_GROUND
+            })
+        })
+    }
+
+    /// `passes` rapier steps of `1 / (FPS passes)` s, the leg motors set
+    /// before each.
+    fn run(&mut self, passes: usize) {
+        let dt = self.params.dt;
+        self.params.dt = dt / passes as f32;
+        for _ in 0..passes {
+            self.set_leg_motors();
+            self.step();
+        }
+        self.params.dt = dt;
+    }
+
+    /// No vertex deeper than [`REDO_DEPTH`] below the terrain line and each
+    /// leg on its hinge (within [`JOINT_GAP_TOLERANCE`]).
+    fn is_physical(&self, terrain: &Terrain) -> bool {
+        let deep = [self.lander_collider, self.leg_colliders[0], self.leg_colliders[1]]
+            .into_iter()
+            .any(|c| self.vertex_depth(c, terrain) > REDO_DEPTH);
+        let loose = (0..2).any(|k| self.joint_gap(k).is_some_and(|g| g > JOINT_GAP_TOLERANCE));
+        !deep && !loose
+    }
+
     /// The distance (m) between the two ends of leg `k`'s hinge: its anchor
     /// on the lander and its anchor on the leg, at the bodies' current
     /// poses. The multibody keeps it zero; a pose moved by anything else
@@ -362,25 +478,15 @@ impl World {
             return 0.0;
         };
         let pose = co.position();
-        let shape = co.shape();
-        let corners;
-        let local: &[Vector] = if let Some(c) = shape.as_cuboid() {
-            let h = c.half_extents;
-            corners = [v(-1.0, -1.0) * h, v(1.0, -1.0) * h, v(1.0, 1.0) * h, v(-1.0, 1.0) * h];
-            &corners
-        } else if let Some(p) = shape.as_convex_polygon() {
-            p.points()
-        } else {
-            &[]
-        };
         let mut depth = 0.0f64;
-        for &p in local {
+        shape_vertices(co.shape(), |p| {
             let q = pose * p;
             let (x, y) = (f64::from(q.x), f64::from(q.y));
             if (0.0..=W).contains(&x) {
                 depth = depth.max(terrain.height_at(x) - y);
             }
-        }
+            false
+        });
         depth
     }
 
@@ -499,6 +605,14 @@ impl Terrain {
         }
         self.smooth_y[last]
     }
+
+    /// The steepest |slope| of the terrain line: a point `c` above the line
+    /// is at least `c / sqrt(1 + slope^2)` from it.
+    pub fn steepest_slope(&self) -> f64 {
+        (0..CHUNKS - 1)
+            .map(|i| ((self.smooth_y[i + 1] - self.smooth_y[i]) / (self.chunk_x[i + 1] - self.chunk_x[i])).abs())
+            .fold(0.0, f64::max)
+    }
 }
 
 /// Engine firing of the last step, for drawing flames: impulse point (m) and
@@ -606,6 +720,21 @@ fn fixture(shape: ColliderBuilder, density: f32, friction: f32, groups: Interact
         .friction_combine_rule(CoefficientCombineRule::GeometricMean)
         .restitution_combine_rule(CoefficientCombineRule::Max)
         .collision_groups(groups)
+}
+
+/// Calls `f` on each vertex (in the shape's frame) of a cuboid or convex
+/// polygon until it returns true; returns whether it did.
+fn shape_vertices(shape: &dyn Shape, mut f: impl FnMut(Vector) -> bool) -> bool {
+    if let Some(c) = shape.as_cuboid() {
+        let h = c.half_extents;
+        [v(-1.0, -1.0) * h, v(1.0, -1.0) * h, v(1.0, 1.0) * h, v(-1.0, 1.0) * h]
+            .into_iter()
+            .any(f)
+    } else if let Some(p) = shape.as_convex_polygon() {
+        p.points().iter().any(|&q| f(q))
+    } else {
+        false
+    }
 }
 
 /// The reference angle of leg `k`'s joint: its initial angle relative to the
@@ -869,6 +998,8 @@ impl LunarLander {
             leg_colliders,
             ground,
             joints,
+            #[cfg(test)]
+            single_pass: false,
         };
         Ok(Episode {
             world,
@@ -958,8 +1089,7 @@ impl LunarLander {
         }
         // A sleeping Box2D island is not simulated.
         if e.awake {
-            w.set_leg_motors();
-            w.step();
+            e.world.simulate_step(&e.terrain);
             Self::after_physics(e);
         }
         Self::finish(e, eng)
@@ -1216,6 +1346,53 @@ mod tests {
         let gaps = env.dynamics().joint_gaps().unwrap();
         assert!(gaps[0] < 1e-5, "{gaps:?}");
         assert!((gaps[1] - 0.05).abs() < 1e-5, "{gaps:?}");
+    }
+
+    /// Where one rapier step ends unphysical (a hinge opened by CCD or a
+    /// vertex more than 2 cm deep), `World::simulate_step`'s finer re-run
+    /// ends physical; everywhere else it is that one rapier step, bit for
+    /// bit. Random play, each step also taken by a copy of the env that runs
+    /// a single rapier step.
+    #[test]
+    fn unphysical_steps_are_rerun_in_finer_steps() {
+        let mut env = TaskEnv::new(LunarLander::default());
+        let mut rng = Pcg64::from_seed(7);
+        let (mut events, mut steps) = (0, 0);
+        let gap_and_depth = |d: &LunarLander| {
+            let gap = d.joint_gaps().unwrap().into_iter().fold(0.0, f64::max);
+            let depth = d.ground_penetrations().unwrap().into_iter().fold(0.0, f64::max);
+            (gap, depth)
+        };
+        for seed in 0.. {
+            if events >= 3 {
+                break;
+            }
+            assert!(seed < 400, "only {events} unphysical single steps in {steps} steps");
+            env.reset(Some(seed), &ResetOptions::default()).unwrap();
+            loop {
+                let a = rng.integers(0, 4);
+                let mut single = env.clone();
+                single.dynamics_mut().episode.as_mut().unwrap().world.single_pass = true;
+                let plain = single.step(Action::Discrete(a)).unwrap().obs.to_vec();
+                let st = env.step(Action::Discrete(a)).unwrap();
+                let (obs, done) = (st.obs.to_vec(), st.terminated || st.truncated);
+                steps += 1;
+                let (gap, depth) = gap_and_depth(single.dynamics());
+                if gap > JOINT_GAP_TOLERANCE || depth > REDO_DEPTH {
+                    events += 1;
+                    let (gap, depth) = gap_and_depth(env.dynamics());
+                    assert!(
+                        gap <= JOINT_GAP_TOLERANCE && depth <= REDO_DEPTH,
+                        "seed {seed}: {gap} {depth}"
+                    );
+                } else {
+                    assert_eq!(obs, plain, "seed {seed}: a physical step changed");
+                }
+                if done {
+                    break;
+                }
+            }
+        }
     }
 
     #[test]
