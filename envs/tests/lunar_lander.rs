@@ -365,9 +365,10 @@ fn random_actions_stay_physical() {
 /// finer rapier steps fix all others: six are 2.0-4.8 cm deep, five are
 /// one leg that came round the terrain's open left end), the deepest leg
 /// vertex once 0.523 m below the terrain line (that leg), the lander body
-/// at most 0.020 m, and a leg's centre once 0.270 m below the line. Box2D never lets a vertex below the surface
-/// (BENCHMARKS.md, "Physics stability"); the bounds are the measured
-/// extremes rounded up, so a regression shows.
+/// at most 0.020 m, and a leg's centre once 0.270 m below the line. Box2D
+/// never lets a vertex below the surface (BENCHMARKS.md, "Physics
+/// stability"); the bounds are the measured extremes rounded up, so a
+/// regression shows.
 #[test]
 #[ignore = "10^6 steps: run in release with --ignored --nocapture"]
 fn random_actions_stay_physical_one_million_steps() {

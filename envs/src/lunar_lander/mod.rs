@@ -429,11 +429,14 @@ impl World {
     /// No vertex deeper than [`REDO_DEPTH`] below the terrain line and each
     /// leg on its hinge (within [`JOINT_GAP_TOLERANCE`]).
     fn is_physical(&self, terrain: &Terrain) -> bool {
-        let deep = [self.lander_collider, self.leg_colliders[0], self.leg_colliders[1]]
-            .into_iter()
-            .any(|c| self.vertex_depth(c, terrain) > REDO_DEPTH);
+        let deep = self.ground_penetrations(terrain).into_iter().any(|d| d > REDO_DEPTH);
         let loose = (0..2).any(|k| self.joint_gap(k).is_some_and(|g| g > JOINT_GAP_TOLERANCE));
         !deep && !loose
+    }
+
+    /// [`World::vertex_depth`] of the lander body, `legs[0]` and `legs[1]`.
+    fn ground_penetrations(&self, terrain: &Terrain) -> [f64; 3] {
+        [self.lander_collider, self.leg_colliders[0], self.leg_colliders[1]].map(|c| self.vertex_depth(c, terrain))
     }
 
     /// The distance (m) between the two ends of leg `k`'s hinge: its anchor
@@ -817,12 +820,7 @@ impl LunarLander {
     /// diagnostic: gymnasium's Box2D keeps every vertex above the surface.
     pub fn ground_penetrations(&self) -> Option<[f64; 3]> {
         let e = self.episode.as_ref()?;
-        let w = &e.world;
-        Some([
-            w.vertex_depth(w.lander_collider, &e.terrain),
-            w.vertex_depth(w.leg_colliders[0], &e.terrain),
-            w.vertex_depth(w.leg_colliders[1], &e.terrain),
-        ])
+        Some(e.world.ground_penetrations(&e.terrain))
     }
 
     /// For each leg, the distance (m) between its hinge's anchor on the
