@@ -89,6 +89,11 @@ fn parse_spec(
     if let Some(json) = lunar_lander {
         spec.lunar_lander = serde_json::from_str::<LunarLanderConfig>(json)
             .map_err(|e| PyValueError::new_err(format!("invalid LunarLander arguments: {e}")))?;
+        // The caller's kwargs override the registered ones, as in gymnasium:
+        // LunarLanderContinuous-v3 with continuous=False is the discrete task.
+        if spec.task == Task::LunarLanderContinuous && !spec.lunar_lander.continuous {
+            spec.task = Task::LunarLander;
+        }
     }
     spec.max_episode_steps = max_episode_steps;
     if let Some(e) = env_index {
@@ -623,6 +628,14 @@ impl PyVectorEnv {
                 Ok(()) => {}
                 Err(EnvError::InvalidAction { .. }) | Err(EnvError::BatchShape { .. }) => {
                     return Err(invalid_action(actions));
+                }
+                // What SyncVectorEnv raises (its envs' OrderEnforcing).
+                Err(EnvError::ResetNeeded) => {
+                    return Err(gym_error(
+                        py,
+                        "ResetNeeded",
+                        "Cannot call env.step() before calling env.reset()".into(),
+                    ));
                 }
                 Err(e) => return Err(to_py_err(py, e)),
             }

@@ -175,11 +175,28 @@ impl EnvSpec {
         })
     }
 
-    /// The injection of this spec's environment, if any.
+    /// The id of the dynamics this spec builds ([`Dynamics::id`]): the
+    /// task's, except that LunarLander with continuous actions is
+    /// `LunarLanderContinuous-v3` whichever LunarLander id the spec names, as
+    /// in gymnasium, where the two are the same environment.
+    pub fn dynamics_id(&self) -> &'static str {
+        match self.task {
+            Task::LunarLander | Task::LunarLanderContinuous if self.lunar_lander_config().continuous => {
+                Task::LunarLanderContinuous.id()
+            }
+            Task::LunarLander | Task::LunarLanderContinuous => Task::LunarLander.id(),
+            task => task.id(),
+        }
+    }
+
+    /// The injection of this spec's environment, if any: the one the
+    /// environments [`make`] and [`make_vec`] build apply (its unseen mixing
+    /// is drawn for [`EnvSpec::dynamics_id`]).
     pub fn injection(&self) -> Result<Option<SpuriousInjection>, EnvError> {
         let Some(e) = self.env_index else { return Ok(None) };
         let actions = self.action_space()?;
-        SpuriousInjection::with_action_space(self.task.id(), self.task.obs_dim(), &actions, e, &self.spurious).map(Some)
+        SpuriousInjection::with_action_space(self.dynamics_id(), self.task.obs_dim(), &actions, e, &self.spurious)
+            .map(Some)
     }
 }
 

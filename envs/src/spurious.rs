@@ -182,29 +182,34 @@ impl SpuriousConfig {
                 "num_spurious ({k}) exceeds the number of source dims ({d}): unseen environments mix with orthonormal columns"
             )));
         }
-        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+        // Observations are float32: a value past its range would read inf.
+        if !(self.noise_std >= 0.0 && self.noise_std <= F32_MAX) {
             return Err(EnvError::InvalidConfig(format!(
-                "noise_std must be finite and non-negative, got {}",
+                "noise_std must be finite (as a float32) and non-negative, got {}",
                 self.noise_std
             )));
         }
         for (e, m) in self.train_mixing.iter().enumerate().filter(|_| k > 0) {
             if m.len() != d * k {
                 return Err(EnvError::InvalidConfig(format!(
-                    "train_mixing[{e}] has {} entries, expected {d} x {k} = {}",
+                    "train_mixing[{e}] has {} entries, expected len(source_dims) x num_spurious = {d} x {k} = {} \
+                     (the default matrices are 3 x 3: other shapes need their own train_mixing)",
                     m.len(),
                     d * k
                 )));
             }
-            if m.iter().any(|v| !v.is_finite()) {
+            if m.iter().any(|v| !v.is_finite() || v.abs() > F32_MAX) {
                 return Err(EnvError::InvalidConfig(format!(
-                    "train_mixing[{e}] has a non-finite entry"
+                    "train_mixing[{e}] has a non-finite entry (or one past the float32 range)"
                 )));
             }
         }
         Ok(())
     }
 }
+
+/// The largest finite float32, as f64.
+const F32_MAX: f64 = f32::MAX as f64;
 
 /// FNV-1a, a stable 64-bit hash of the task id (std's hasher is not stable
 /// across releases).

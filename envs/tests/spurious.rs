@@ -132,6 +132,15 @@ fn inconsistent_configs_are_rejected() {
             train_mixing: vec![vec![f64::INFINITY; 9]],
             ..SpuriousConfig::default()
         },
+        // Finite in f64, infinite once the observation is float32.
+        SpuriousConfig {
+            noise_std: 1e300,
+            ..SpuriousConfig::default()
+        },
+        SpuriousConfig {
+            train_mixing: vec![vec![1e300; 9]],
+            ..SpuriousConfig::default()
+        },
     ];
     for cfg in bad {
         let r = Spurious::new(TaskEnv::new(CartPole::default()), 0, &cfg);
@@ -164,4 +173,49 @@ fn config_round_trips_through_json() {
     let js = serde_json::to_string(&cfg).unwrap();
     assert_eq!(serde_json::from_str::<SpuriousConfig>(&js).unwrap(), cfg);
     assert!(serde_json::from_str::<SpuriousConfig>(r#"{"nosie_std": 1}"#).is_err());
+}
+
+/// LunarLander-v3 with `continuous` set is LunarLanderContinuous-v3 (as in
+/// gymnasium): the spec's injection, the single env and the vector env all
+/// use that task's unseen mixing.
+#[test]
+fn lunar_lander_with_continuous_actions_injects_as_lunar_lander_continuous() {
+    use ibc_envs::vector::VectorConfig;
+    use ibc_envs::{EnvSpec, Seed, Task, make, make_vec};
+    let mut spec = EnvSpec::new(Task::LunarLander).with_env_index(3);
+    spec.lunar_lander.continuous = true;
+    spec.spurious.noise_std = 0.0;
+    let mut named = EnvSpec::new(Task::LunarLanderContinuous).with_env_index(3);
+    named.spurious.noise_std = 0.0;
+    assert_eq!(spec.dynamics_id(), "LunarLanderContinuous-v3");
+    let mixing = spec.injection().unwrap().unwrap().mixing;
+    assert_eq!(mixing, named.injection().unwrap().unwrap().mixing);
+    let discrete = EnvSpec::new(Task::LunarLander).with_env_index(3);
+    assert_ne!(mixing, discrete.injection().unwrap().unwrap().mixing);
+
+    let single = make(&spec)
+        .unwrap()
+        .reset(Some(0), &ResetOptions::default())
+        .unwrap()
+        .0
+        .to_vec();
+    let config = VectorConfig {
+        num_envs: 1,
+        ..VectorConfig::default()
+    };
+    let mut vec = make_vec(&spec, config).unwrap();
+    vec.reset_with_seeds(&[Some(Seed::from(0u64))], &ResetOptions::default())
+        .unwrap();
+    assert_eq!(vec.obs(), &single[..]);
+    // x = s[source_dims] M: the reported matrix is the applied one.
+    let inj = spec.injection().unwrap().unwrap();
+    for j in 0..inj.num_spurious {
+        let x: f64 = inj
+            .source_dims
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| f64::from(single[d]) * mixing[i * inj.num_spurious + j])
+            .sum();
+        assert_abs_diff_eq!(f64::from(single[8 + j]), x, epsilon = 1e-5);
+    }
 }

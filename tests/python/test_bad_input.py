@@ -184,13 +184,6 @@ def test_cartpole_vector_bool_actions_accepted_like_gymnasium():
         assert np.array_equal(ra[k], rb[k])
 
 
-def test_vector_step_before_reset(task):
-    v = gym.make_vec(ibc(task), num_envs=3)
-    _raises_exactly(AssertionError, v.step, np.zeros(3, dtype=np.int64))
-    obs, _ = v.reset(seed=0)
-    assert obs.shape[0] == 3
-
-
 def test_vector_after_close(task):
     v = gym.make_vec(ibc(task), num_envs=3)
     v.reset(seed=0)
@@ -209,7 +202,8 @@ def test_vector_bad_constructor_arguments(task):
     _raises_exactly(ValueError, gym.make_vec, ibc(task), num_envs=0)
     v = gym.make_vec(ibc(task), num_envs=2)
     _raises_exactly(gym.error.Error, v.reset, seed=-1)
-    _raises_exactly(ValueError, v.reset, seed=[1, 2, 3])
+    # A list of the wrong length (CartPole's shared generator takes no list at all).
+    _raises_exactly(gym.error.Error if task == "CartPole-v1" else ValueError, v.reset, seed=[1, 2, 3])
     _raises_exactly(ValueError, v.reset, seed=0, options={"low": 1.0, "high": 0.0})
     _raises_exactly(ValueError, v.reset, seed=0, options={"low": "abc"})
 
@@ -404,3 +398,106 @@ def test_no_input_crashes_or_panics():
     odd = {k: v for k, v in kinds.items() if v != "ok" and not v.startswith(allowed)}
     assert odd == {}, odd
     assert kinds["CartPole-v1 vec-ok"] == "ok" and kinds["Acrobot-v1 vec-ok"] == "ok"
+
+
+# -- kwargs of another task, subclasses, seeds of a shared generator ------------
+
+
+OTHER_TASK_KWARGS = {
+    "CartPole-v1": {"lunar_lander": '{"continuous": true}'},
+    "Acrobot-v1": {"sutton_barto_reward": True, "lunar_lander": "{}"},
+    "LunarLander-v3": {"sutton_barto_reward": False},
+}
+
+
+@pytest.mark.parametrize("task_id", sorted(OTHER_TASK_KWARGS))
+def test_another_tasks_kwargs_raise_type_error(task_id):
+    for key, value in OTHER_TASK_KWARGS[task_id].items():
+        exc = _raises_exactly(TypeError, gym.make, ibc(task_id), **{key: value})
+        assert key in str(exc)
+        exc = _raises_exactly(TypeError, gym.make_vec, ibc(task_id), num_envs=2, **{key: value})
+        assert key in str(exc)
+    # The reference: Acrobot takes no sutton_barto_reward either.
+    with pytest.raises(TypeError, match="sutton_barto_reward"):
+        gym.make("Acrobot-v1", sutton_barto_reward=True)
+
+
+def test_subclass_step_overrides_are_called(task):
+    single_cls = type(gym.make(ibc(task)).unwrapped)
+    vector_cls = type(gym.make_vec(ibc(task), num_envs=2))
+
+    class Scaled(single_cls):
+        def step(self, action):
+            obs, r, term, trunc, info = super().step(action)
+            return obs, 10 * r, term, trunc, {"scaled": True}
+
+    class ScaledVec(vector_cls):
+        def step(self, actions):
+            obs, r, term, trunc, info = super().step(actions)
+            return obs, 10 * r, term, trunc, {"scaled": True}
+
+    env, plain = Scaled(), single_cls()
+    env.reset(seed=0)
+    plain.reset(seed=0)
+    out, ref = env.step(0), plain.step(0)
+    assert out[1] == 10 * ref[1] and out[4] == {"scaled": True}
+    vec, vplain = ScaledVec(num_envs=2), vector_cls(num_envs=2)
+    vec.reset(seed=0)
+    vplain.reset(seed=0)
+    acts = np.zeros(2, dtype=np.int64)
+    out, ref = vec.step(acts), vplain.step(acts)
+    assert np.array_equal(out[1], 10 * ref[1]) and out[4] == {"scaled": True}
+
+
+def test_vector_step_before_reset_raises_reset_needed_as_sync_vector_env(task):
+    v = gym.make_vec(ibc(task), num_envs=3)
+    _raises_exactly(gym.error.ResetNeeded, v.step, np.zeros(3, dtype=np.int64))
+    ref = gym.make_vec(task, num_envs=3, vectorization_mode="sync")
+    with pytest.raises(gym.error.ResetNeeded):
+        ref.step(np.zeros(3, dtype=np.int64))
+    # Reading np_random does not reset the copies (gymnasium's VectorEnv
+    # makes a generator from OS entropy).
+    assert isinstance(v.np_random, np.random.Generator)
+    _raises_exactly(gym.error.ResetNeeded, v.step, np.zeros(3, dtype=np.int64))
+    obs, _ = v.reset(seed=0)
+    assert obs.shape[0] == 3
+
+
+def test_shared_generator_vector_env_rejects_seed_lists_as_gymnasium():
+    """CartPole's default vector env has one batch generator, like gymnasium's
+    CartPoleVectorEnv, which takes one seed: a list raises there too."""
+    v = gym.make_vec(ibc("CartPole-v1"), num_envs=3)
+    exc = _raises_exactly(gym.error.Error, v.reset, seed=[0, 1, 2])
+    ref = gym.make_vec("CartPole-v1", num_envs=3)
+    with pytest.raises(gym.error.Error) as theirs:
+        ref.reset(seed=[0, 1, 2])
+    assert str(exc) == str(theirs.value)
+    # Per-env copies take a list, as SyncVectorEnv.
+    v = gym.make_vec(ibc("CartPole-v1"), num_envs=3, rng_mode="per_env")
+    a = v.reset(seed=[0, 1, 2])[0]
+    b = v.reset(seed=[0, 5, 2])[0]
+    assert np.array_equal(a[0], b[0]) and not np.array_equal(a[1], b[1])
+
+
+def test_injection_kwargs_out_of_range_raise_value_or_type_error():
+    make = gym.make
+    cp = ibc("CartPole-v1")
+    _raises_exactly(ValueError, make, cp, env_index=2**63)
+    _raises_exactly(ValueError, make, cp, env_index=2**32)
+    exc = _raises_exactly(ValueError, make, cp, env_index=1, train_mixing=[np.eye(3), [[np.nan, 0, 0], [0, 1, 0], [0, 0, 1]]])
+    assert "non-finite" in str(exc)
+    _raises_exactly(ValueError, make, cp, env_index=1, train_mixing=[np.eye(3), np.full((3, 3), 1e300)])
+    _raises_exactly(ValueError, make, cp, env_index=1, noise_std=1e300)
+    _raises_exactly(TypeError, make, cp, env_index=1, source_dims=[1.5, 2.7, 3.9])
+    exc = _raises_exactly(ValueError, make, cp, env_index=0, num_spurious=2)
+    assert "num_spurious" in str(exc) and "train_mixing" in str(exc)
+    _raises_exactly(ValueError, ibc_gym_unseen_mixing(), "CartPole-v1", -1)
+    _raises_exactly(ValueError, ibc_gym_unseen_mixing(), "CartPole-v1", 2**40)
+    _raises_exactly(TypeError, ibc_gym_unseen_mixing(), "CartPole-v1", 1.0)
+    _raises_exactly(ValueError, ibc_gym_unseen_mixing(), "CartPole-v1", 3, 3, 0)
+
+
+def ibc_gym_unseen_mixing():
+    import ibc_gym
+
+    return ibc_gym.unseen_mixing

@@ -266,3 +266,48 @@ def test_rgb_array_frames():
     frame = env.render()
     assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     assert tuple(frame[1, 1]) == (0, 0, 0) and tuple(frame[398, 1]) == (255, 255, 255)
+
+
+def test_continuous_kwarg_overrides_the_registered_id_as_gymnasium():
+    """``continuous`` decides the actions whichever LunarLander id is made, as in gymnasium."""
+    for env_id, continuous in (("LunarLanderContinuous-v3", False), ("LunarLander-v3", True)):
+        ours = gym.make(f"ibc_gym/{env_id}", continuous=continuous)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            theirs = gym.make(env_id, continuous=continuous)
+        assert ours.action_space == theirs.action_space, env_id
+        vec = gym.make_vec(f"ibc_gym/{env_id}", num_envs=2, continuous=continuous)
+        assert vec.single_action_space == theirs.action_space, env_id
+    # Discrete through either id: the same environment, step for step.
+    a = gym.make("ibc_gym/LunarLanderContinuous-v3", continuous=False, env_index=3)
+    b = gym.make("ibc_gym/LunarLander-v3", env_index=3)
+    oa, ob = a.reset(seed=4)[0], b.reset(seed=4)[0]
+    assert np.array_equal(oa, ob)
+    for t in range(40):
+        assert np.array_equal(a.step(t % 4)[0], b.step(t % 4)[0])
+
+
+def test_continuous_lunar_lander_injects_the_same_in_single_vector_and_report():
+    """LunarLander-v3 with continuous=True in an unseen environment: the single env,
+    the vector env and ``injection["mixing"]`` agree (and match LunarLanderContinuous-v3)."""
+    kw = dict(continuous=True, env_index=3, noise_std=0.0)
+    single = gym.make("ibc_gym/LunarLander-v3", **kw)
+    vec = gym.make_vec("ibc_gym/LunarLander-v3", num_envs=1, **kw)
+    named = gym.make("ibc_gym/LunarLanderContinuous-v3", env_index=3, noise_std=0.0)
+    o = single.reset(seed=0)[0]
+    assert np.array_equal(vec.reset(seed=0)[0][0], o)
+    assert np.array_equal(named.reset(seed=0)[0], o)
+    mixing = single.unwrapped.injection["mixing"]
+    assert np.array_equal(mixing, ibc_gym.unseen_mixing("LunarLanderContinuous-v3", 3))
+    assert not np.array_equal(mixing, ibc_gym.unseen_mixing("LunarLander-v3", 3))
+    assert np.allclose(o[8:11], o[5:8].astype(np.float64) @ mixing, atol=1e-5)
+
+
+def test_reset_options_are_ignored_as_gymnasium():
+    for options in ({"low": "x"}, {"low": 1.0, "high": 0.0}, {"anything": 1}):
+        env = gym.make("ibc_gym/LunarLander-v3")
+        ref = gym.make("ibc_gym/LunarLander-v3")
+        assert np.array_equal(env.reset(seed=3, options=options)[0], ref.reset(seed=3)[0])
+        box2d_env("LunarLander-v3").reset(seed=3, options=options)  # the reference ignores them too
+        vec = gym.make_vec("ibc_gym/LunarLander-v3", num_envs=2)
+        assert np.array_equal(vec.reset(seed=3, options=options)[0][0], ref.reset(seed=3)[0])

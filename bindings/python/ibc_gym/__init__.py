@@ -54,9 +54,26 @@ _REGISTRATIONS = [
 
 
 def unseen_mixing(task: str, env_index: int, d: int = 3, k: int = 3):
-    """The mixing matrix (``d x k``) of unseen environment ``env_index``."""
+    """The mixing matrix (``d x k``) of unseen environment ``env_index``.
+
+    Raises TypeError for arguments that are not ints and ValueError for an
+    unknown task, an ``env_index`` outside [0, 2**32) or ``not 1 <= k <= d``.
+    """
+    import numbers
+
     import numpy as np
 
+    from ._spurious import check_env_index
+
+    if env_index is None:
+        raise TypeError("env_index must be an int, got None")
+    env_index = check_env_index(env_index)
+    for name, v in (("d", d), ("k", k)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            raise TypeError(f"{name} must be an int, got {v!r} ({type(v)})")
+        if not 1 <= int(v) <= 1024:
+            raise ValueError(f"{name} must be in [1, 1024], got {int(v)}")
+    d, k = int(d), int(k)
     return np.asarray(_core.unseen_mixing(task, env_index, d, k)).reshape(d, k)
 
 

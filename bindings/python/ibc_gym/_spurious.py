@@ -12,6 +12,9 @@ import numpy as np
 #: The keyword arguments that configure the injection, with their meaning.
 SPURIOUS_KWARGS = ("num_spurious", "source_dims", "train_mixing", "noise_std", "indicator", "copycat")
 
+#: The largest finite float32 (observations are float32).
+F32_MAX = float(np.finfo(np.float32).max)
+
 #: The keys of a ``copycat`` dict.
 COPYCAT_KEYS = ("envs", "fill")
 
@@ -55,7 +58,7 @@ def copycat_config(copycat: Any) -> dict[str, Any] | None:
         if isinstance(fill, (bool, np.bool_)) or not isinstance(fill, numbers.Real):
             raise TypeError(f"copycat fill must be a float, got {fill!r} ({type(fill)})")
         fill = float(fill)
-        if not (np.isfinite(fill) and abs(fill) <= float(np.finfo(np.float32).max)):
+        if not abs(fill) <= F32_MAX:
             raise ValueError(f"copycat fill must be a finite float32 value, got {fill}")
         cfg["fill"] = fill
     return cfg
@@ -68,8 +71,8 @@ def check_env_index(env_index: Any) -> int | None:
     if isinstance(env_index, bool) or not isinstance(env_index, numbers.Integral):
         raise TypeError(f"env_index must be an int or None, got {env_index!r} ({type(env_index)})")
     env_index = int(env_index)
-    if env_index < 0:
-        raise ValueError(f"env_index must be a non-negative integer, got {env_index}")
+    if not 0 <= env_index < 2**32:
+        raise ValueError(f"env_index must be a non-negative integer below 2**32, got {env_index}")
     return env_index
 
 
@@ -112,6 +115,11 @@ def spurious_json(
             raise ValueError(f"num_spurious must be at least 1 (0 only with copycat), got {num_spurious}")
         cfg["num_spurious"] = int(num_spurious)
     if source_dims is not None:
+        if isinstance(source_dims, (str, bytes, Mapping)) or not isinstance(source_dims, (Sequence, np.ndarray)):
+            raise TypeError(f"source_dims must be a list of ints, got {source_dims!r}")
+        for d in source_dims:
+            if isinstance(d, (bool, np.bool_)) or not isinstance(d, numbers.Integral):
+                raise TypeError(f"source_dims must hold ints, got {d!r} ({type(d)})")
         dims = [int(d) for d in source_dims]
         if any(d < 0 for d in dims):
             raise ValueError(f"source_dims must be non-negative, got {dims}")
@@ -122,14 +130,16 @@ def spurious_json(
             arr = np.asarray(m, dtype=np.float64)
             if arr.ndim != 2:
                 raise ValueError(f"train_mixing[{i}] must be a 2-d matrix, got shape {arr.shape}")
+            if not (np.abs(arr) <= F32_MAX).all():
+                raise ValueError(f"train_mixing[{i}] has a non-finite entry (or one past the float32 range)")
             mats.append(arr.reshape(-1).tolist())
         if not mats:
             raise ValueError("train_mixing must hold at least one matrix")
         cfg["train_mixing"] = mats
     if noise_std is not None:
         noise_std = float(noise_std)
-        if not (np.isfinite(noise_std) and noise_std >= 0):
-            raise ValueError(f"noise_std must be finite and non-negative, got {noise_std}")
+        if not 0 <= noise_std <= F32_MAX:
+            raise ValueError(f"noise_std must be finite (as a float32) and non-negative, got {noise_std}")
         cfg["noise_std"] = noise_std
     if indicator is not None:
         if not isinstance(indicator, (bool, np.bool_)):

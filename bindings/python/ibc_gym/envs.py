@@ -57,6 +57,13 @@ def parse_reset_options(options: dict[str, Any] | None) -> tuple[float | None, f
     return out[0], out[1]
 
 
+def check_task_kwargs(env: Any, task_kwargs: dict[str, Any]) -> None:
+    """Rejects keyword arguments of another task (as Python rejects an unexpected keyword)."""
+    for key in task_kwargs:
+        if key not in env._task_kwargs:
+            raise TypeError(f"{type(env).__name__}.__init__() got an unexpected keyword argument {key!r}")
+
+
 def check_seed(seed: Any) -> int | None:
     """gymnasium's seed rules (``seeding.np_random``): None or an int >= 0."""
     if seed is None:
@@ -92,6 +99,9 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     """
 
     _task: ClassVar[str]
+    #: The task's own keyword arguments that the Rust core takes (the
+    #: subclasses' constructors pass them on).
+    _task_kwargs: ClassVar[tuple[str, ...]] = ()
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
@@ -107,6 +117,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         copycat: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
+        check_task_kwargs(self, task_kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         env_index = check_env_index(env_index)
@@ -125,9 +136,10 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         self.render_mode = render_mode
         self.env_index = env_index
         self._core = _core.Env(self._task, env_index, cfg, **task_kwargs)
-        if render_mode != "human":
+        if render_mode != "human" and type(self).step is RustEnv.step:
             # Stepping without a window needs no Python frame: bind the Rust
-            # method directly (wrappers call `env.step`, which finds it).
+            # method directly (wrappers call `env.step`, which finds it). A
+            # subclass that overrides `step` keeps its own.
             self.step = self._core.step  # type: ignore[method-assign]
         self.observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
         info = self._core.action_space_info()
@@ -320,6 +332,7 @@ class CartPoleEnv(RustEnv):
     """
 
     _task = "CartPole-v1"
+    _task_kwargs = ("sutton_barto_reward",)
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
@@ -399,6 +412,7 @@ class LunarLanderEnv(RustEnv):
     """
 
     _task = "LunarLander-v3"
+    _task_kwargs = ("lunar_lander",)
     _continuous_default: ClassVar[bool] = False
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
@@ -419,6 +433,10 @@ class LunarLanderEnv(RustEnv):
         super().__init__(render_mode, env_index, lunar_lander=core, **injection)
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
         self.continuous = bool(continuous)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """As gymnasium's LunarLander: ``options`` are ignored."""
+        return super().reset(seed=seed)
 
     @property
     def state(self) -> np.ndarray | None:

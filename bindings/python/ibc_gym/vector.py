@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import error, spaces
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -25,6 +26,7 @@ from .envs import (
     _generator_from_state,
     _state_of,
     check_seed,
+    check_task_kwargs,
     lunar_lander_args,
     parse_reset_options,
     seed_words,
@@ -66,6 +68,8 @@ class RustVectorEnv(VectorEnv):
     """Common base of the Rust-backed vector envs (not registered itself)."""
 
     _task: ClassVar[str]
+    #: The task's own keyword arguments that the Rust core takes.
+    _task_kwargs: ClassVar[tuple[str, ...]] = ()
     _default_rng_mode: ClassVar[str] = "per_env"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
                                           "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -88,6 +92,7 @@ class RustVectorEnv(VectorEnv):
         copycat: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
+        check_task_kwargs(self, task_kwargs)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -129,9 +134,12 @@ class RustVectorEnv(VectorEnv):
             reward_f32=rng_mode == "shared",
             **task_kwargs,
         )
-        # No Python frame per step: the Rust method returns gymnasium's
-        # 5-tuple itself (wrappers call `envs.step`, which finds it).
-        self.step = self._core.step  # type: ignore[method-assign]
+        if type(self).step is RustVectorEnv.step:
+            # No Python frame per step: the Rust method returns gymnasium's
+            # 5-tuple itself (wrappers call `envs.step`, which finds it). A
+            # subclass that overrides `step` keeps its own.
+            self.step = self._core.step  # type: ignore[method-assign]
+        self._rng_mode = rng_mode
         self.num_envs = num_envs
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
@@ -153,7 +161,11 @@ class RustVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         if self._closed:
             raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
-        low, high = parse_reset_options(options)
+        low, high = self._reset_bounds(options)
+        if isinstance(seed, (list, tuple)) and self._rng_mode == "shared":
+            # One generator drives the batch, as in gymnasium's CartPoleVectorEnv,
+            # which takes one seed and raises for a list.
+            raise error.Error(f"Seed must be a python integer, actual type: {type(seed)}")
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(
@@ -171,6 +183,9 @@ class RustVectorEnv(VectorEnv):
             obs = self._core.reset(seed=None if seed is None else seed_words(seed), low=low, high=high)
         self._ibc_seeded = True
         return obs, {}
+
+    def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+        return parse_reset_options(options)
 
     def step(self, actions):
         """Steps every copy: ``(obs, rewards, terminations, truncations, infos)``."""
@@ -191,9 +206,14 @@ class RustVectorEnv(VectorEnv):
 
     @property
     def np_random(self) -> np.random.Generator:
-        """A snapshot of the batch generator (copy 0's in per-env mode)."""
-        if not self._ibc_seeded:
-            self.reset()
+        """A snapshot of the batch generator (copy 0's in per-env mode).
+
+        Before the first reset, as gymnasium's ``VectorEnv``: a generator
+        seeded from OS entropy (the copies still need a reset).
+        """
+        if not self._ibc_seeded and self._ibc_gen is None:
+            gen, self._np_random_seed = seeding.np_random()
+            self._core.set_rng_state(*_state_of(gen))
         self._ibc_gen = _generator_from_state(self._core.rng_state(), self._ibc_gen)
         return self._ibc_gen
 
@@ -230,6 +250,7 @@ class CartPoleVectorEnv(RustVectorEnv):
     """CartPole-v1 batch, bit for bit with gymnasium's ``CartPoleVectorEnv``."""
 
     _task = "CartPole-v1"
+    _task_kwargs = ("sutton_barto_reward",)
     _default_rng_mode = "shared"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
                                           "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -274,6 +295,7 @@ class LunarLanderVectorEnv(RustVectorEnv):
     """
 
     _task = "LunarLander-v3"
+    _task_kwargs = ("lunar_lander",)
     _default_rng_mode = "per_env"
     _continuous_default: ClassVar[bool] = False
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
@@ -296,6 +318,9 @@ class LunarLanderVectorEnv(RustVectorEnv):
         core, own = lunar_lander_args(continuous, gravity, enable_wind, wind_power, turbulence_power)
         super().__init__(num_envs, max_episode_steps, render_mode, env_index, lunar_lander=core, **kwargs)
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
+
+    def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+        return None, None  # as gymnasium's LunarLander: options are ignored
 
 
 class LunarLanderContinuousVectorEnv(LunarLanderVectorEnv):
