@@ -35,6 +35,30 @@ where
     result
 }
 
+/// Checks, before any work, that [`write_atomic`] could write `path`: its
+/// folder is created if missing, and a temporary file is created there and
+/// removed again. Fails if `path` is a folder.
+pub fn check_writable(path: &Path) -> io::Result<()> {
+    if path.is_dir() {
+        return Err(io::Error::new(io::ErrorKind::IsADirectory, "is a folder, not a file"));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&dir)?;
+    check_writable_dir(&dir)
+}
+
+/// Checks that files can be created in the folder `dir` (created if
+/// missing) by creating and removing one.
+pub fn check_writable_dir(dir: &Path) -> io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let probe = dir.join(format!(".ibc-write-check.{}", std::process::id()));
+    File::create(&probe)?;
+    std::fs::remove_file(&probe)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -56,6 +80,20 @@ mod tests {
         assert_eq!(std::fs::read(&path).unwrap(), b"new");
         // No temporary files left behind.
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn check_writable_creates_the_folder_and_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("ibc-check-{}", std::process::id()));
+        let path = dir.join("sub").join("f.json");
+        check_writable(&path).unwrap();
+        assert!(dir.join("sub").is_dir());
+        assert_eq!(std::fs::read_dir(dir.join("sub")).unwrap().count(), 0);
+        // A folder is not a file; a file is not a folder to write into.
+        assert!(check_writable(&dir).is_err());
+        std::fs::write(dir.join("plain"), b"x").unwrap();
+        assert!(check_writable(&dir.join("plain").join("f.json")).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

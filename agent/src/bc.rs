@@ -137,6 +137,13 @@ impl BcConfig {
                 "batch_size, updates and log_every must be positive".into(),
             ));
         }
+        if self.batch_size > crate::learner::MAX_BATCH_SIZE {
+            return Err(LearnError::Config(format!(
+                "batch_size must be at most {}, got {}",
+                crate::learner::MAX_BATCH_SIZE,
+                self.batch_size
+            )));
+        }
         if let Some(irm) = &self.irm {
             for (name, v) in [
                 ("penalty_weight", irm.penalty_weight),

@@ -265,7 +265,7 @@ pub fn select_graph(
     }
     let mut rng = learner::stream(seed, STREAM_GRAPH);
     let mut w = vec![0.0; d];
-    let mut episodes = Vec::with_capacity(config.episodes);
+    let mut episodes = Vec::new(); // grows: `config.episodes` comes from the user
     for i in 0..config.episodes {
         let graph: Vec<bool> = w
             .iter()

@@ -56,6 +56,14 @@ pub enum CheckpointError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The contents of a file read by `load` are wrong (the cause says how).
+    #[error("{path}: {source}")]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: Box<CheckpointError>,
+    },
     /// The text ends before the JSON document does.
     #[error("truncated policy file (JSON ends early at line {line}, column {column})")]
     Truncated {
@@ -82,6 +90,15 @@ pub enum CheckpointError {
     /// The layers do not form the network the header describes.
     #[error("invalid network in policy file: {0}")]
     Network(String),
+    /// The policy cannot act in an environment: its observations or
+    /// actions have another shape.
+    #[error("the policy does not fit {env}: {reason}")]
+    Mismatch {
+        /// The environment (task and index).
+        env: String,
+        /// What differs.
+        reason: String,
+    },
 }
 
 /// The offline learners.
@@ -382,7 +399,7 @@ impl PolicyCheckpoint {
                 r.obs_dim
             )));
         }
-        Ok(Self {
+        let checkpoint = Self {
             method: r.method,
             env: r.env,
             obs_dim: r.obs_dim,
@@ -391,7 +408,42 @@ impl PolicyCheckpoint {
             config: r.config,
             report: r.report,
             command: r.command,
-        })
+        };
+        if let Some(spec) = &checkpoint.env {
+            checkpoint.check_env(spec)?;
+        }
+        Ok(checkpoint)
+    }
+
+    /// Whether the policy can act in the environment `spec` describes: its
+    /// observations are `obs_dim` wide and its actions `Discrete(n_actions)`.
+    /// A policy of the plain task does not fit an environment with
+    /// injected dims, and one trained with another injection scheme may not
+    /// either.
+    pub fn check_env(&self, spec: &EnvSpec) -> Result<(), CheckpointError> {
+        let name = match spec.env_index {
+            None => format!("{} (plain task)", spec.task),
+            Some(e) => format!("{} environment {e}", spec.task),
+        };
+        let mismatch = |reason: String| CheckpointError::Mismatch {
+            env: name.clone(),
+            reason,
+        };
+        let env = ibc_envs::make(spec).map_err(|e| mismatch(e.to_string()))?;
+        let width = env.observation_space().dim();
+        if width != self.obs_dim {
+            return Err(mismatch(format!(
+                "it observes {width} dims, the policy reads {}",
+                self.obs_dim
+            )));
+        }
+        match env.action_space() {
+            ibc_envs::Space::Discrete(d) if i64::try_from(self.net.n_actions()).is_ok_and(|n| n == d.n) => Ok(()),
+            space => Err(mismatch(format!(
+                "it acts in {space}, the policy chooses among {} discrete actions",
+                self.net.n_actions()
+            ))),
+        }
     }
 
     /// Reads a file.
@@ -400,7 +452,10 @@ impl PolicyCheckpoint {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_json(&text)
+        Self::from_json(&text).map_err(|e| CheckpointError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
     /// Writes the file atomically.

@@ -164,6 +164,14 @@ impl DqnConfig {
         if self.batch_size == 0 || self.buffer_size < self.batch_size {
             return bad("need 0 < batch_size <= buffer_size");
         }
+        // Guards against a mistyped value exhausting memory: the buffer
+        // holds `buffer_size` transitions up front.
+        if self.batch_size > crate::learner::MAX_BATCH_SIZE || self.buffer_size > MAX_BUFFER_SIZE {
+            return bad(&format!(
+                "need batch_size <= {} and buffer_size <= {MAX_BUFFER_SIZE}",
+                crate::learner::MAX_BATCH_SIZE
+            ));
+        }
         if self.update_every == 0 || self.window == 0 || self.max_episodes == 0 {
             return bad("update_every, window and max_episodes must be positive");
         }
@@ -197,6 +205,9 @@ pub fn task_dims(task: Task) -> Result<(usize, usize), DqnError> {
 }
 
 /// Seed-sequence streams of one training run.
+/// The largest replay buffer accepted (transitions).
+pub const MAX_BUFFER_SIZE: usize = 1 << 24;
+
 const STREAM_ENV: u128 = 0;
 const STREAM_INIT: u128 = 1;
 const STREAM_EXPLORE: u128 = 2;
@@ -410,7 +421,7 @@ pub fn train(task: Task, config: &DqnConfig, options: &TrainOptions) -> Result<T
     let mut next_obs = vec![0.0f32; obs_dim];
 
     let progress = progress_bar(config.max_episodes, options.quiet);
-    let mut returns: Vec<f64> = Vec::with_capacity(config.max_episodes);
+    let mut returns: Vec<f64> = Vec::new();
     let mut window_sum = 0.0;
     let mut epsilon = config.eps_start;
     let (mut steps, mut updates) = (0u64, 0u64);

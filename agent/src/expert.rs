@@ -51,6 +51,14 @@ pub enum ExpertError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The contents of a file read by `load` are wrong (the cause says how).
+    #[error("{path}: {source}")]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: Box<ExpertError>,
+    },
     /// The text ends before the JSON document does.
     #[error("truncated expert file (JSON ends early at line {line}, column {column})")]
     Truncated {
@@ -77,8 +85,11 @@ pub enum ExpertError {
     /// The layers do not form a valid network or disagree with the header.
     #[error("invalid network in expert file: {0}")]
     Network(String),
-    /// No expert is shipped for the task yet.
-    #[error("no expert is shipped for {0} yet (train one with `ibc expert train`)")]
+    /// No expert is shipped for the task (LunarLanderContinuous-v3: the DQN
+    /// experts need discrete actions).
+    #[error(
+        "no expert is shipped for {0} (the DQN experts need a discrete action space; use a policy file or `random`)"
+    )]
     NotShipped(Task),
     /// The expert is for another task than requested.
     #[error("expert is for {found}, not {expected}")]
@@ -293,7 +304,10 @@ impl Expert {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_json(&text)
+        Self::from_json(&text).map_err(|e| ExpertError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
     /// Writes the file atomically (see [`crate::atomic`]).

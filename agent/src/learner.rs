@@ -21,6 +21,10 @@ use crate::dataset::collect::stored_injection;
 use crate::dataset::{Actions, Dataset, DatasetError};
 use crate::nn::{self, Activation, DenseMlp, Mlp, MlpConfig, NnError, Scratch};
 
+/// The largest minibatch a learner accepts: a guard against a mistyped
+/// value exhausting memory (a batch holds `batch_size` rows of every input).
+pub const MAX_BATCH_SIZE: usize = 1 << 20;
+
 /// Errors of preparing data for, or running, an offline learner.
 #[derive(Debug, Error)]
 pub enum LearnError {
@@ -130,7 +134,18 @@ impl Demonstrations {
                         ep.id()
                     )));
                 };
-                out.obs.extend_from_slice(&ep.observations()[..actions.len() * dim]);
+                let obs = &ep.observations()[..actions.len() * dim];
+                if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+                    return Err(LearnError::Data(format!(
+                        "{}: episode {}, step {}: observation dim {} is {}",
+                        ds.id(),
+                        ep.id(),
+                        i / dim.max(1),
+                        i % dim.max(1),
+                        obs[i]
+                    )));
+                }
+                out.obs.extend_from_slice(obs);
                 out.actions.extend_from_slice(actions);
                 out.envs.extend(std::iter::repeat_n(e, actions.len()));
             }

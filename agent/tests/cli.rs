@@ -652,3 +652,132 @@ fn closed_stdout_is_not_a_panic() {
     assert!(out.status.success(), "{:?}: {stderr}", out.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// A policy runs only in environments of its own shape; outputs, counts and
+/// dataset families are checked before any work, never a panic or abort.
+#[test]
+fn mismatches_and_bad_outputs_fail_before_any_work() {
+    let train_fails = |task: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--method",
+            "bc",
+            "--task",
+            task,
+            "--trajectories",
+            "1",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        fails(&args)
+    };
+    let collect = |succeeds: bool, extra: &[&str]| {
+        let mut args = vec!["collect", "--task", "cartpole", "--episodes", "1"];
+        args.extend_from_slice(extra);
+        if succeeds { ok(&args) } else { fails(&args) }
+    };
+    let dir = scratch("mismatch");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let policy = dir.join("bc.json");
+    let plain = dir.join("plain.json");
+    for (out, extra) in [(&policy, None), (&plain, Some("--plain"))] {
+        let mut args = vec!["train", "--method", "bc", "--task", "cartpole", "--trajectories", "1"];
+        args.extend(["--updates", "20", "--quiet"]);
+        args.extend(extra);
+        let out = s(out);
+        args.extend(["--out", &out]);
+        ok(&args);
+    }
+    // An 8-dim policy on the plain task, a 4-dim one in environment 0.
+    let e = fails(&["rollout", "--task", "cartpole", "--policy", &s(&policy)]);
+    assert!(
+        e.contains("does not fit CartPole-v1 (plain task)") && !e.contains("panicked"),
+        "{e}"
+    );
+    let e = fails(&["eval", "--policy", &s(&plain), "--env-index", "0", "--episodes", "1"]);
+    assert!(
+        e.contains("does not fit CartPole-v1 environment 0") && !e.contains("panicked"),
+        "{e}"
+    );
+    // The policy's own injection scheme is the one rolled out.
+    let out = ok(&[
+        "rollout",
+        "--task",
+        "cartpole",
+        "--policy",
+        &s(&policy),
+        "--env-index",
+        "1",
+        "--episodes",
+        "1",
+    ]);
+    assert!(out.contains("training environment 1"), "{out}");
+    // A file whose header disagrees with its environment is refused on load.
+    let text = std::fs::read_to_string(&policy).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["env"]["spurious"]["indicator"] = serde_json::json!(false);
+    let edited = dir.join("edited.json");
+    std::fs::write(&edited, v.to_string()).unwrap();
+    let e = fails(&["eval", "--policy", &s(&edited), "--episodes", "1"]);
+    assert!(
+        e.contains("edited.json") && e.contains("observes 7 dims, the policy reads 8"),
+        "{e}"
+    );
+    // A truncated policy file is named as such, with its path.
+    let cut = dir.join("cut.json");
+    std::fs::write(&cut, &text[..300]).unwrap();
+    let e = fails(&[
+        "rollout",
+        "--task",
+        "cartpole",
+        "--policy",
+        &s(&cut),
+        "--env-index",
+        "0",
+    ]);
+    assert!(
+        e.contains("cut.json") && e.contains("not a policy or expert file"),
+        "{e}"
+    );
+    let e = fails(&["eval", "--policy", &s(&cut)]);
+    assert!(e.contains("cut.json: truncated policy file"), "{e}");
+
+    // Unwritable outputs fail at once (a file stands where a folder should).
+    let blocker = dir.join("blocker");
+    std::fs::write(&blocker, b"x").unwrap();
+    let inside = s(&blocker.join("p.json"));
+    let e = train_fails("cartpole", &["--out", &inside]);
+    assert!(e.contains("blocker") && !e.contains("bc ->"), "{e}");
+    let e = fails(&["eval", "--policy", &s(&policy), "--episodes", "1", "--json", &inside]);
+    assert!(e.contains("blocker"), "{e}");
+    // Absurd counts are errors, not aborts.
+    let e = fails(&["eval", "--policy", &s(&policy), "--threads", "5000"]);
+    assert!(e.contains("thread count from 1 to 1024"), "{e}");
+    let big = dir.join("big.json");
+    std::fs::write(&big, r#"{"batch_size": 100000000}"#).unwrap();
+    let e = train_fails("cartpole", &["--config", &s(&big)]);
+    assert!(e.contains("batch_size must be at most"), "{e}");
+
+    // collect: every target is checked before anything is written.
+    let root = dir.join("ds");
+    let e = collect(false, &["--env-indices", "0,0", "--root", &s(&root)]);
+    assert!(e.contains("environment 0 twice"), "{e}");
+    collect(true, &["--env-indices", "1", "--root", &s(&root)]);
+    let e = collect(false, &["--env-indices", "2,1", "--root", &s(&root)]);
+    assert!(e.contains("expert-e1-v0: a dataset already exists"), "{e}");
+    assert!(
+        !root.join("ibc_gym/cartpole/expert-e2-v0").exists(),
+        "e2 was written before the check"
+    );
+    // train --data: datasets of two injection schemes are not one family.
+    let noisy = r#"{"noise_std": 0.5}"#;
+    collect(true, &["--env-indices", "0", "--root", &s(&root), "--spurious", noisy]);
+    let e = train_fails("cartpole", &["--data", &s(&root)]);
+    assert!(
+        e.contains("different environment arguments or injection schemes"),
+        "{e}"
+    );
+    let e = train_fails("acrobot", &["--data", &s(&root)]);
+    assert!(!e.contains("panicked"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -193,3 +193,47 @@ fn ccil_drops_the_previous_action_when_it_misleads() {
         "CCIL {ccil_unseen} < BC {bc_unseen} in environment 3"
     );
 }
+
+/// A NaN observation in a dataset is an error naming the dataset, episode
+/// and step, before any training (minari stores NaN faithfully).
+#[test]
+fn non_finite_observations_are_refused_with_their_place() {
+    use ibc_agent::dataset::Episode;
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let family = EnvSpec::new(Task::CartPole);
+    let datasets = demonstrations(&family, &[0, 1], 2, DEMO_SEED, &mut expert).unwrap();
+    let ds = &datasets[1];
+    let eps: Vec<Episode> = ds
+        .episodes()
+        .iter()
+        .enumerate()
+        .map(|(i, ep)| {
+            let mut obs = ep.observations().to_vec();
+            if i == 1 {
+                obs[7 * ep.obs_dim() + 2] = f32::NAN;
+            }
+            Episode::new(
+                ep.id(),
+                ep.seed(),
+                ep.obs_dim(),
+                obs,
+                ep.actions().clone(),
+                ep.rewards().to_vec(),
+                ep.terminations().to_vec(),
+                ep.truncations().to_vec(),
+            )
+            .unwrap()
+        })
+        .collect();
+    let bad = Dataset::new(ds.metadata().clone(), eps).unwrap();
+    let err = Demonstrations::from_datasets(&[&datasets[0], &bad], Some(2))
+        .unwrap_err()
+        .to_string();
+    let id = ds.id();
+    assert!(
+        err.contains(&format!("{id}: episode 1, step 7: observation dim 2 is NaN")),
+        "{err}"
+    );
+    // One trajectory does not read episode 1: no error.
+    Demonstrations::from_datasets(&[&datasets[0], &bad], Some(1)).unwrap();
+}

@@ -80,7 +80,7 @@ pub fn rollout(
     let mut env = make(&spec)?;
     let dim = env.observation_space().dim();
     let options = ResetOptions::default();
-    let mut out = Vec::with_capacity(episodes);
+    let mut out = Vec::new(); // grows: `episodes` comes from the user
     for i in 0..episodes {
         let seed = base_seed
             .checked_add(i as u64)

@@ -194,7 +194,9 @@ pub enum DatasetError {
     #[error("invalid dataset: {0}")]
     InvalidDataset(String),
     /// The target exists and overwriting was not requested.
-    #[error("{path}: a dataset already exists (pass overwrite to replace it)")]
+    #[error(
+        "{path}: a dataset already exists (overwriting replaces it: `ibc collect --overwrite`, WriteOptions::overwrite)"
+    )]
     AlreadyExists {
         /// The dataset folder.
         path: PathBuf,

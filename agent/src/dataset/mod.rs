@@ -85,7 +85,7 @@ use serde_json::{Map, Value};
 pub use collect::{CollectConfig, PolicyAction, collect, dataset_for_env, dataset_id, rollout};
 pub use env_spec::GymEnvSpec;
 pub use error::DatasetError;
-pub use store::{WriteOptions, validate_dataset_id};
+pub use store::{WriteOptions, dataset_dir, validate_dataset_id};
 
 /// The Minari version whose layout this module writes.
 pub const MINARI_VERSION: &str = "0.5.4";

@@ -72,8 +72,9 @@ pub fn validate_dataset_id(id: &str) -> Result<(), DatasetError> {
     Ok(())
 }
 
-/// The folder of dataset `id` under `root`.
-pub(crate) fn dataset_dir(root: &Path, id: &str) -> Result<PathBuf, DatasetError> {
+/// The folder of dataset `id` under `root` (`root/<namespace>/<name>`);
+/// fails for an invalid id.
+pub fn dataset_dir(root: &Path, id: &str) -> Result<PathBuf, DatasetError> {
     validate_dataset_id(id)?;
     Ok(id.split('/').fold(root.to_path_buf(), |p, level| p.join(level)))
 }

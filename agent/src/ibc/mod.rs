@@ -124,10 +124,15 @@ impl IbcConfig {
         self.phase1.validate()?;
         self.policy.validate()?;
         let e = &self.encoder;
-        if e.net.hidden.contains(&0) || e.batch_size == 0 || !(e.learning_rate > 0.0 && e.learning_rate.is_finite()) {
-            return Err(LearnError::Config(
-                "phase-3 encoder: widths and batch_size must be positive, learning_rate positive".into(),
-            ));
+        if e.net.hidden.contains(&0)
+            || e.batch_size == 0
+            || e.batch_size > crate::learner::MAX_BATCH_SIZE
+            || !(e.learning_rate > 0.0 && e.learning_rate.is_finite())
+        {
+            return Err(LearnError::Config(format!(
+                "phase-3 encoder: widths must be positive, batch_size in 1..={}, learning_rate positive",
+                crate::learner::MAX_BATCH_SIZE
+            )));
         }
         if self.phase2_rows.is_some_and(|r| r < 20) {
             return Err(LearnError::Config("phase2_rows must be at least 20".into()));

@@ -179,6 +179,13 @@ impl Phase1Config {
         if self.projections == 0 || self.batch_size == 0 || self.eval_every == 0 {
             return bad("projections, batch_size and eval_every must be positive".into());
         }
+        if self.batch_size > crate::learner::MAX_BATCH_SIZE {
+            return bad(format!(
+                "batch_size must be at most {}, got {}",
+                crate::learner::MAX_BATCH_SIZE,
+                self.batch_size
+            ));
+        }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return bad(format!("learning_rate must be positive, got {}", self.learning_rate));
         }

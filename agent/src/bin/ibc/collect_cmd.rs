@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use ibc_agent::dataset::{CollectConfig, PolicyAction, WriteOptions, collect};
+use ibc_agent::dataset::{CollectConfig, DatasetError, PolicyAction, WriteOptions, collect, dataset_dir};
 use ibc_agent::envs::{Action, SpuriousConfig, Task, make};
 use ibc_agent::expert::{Expert, shipped};
 use ibc_agent::policy::{Policy, RandomPolicy};
@@ -80,6 +80,17 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
     }
     config.env_indices = args.env_indices.clone();
     config.version = args.version;
+    // All or nothing: every target is checked before anything is collected.
+    for (i, e) in args.env_indices.iter().enumerate() {
+        if args.env_indices[..i].contains(e) {
+            return Err(CliError::Usage(format!("--env-indices lists environment {e} twice")));
+        }
+        let dir = dataset_dir(&args.root, &config.dataset_id(*e))?;
+        if dir.exists() && !args.overwrite {
+            return Err(DatasetError::AlreadyExists { path: dir }.into());
+        }
+    }
+    crate::check_output_dir(&args.root)?;
     let mut act = |s: &[f32]| match policy.act(s) {
         Action::Discrete(a) => PolicyAction::Discrete(a),
         Action::Continuous(v) => PolicyAction::Continuous(v.to_vec()),

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 use ibc_agent::atomic::write_atomic;
 use ibc_agent::checkpoint::PolicyCheckpoint;
+use ibc_agent::envs::EnvSpec;
 use ibc_agent::rollout::{EVAL_SEED, EvalSummary, evaluate_parallel};
 use serde::Serialize;
 
@@ -28,8 +29,9 @@ pub struct EvalArgs {
     /// Episode i resets with seed S + i.
     #[arg(long, value_name = "S", default_value_t = EVAL_SEED)]
     seed: u64,
-    /// Worker threads (results do not depend on it) [default: all cores].
-    #[arg(long, value_name = "T")]
+    /// Worker threads, 1 to 1024 (results do not depend on it) [default:
+    /// all cores].
+    #[arg(long, value_name = "T", value_parser = crate::parse_threads)]
     threads: Option<usize>,
     /// Print every episode's return.
     #[arg(long)]
@@ -70,6 +72,16 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
         }
         t
     };
+    let specs: Vec<EnvSpec> = targets
+        .iter()
+        .map(|&e| checkpoint.env_spec(e).unwrap_or_else(|| train_env.clone()))
+        .collect();
+    for spec in &specs {
+        checkpoint.check_env(spec)?;
+    }
+    if let Some(path) = &args.json {
+        crate::check_output(path)?;
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
@@ -83,8 +95,7 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
         args.episodes,
         args.seed
     )?;
-    for e in targets {
-        let spec = checkpoint.env_spec(e).unwrap_or_else(|| train_env.clone());
+    for (e, spec) in targets.into_iter().zip(specs) {
         let summary = pool.install(|| evaluate_parallel(&spec, &policy, args.episodes, args.seed))?;
         let training = e.is_some_and(|e| training_envs.contains(&e));
         let label = match e {

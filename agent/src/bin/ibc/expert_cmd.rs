@@ -101,12 +101,7 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(shipped::repo_path(a.task)));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| CliError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-    }
+    crate::check_output(&out)?;
     let config_json = serde_json::to_string(&config).map_err(|e| CliError::Usage(e.to_string()))?;
     eprintln!("training {} with {config_json}", a.task);
 

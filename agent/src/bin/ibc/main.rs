@@ -91,6 +91,14 @@ pub enum CliError {
         /// The cause.
         source: std::io::Error,
     },
+    /// A file's contents are not what was expected (the cause names what).
+    #[error("{}: {source}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// A sweep error.
     #[error(transparent)]
     Reproduce(#[from] ibc_agent::reproduce::ReproduceError),
@@ -100,6 +108,34 @@ pub enum CliError {
     /// Standard output could not be written.
     #[error("stdout: {0}")]
     Stdout(std::io::Error),
+}
+
+/// Fails before any work is done if `path` could not be written (see
+/// [`ibc_agent::atomic::check_writable`]).
+pub fn check_output(path: &std::path::Path) -> Result<(), CliError> {
+    ibc_agent::atomic::check_writable(path).map_err(|source| CliError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Fails before any work is done if files could not be written in `dir`.
+pub fn check_output_dir(dir: &std::path::Path) -> Result<(), CliError> {
+    ibc_agent::atomic::check_writable_dir(dir).map_err(|source| CliError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// The most worker threads a command starts.
+pub const MAX_THREADS: usize = 1024;
+
+/// Parses a thread count: 1 to [`MAX_THREADS`].
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("expected a thread count from 1 to {MAX_THREADS}, got {s:?}")),
+    }
 }
 
 /// Parses a task name (`cartpole`, `CartPole-v1`, `ibc_gym/Acrobot-v1`, ...).

@@ -50,8 +50,9 @@ pub struct ReproduceArgs {
     /// results.json, summary.md, figures/.
     #[arg(long, value_name = "DIR", default_value = "results/reproduce")]
     out: PathBuf,
-    /// Worker threads (results do not depend on it) [default: all cores].
-    #[arg(long, value_name = "N")]
+    /// Worker threads, 1 to 1024 (results do not depend on it) [default:
+    /// all cores].
+    #[arg(long, value_name = "N", value_parser = crate::parse_threads)]
     threads: Option<usize>,
     /// Print the plan's jobs as JSON lines ({"hash", "run_hash", "job"};
     /// jobs with one run_hash compute the same run) and exit.
@@ -136,6 +137,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         }
         return Ok(());
     }
+    crate::check_output_dir(&args.out)?;
     if args.cached {
         let part = cached_part(&jobs, &args.out)?;
         for (hash, reason) in &part.unusable {

@@ -62,14 +62,25 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
 }
 
 /// An expert file or a policy file written by `ibc train` (told apart by
-/// their `format` field).
-fn load_policy_file(path: &Path, task: Task) -> Result<(Box<dyn Policy>, String), CliError> {
+/// their `format` field), with the environment to run it in: a policy
+/// file's own environment family (its injection scheme and arguments) in
+/// environment `env_index`, or for an expert the task's default one.
+fn load_policy_file(
+    path: &Path,
+    task: Task,
+    env_index: Option<u32>,
+) -> Result<(Box<dyn Policy>, String, EnvSpec), CliError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let format = serde_json::from_str::<serde_json::Value>(&text)
-        .ok()
-        .and_then(|v| v.get("format").and_then(|f| f.as_str()).map(str::to_string));
+    let value = serde_json::from_str::<serde_json::Value>(&text).map_err(|e| CliError::File {
+        path: path.to_path_buf(),
+        source: format!("not a policy or expert file (invalid or truncated JSON: {e})").into(),
+    })?;
+    let format = value.get("format").and_then(|f| f.as_str()).map(str::to_string);
     if format.as_deref() == Some(ibc_agent::checkpoint::FORMAT) {
-        let cp = PolicyCheckpoint::from_json(&text)?;
+        let cp = PolicyCheckpoint::from_json(&text).map_err(|source| CliError::File {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?;
         if cp.task() != Some(task) {
             return Err(CliError::Usage(format!(
                 "{} was trained on {}, not {task}",
@@ -79,10 +90,28 @@ fn load_policy_file(path: &Path, task: Task) -> Result<(Box<dyn Policy>, String)
             )));
         }
         let name = format!("{} {}", cp.method, path.display());
-        return Ok((Box::new(cp.policy()), name));
+        let spec = cp.env_spec(env_index).unwrap_or_else(|| default_spec(task, env_index));
+        cp.check_env(&spec)?;
+        return Ok((Box::new(cp.policy()), name, spec));
     }
-    let expert = Expert::from_json(&text)?.require_task(task)?;
-    Ok((Box::new(expert.policy()), format!("expert {}", path.display())))
+    let expert = Expert::from_json(&text)
+        .map_err(|source| CliError::File {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?
+        .require_task(task)?;
+    Ok((
+        Box::new(expert.policy()),
+        format!("expert {}", path.display()),
+        default_spec(task, env_index),
+    ))
+}
+
+/// The task with its default arguments and injection, in environment `env_index`.
+fn default_spec(task: Task, env_index: Option<u32>) -> EnvSpec {
+    let mut spec = EnvSpec::new(task);
+    spec.env_index = env_index;
+    spec
 }
 
 /// Runs `ibc rollout`.
@@ -96,21 +125,20 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
     if fps == 0 {
         return Err(CliError::Usage("--fps must be positive".into()));
     }
-    let mut spec = EnvSpec::new(args.task);
-    spec.env_index = args.env_index;
-    let mut env = make(&spec)?;
-
-    let (mut policy, policy_name): (Box<dyn Policy>, String) = match args.policy.as_str() {
+    let (mut policy, policy_name, spec): (Box<dyn Policy>, String, EnvSpec) = match args.policy.as_str() {
         "expert" => (
             Box::new(shipped::load(args.task)?.policy()),
             format!("expert (built-in {})", shipped::repo_path(args.task)),
+            default_spec(args.task, args.env_index),
         ),
-        "random" => (
-            Box::new(RandomPolicy::new(env.action_space().clone(), args.seed)),
-            "random".into(),
-        ),
-        path => load_policy_file(Path::new(path), args.task)?,
+        "random" => {
+            let spec = default_spec(args.task, args.env_index);
+            let space = spec.action_space()?;
+            (Box::new(RandomPolicy::new(space, args.seed)), "random".into(), spec)
+        }
+        path => load_policy_file(Path::new(path), args.task, args.env_index)?,
     };
+    let mut env = make(&spec)?;
     let where_ = match spec.injection()? {
         None => "plain task".to_string(),
         Some(inj) if inj.is_training => format!("training environment {}", inj.env_index),
@@ -124,12 +152,15 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
     )?;
 
     if let Some(dir) = &args.frames {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        crate::check_output_dir(dir)?;
+    }
+    if let Some(path) = &args.gif {
+        crate::check_output(path)?;
     }
     let mut gif: Option<GifEncoder<Vec<u8>>> = None;
     let delay_cs = (100.0 / f64::from(fps)).round().max(1.0) as u16;
 
-    let mut results = Vec::with_capacity(episodes);
+    let mut results = Vec::new(); // grows: `episodes` comes from the user
     for ep in 0..episodes {
         let seed = args.seed + ep as u64;
         let mut t = 0usize;
@@ -140,7 +171,8 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
             let frame = env.render()?;
             if let Some(dir) = &args.frames {
                 let path = dir.join(format!("ep{ep:03}_t{t:04}.png"));
-                std::fs::write(&path, frame.to_png()).map_err(io_err(&path))?;
+                let png = frame.to_png();
+                write_atomic(&path, |w| w.write_all(&png)).map_err(io_err(&path))?;
             }
             if let Some(path) = &args.gif {
                 if gif.is_none() {
@@ -169,7 +201,11 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
         let frames = g.frames();
         let bytes = g.finish().map_err(io_err(path))?;
         write_atomic(path, |w| w.write_all(&bytes)).map_err(io_err(path))?;
-        out!("wrote {} ({frames} frames at {fps} fps)", path.display())?;
+        out!(
+            "wrote {} ({frames} frames at {:.4} fps)",
+            path.display(),
+            100.0 / f64::from(delay_cs)
+        )?;
     }
     if let Some(dir) = &args.frames {
         out!("wrote PNG frames to {}", dir.display())?;

@@ -137,6 +137,40 @@ fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
         .map_err(|e| CliError::Usage(format!("{}: not a {method} configuration: {e}", path.display())))
 }
 
+/// The environment family (task, arguments, injection scheme) that made
+/// every dataset, which must be one and of `task`.
+fn dataset_family(datasets: &[Dataset], task: Task) -> Result<EnvSpec, CliError> {
+    let mut family: Option<(String, EnvSpec)> = None;
+    for ds in datasets {
+        let Some(gym) = ds.metadata().env_spec.as_ref() else {
+            return Err(CliError::Usage(format!("{} records no env_spec", ds.id())));
+        };
+        let mut spec = gym.to_env_spec()?;
+        spec.env_index = None;
+        if spec.task != task {
+            return Err(CliError::Usage(format!(
+                "{} was collected on {}, --task is {task}",
+                ds.id(),
+                spec.task
+            )));
+        }
+        match &family {
+            None => family = Some((ds.id().to_string(), spec)),
+            Some((first, f)) if *f != spec => {
+                return Err(CliError::Usage(format!(
+                    "{first} and {} were collected with different environment arguments or injection \
+                     schemes: train on datasets of one family",
+                    ds.id()
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    family
+        .map(|(_, spec)| spec)
+        .ok_or_else(|| CliError::Usage("no datasets given".into()))
+}
+
 /// Runs `ibc train`.
 pub fn run(args: &TrainArgs) -> Result<(), CliError> {
     if args.trajectories == 0 {
@@ -188,8 +222,8 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         &args.data,
         datasets.first().and_then(|d| d.metadata().env_spec.as_ref()),
     ) {
-        // Datasets say which injection made them.
-        (Some(_), Some(gym)) => gym.to_env_spec()?,
+        // Datasets say which injection made them: all must say the same.
+        (Some(_), Some(_)) => dataset_family(&datasets, args.task)?,
         _ => family,
     };
     env.env_index = env_indices.first().copied();
@@ -206,10 +240,6 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         demos.env_indices(),
         config.bc().updates
     );
-    let bars = StageBars::new(!args.quiet);
-    let trained = train_with_progress(&demos, &config, Some(&env), selection_env, &command_line(), &bars);
-    bars.finish();
-    let checkpoint = trained?;
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "policies/{}-{}{}-n{}-s{}.json",
@@ -220,12 +250,11 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
             config.bc().seed
         ))
     });
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| CliError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-    }
+    crate::check_output(&out)?;
+    let bars = StageBars::new(!args.quiet);
+    let trained = train_with_progress(&demos, &config, Some(&env), selection_env, &command_line(), &bars);
+    bars.finish();
+    let checkpoint = trained?;
     checkpoint.save(&out)?;
     if let Some(graph) = checkpoint.report.get("selection") {
         out!(
