@@ -274,6 +274,21 @@ impl<D: Dynamics> VectorEnv<D> {
         };
         let n = config.num_envs;
         let dim = single_observation_space.dim();
+        // An absurd num_envs is an error here, not an allocation abort
+        // below: reserve (and release at once) what the buffers will hold.
+        let per_env = std::mem::size_of::<Slot<D>>()
+            + std::mem::size_of::<Option<Transition>>()
+            + (2 * dim + base_space.dim()) * std::mem::size_of::<f32>()
+            + MAX_RESET_DRAWS * std::mem::size_of::<f64>()
+            + 32;
+        let fits = n
+            .checked_mul(per_env)
+            .is_some_and(|bytes| Vec::<u8>::new().try_reserve_exact(bytes).is_ok());
+        if !fits {
+            return Err(EnvError::InvalidConfig(format!(
+                "num_envs {n} needs more memory than this machine can allocate ({per_env} bytes per copy)"
+            )));
+        }
         let pool = match config.num_threads {
             0 | 1 => None,
             t => Some(Arc::new(

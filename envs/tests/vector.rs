@@ -223,6 +223,18 @@ fn bad_batches_are_rejected_and_leave_state() {
         ..VectorConfig::default()
     };
     assert!(VectorEnv::new(Acrobot::default(), acro_shared, None).is_err());
+    // More copies than memory: an error, not an allocation abort.
+    for num_envs in [1usize << 40, usize::MAX] {
+        let huge = VectorConfig {
+            num_envs,
+            ..VectorConfig::default()
+        };
+        let err = VectorEnv::new(CartPole::default(), huge, None).err().expect("refused");
+        assert!(
+            matches!(&err, EnvError::InvalidConfig(m) if m.contains("memory")),
+            "{err}"
+        );
+    }
 }
 
 #[test]

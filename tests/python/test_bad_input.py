@@ -200,6 +200,9 @@ def test_vector_bad_constructor_arguments(task):
     _raises_exactly(ValueError, gym.make_vec, ibc(task), num_envs=2, env_index=1, noise_std=-1)
     _raises_exactly(ValueError, gym.make_vec, ibc(task), num_envs=2, noise_std=0.1)
     _raises_exactly(ValueError, gym.make_vec, ibc(task), num_envs=0)
+    # More copies than memory: an exception, not an aborted interpreter.
+    exc = _raises_exactly(ValueError, gym.make_vec, ibc(task), num_envs=2**40)
+    assert "memory" in str(exc)
     v = gym.make_vec(ibc(task), num_envs=2)
     _raises_exactly(gym.error.Error, v.reset, seed=-1)
     # A list of the wrong length (CartPole's shared generator takes no list at all).
