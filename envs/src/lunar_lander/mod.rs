@@ -76,7 +76,11 @@
 //! terrain line: six 2.0-4.8 cm, and five of one leg that came round the
 //! terrain's open left end, up to 0.52 m; Box2D keeps every vertex above
 //! the surface). [`LunarLander::ground_penetrations`] and
-//! [`LunarLander::joint_gaps`] measure it.
+//! [`LunarLander::joint_gaps`] measure it. A second one: a hard impact on
+//! one leg can add kinetic energy (79 J to 136 J in one step of a traced
+//! episode) and throw the lander up spinning, so in 3 of 200 random-action
+//! episodes the angle passes the observation space's ±2 pi bound (Box2D: 0
+//! of 200); see BENCHMARKS.md, "Hard leg impacts can add energy".
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
