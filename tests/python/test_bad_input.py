@@ -504,3 +504,70 @@ def ibc_gym_unseen_mixing():
     import ibc_gym
 
     return ibc_gym.unseen_mixing
+
+
+def test_partial_reset_is_refused_not_ignored(task):
+    v = gym.make_vec(ibc(task), num_envs=3)
+    v.reset(seed=0)
+    mask = np.array([True, False, False])
+    exc = _raises_exactly(NotImplementedError, v.reset, options={"reset_mask": mask})
+    assert "vectorization_mode='sync'" in str(exc)
+    # The way the message points to gives SyncVectorEnv's partial reset on our envs.
+    sync = gym.make_vec(ibc(task), num_envs=3, vectorization_mode="sync")
+    sync.reset(seed=0)
+    before = sync.step(np.zeros(3, dtype=np.int64))[0]
+    after, _ = sync.reset(options={"reset_mask": mask})
+    assert np.array_equal(after[1:], before[1:]) and not np.array_equal(after[0], before[0])
+
+
+@pytest.mark.parametrize("task_id", ["CartPole-v1", "Acrobot-v1"])
+def test_setting_the_state_works_as_in_gymnasium(task_id):
+    ours, theirs = gym.make(ibc(task_id)).unwrapped, gym.make(task_id).unwrapped
+    ours.reset(seed=0)
+    theirs.reset(seed=0)
+    # gymnasium's CartPole computes a float32 state in float32 (numpy 2's
+    # scalar rules); ours keeps its float64 state, so only float64 matches.
+    for dtype in (np.float64,) if task_id == "CartPole-v1" else (np.float64, np.float32):
+        start = np.array([0.1, -0.2, 0.03, 0.4], dtype=dtype)
+        ours.state = start.copy()
+        theirs.state = start.copy()
+        assert np.array_equal(ours.state, theirs.state) and ours.state.dtype == theirs.state.dtype
+        for t in range(20):
+            a, b = ours.step(t % 2), theirs.step(t % 2)
+            assert np.array_equal(a[0], b[0]) and a[1:3] == b[1:3], (dtype, t)
+            if a[2]:
+                break
+    _raises_exactly(ValueError, setattr, ours, "state", [1.0, 2.0])
+    _raises_exactly(ValueError, setattr, ours, "state", [np.nan, 0, 0, 0])
+    fresh = gym.make(ibc(task_id)).unwrapped
+    _raises_exactly(gym.error.ResetNeeded, setattr, fresh, "state", [0.0, 0.0, 0.0, 0.0])
+
+
+GYM_CONSTANTS = {
+    "CartPole-v1": ["gravity", "masscart", "masspole", "total_mass", "length", "polemass_length", "force_mag",
+                    "tau", "kinematics_integrator", "theta_threshold_radians", "x_threshold"],
+    "Acrobot-v1": ["dt", "LINK_LENGTH_1", "LINK_LENGTH_2", "LINK_MASS_1", "LINK_MASS_2", "LINK_COM_POS_1",
+                   "LINK_COM_POS_2", "LINK_MOI", "MAX_VEL_1", "MAX_VEL_2", "AVAIL_TORQUE", "torque_noise_max",
+                   "book_or_nips"],
+}
+
+
+@pytest.mark.parametrize("task_id", sorted(GYM_CONSTANTS))
+def test_gymnasium_attributes_are_there_and_read_only(task_id):
+    ours, theirs = gym.make(ibc(task_id)).unwrapped, gym.make(task_id).unwrapped
+    for name in GYM_CONSTANTS[task_id]:
+        mine, ref = getattr(ours, name), getattr(theirs, name)
+        assert (list(mine) == list(ref)) if name == "AVAIL_TORQUE" else mine == ref, name
+        exc = _raises_exactly(AttributeError, setattr, ours, name, 1)
+        assert "would change nothing" in str(exc)
+    if task_id == "CartPole-v1":
+        assert ours.sutton_barto_reward is theirs._sutton_barto_reward is False
+        ours.reset(seed=0)
+        theirs.reset(seed=0)
+        assert ours.steps_beyond_terminated is theirs.steps_beyond_terminated is None
+
+
+def test_lunar_lander_arguments_are_readable():
+    env = gym.make("ibc_gym/LunarLander-v3", gravity=-9.0, enable_wind=True, wind_power=5.0,
+                   turbulence_power=0.5).unwrapped
+    assert (env.gravity, env.enable_wind, env.wind_power, env.turbulence_power) == (-9.0, True, 5.0, 0.5)

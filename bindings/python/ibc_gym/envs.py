@@ -287,19 +287,46 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         inj["mixing"] = np.asarray(inj["mixing"]).reshape(d, k)
         return inj
 
-    @property
-    def state(self) -> np.ndarray | None:
-        """The task's raw state (as gymnasium's ``env.unwrapped.state``), read-only."""
-        snap = json.loads(self._core.snapshot())
+    def _dynamics_snapshot(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The core's snapshot and, inside it, the dynamics' part."""
+        root = json.loads(self._core.snapshot())
+        snap = root
         while "dynamics" not in snap:
             snap = snap["inner"]
-        st = snap["dynamics"]["state"]
+        return root, snap["dynamics"]
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The task's raw state, as gymnasium's ``env.unwrapped.state``.
+
+        Assigning a 4-vector of finite floats sets it, as in gymnasium (the
+        next ``step`` starts from it); Acrobot keeps a float32 array as its
+        start-state precision, as its ``reset`` does; CartPole's state is
+        float64 (gymnasium would step a float32 array in float32). The env
+        must have been reset first.
+        """
+        st = self._dynamics_snapshot()[1]["state"]
         if st is None:
             return None
         if isinstance(st, dict):  # Acrobot: {"Reset": [...]} or {"Stepped": [...]}
             (kind, vals), = st.items()
             return np.asarray(vals, dtype=np.float32 if kind == "Reset" else np.float64)
         return np.asarray(st, dtype=np.float64)
+
+    @state.setter
+    def state(self, value: Any) -> None:
+        arr = np.asarray(value)
+        if arr.shape != (4,) or arr.dtype.kind not in "fiu" or not np.isfinite(arr).all():
+            raise ValueError(f"state must be 4 finite numbers, got {value!r}")
+        root, dyn = self._dynamics_snapshot()
+        if dyn["state"] is None:
+            raise error.ResetNeeded("Cannot set the state before calling env.reset()")
+        if isinstance(dyn["state"], dict):
+            kind = "Reset" if arr.dtype == np.float32 else "Stepped"
+            dyn["state"] = {kind: arr.astype(np.float64).tolist()}
+        else:
+            dyn["state"] = arr.astype(np.float64).tolist()
+        self._core.restore(json.dumps(root))
 
     def __getstate__(self) -> dict[str, Any]:
         self._push_python_generator()
@@ -320,6 +347,21 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         return f"<{type(self).__name__}<{self.spec.id}>>"
 
 
+def _fixed(name: str, value: Any) -> property:
+    """A read-only attribute with gymnasium's name and value."""
+
+    def get(self: Any) -> Any:
+        return value
+
+    def set_(self: Any, _: Any) -> None:
+        raise AttributeError(
+            f"{name} is fixed in ibc_gym's Rust dynamics: assigning it would change nothing "
+            "(gymnasium's Python env would use the new value)"
+        )
+
+    return property(get, set_, doc=f"gymnasium's ``{name}`` ({value!r}), read-only.")
+
+
 class CartPoleEnv(RustEnv):
     """CartPole-v1 bit for bit with gymnasium, plus spurious injection.
 
@@ -334,6 +376,28 @@ class CartPoleEnv(RustEnv):
     _task = "CartPole-v1"
     _task_kwargs = ("sutton_barto_reward",)
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    gravity = _fixed("gravity", 9.8)
+    masscart = _fixed("masscart", 1.0)
+    masspole = _fixed("masspole", 0.1)
+    total_mass = _fixed("total_mass", 0.1 + 1.0)
+    length = _fixed("length", 0.5)
+    polemass_length = _fixed("polemass_length", 0.1 * 0.5)
+    force_mag = _fixed("force_mag", 10.0)
+    tau = _fixed("tau", 0.02)
+    kinematics_integrator = _fixed("kinematics_integrator", "euler")
+    theta_threshold_radians = _fixed("theta_threshold_radians", 12 * 2 * np.pi / 360)
+    x_threshold = _fixed("x_threshold", 2.4)
+
+    @property
+    def sutton_barto_reward(self) -> bool:
+        """Whether the reward is Sutton and Barto's (0, -1 on termination)."""
+        return bool(self._init_kwargs["sutton_barto_reward"])
+
+    @property
+    def steps_beyond_terminated(self) -> int | None:
+        """gymnasium's count of steps taken after termination (None before it)."""
+        return self._dynamics_snapshot()[1]["steps_beyond_terminated"]
 
     def __init__(
         self,
@@ -359,6 +423,20 @@ class AcrobotEnv(RustEnv):
 
     _task = "Acrobot-v1"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
+
+    dt = _fixed("dt", 0.2)
+    LINK_LENGTH_1 = _fixed("LINK_LENGTH_1", 1.0)
+    LINK_LENGTH_2 = _fixed("LINK_LENGTH_2", 1.0)
+    LINK_MASS_1 = _fixed("LINK_MASS_1", 1.0)
+    LINK_MASS_2 = _fixed("LINK_MASS_2", 1.0)
+    LINK_COM_POS_1 = _fixed("LINK_COM_POS_1", 0.5)
+    LINK_COM_POS_2 = _fixed("LINK_COM_POS_2", 0.5)
+    LINK_MOI = _fixed("LINK_MOI", 1.0)
+    MAX_VEL_1 = _fixed("MAX_VEL_1", 4 * np.pi)
+    MAX_VEL_2 = _fixed("MAX_VEL_2", 9 * np.pi)
+    AVAIL_TORQUE = _fixed("AVAIL_TORQUE", (-1.0, 0.0, 1))
+    torque_noise_max = _fixed("torque_noise_max", 0.0)
+    book_or_nips = _fixed("book_or_nips", "book")
 
     def __init__(self, render_mode: str | None = None, env_index: int | None = None, **injection: Any) -> None:
         """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
@@ -437,6 +515,26 @@ class LunarLanderEnv(RustEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """As gymnasium's LunarLander: ``options`` are ignored."""
         return super().reset(seed=seed)
+
+    @property
+    def gravity(self) -> float:
+        """The ``gravity`` argument (read-only)."""
+        return float(self._init_kwargs["gravity"])
+
+    @property
+    def enable_wind(self) -> bool:
+        """The ``enable_wind`` argument (read-only)."""
+        return bool(self._init_kwargs["enable_wind"])
+
+    @property
+    def wind_power(self) -> float:
+        """The ``wind_power`` argument (read-only)."""
+        return float(self._init_kwargs["wind_power"])
+
+    @property
+    def turbulence_power(self) -> float:
+        """The ``turbulence_power`` argument (read-only)."""
+        return float(self._init_kwargs["turbulence_power"])
 
     @property
     def state(self) -> np.ndarray | None:

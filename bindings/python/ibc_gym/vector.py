@@ -161,6 +161,12 @@ class RustVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         if self._closed:
             raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
+        if options is not None and "reset_mask" in options:
+            # Not silently ignored: the caller asked for a partial reset.
+            raise NotImplementedError(
+                "options['reset_mask'] (a partial reset) is not supported by ibc_gym's native vector envs; "
+                "gymnasium.make_vec(..., vectorization_mode='sync') gives SyncVectorEnv's partial resets"
+            )
         low, high = self._reset_bounds(options)
         if isinstance(seed, (list, tuple)) and self._rng_mode == "shared":
             # One generator drives the batch, as in gymnasium's CartPoleVectorEnv,
