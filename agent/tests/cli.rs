@@ -779,5 +779,13 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
     );
     let e = train_fails("acrobot", &["--data", &s(&root)]);
     assert!(!e.contains("panicked"), "{e}");
+    // reproduce --plan lists only jobs that can run.
+    let plan = ["reproduce", "--tasks", "cartpole", "--methods", "bc", "--plan"];
+    let e = fails(&[&plan[..], &["--seeds", "900"]].concat());
+    assert!(e.contains("--seeds: 900 is above 899"), "{e}");
+    let e = fails(&[&plan[..], &["--trajectories", "1001"]].concat());
+    assert!(e.contains("--trajectories: 1001"), "{e}");
+    let e = fails(&[&plan[..], &["--updates", "0"]].concat());
+    assert!(e.contains("--updates and --episodes"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

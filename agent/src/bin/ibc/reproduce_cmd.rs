@@ -7,7 +7,9 @@ use clap::Args;
 use ibc_agent::checkpoint::Method;
 use ibc_agent::envs::Task;
 use ibc_agent::reproduce::report::{Outputs, write_outputs, write_partial_outputs};
-use ibc_agent::reproduce::{Job, PlanOptions, Profile, SweepOptions, TASKS, cached_part, plan, run_sweep};
+use ibc_agent::reproduce::{
+    DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, SweepOptions, TASKS, cached_part, plan, run_sweep,
+};
 
 use crate::{CliError, command_line, parse_task, read_json_file};
 
@@ -94,6 +96,23 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     options.eval_episodes = args.episodes;
     if let Some(t) = options.tasks.iter().find(|t| !TASKS.contains(t)) {
         return Err(CliError::Usage(format!("{} is not one of the paper's tasks", t.id())));
+    }
+    // What every job checks, checked once before planning, so --plan lists
+    // only jobs that can run.
+    if let Some(s) = args.seeds.iter().find(|&&s| s > MAX_SEED) {
+        return Err(CliError::Usage(format!("--seeds: {s} is above {MAX_SEED}")));
+    }
+    if let Some(n) = args
+        .trajectories
+        .iter()
+        .find(|&&n| n == 0 || n as u64 > DEMO_SEED_STRIDE)
+    {
+        return Err(CliError::Usage(format!(
+            "--trajectories: {n} is not in 1..={DEMO_SEED_STRIDE}"
+        )));
+    }
+    if args.updates == Some(0) || args.episodes == Some(0) {
+        return Err(CliError::Usage("--updates and --episodes must be at least 1".into()));
     }
     let sweep = SweepOptions {
         out: args.out.clone(),
