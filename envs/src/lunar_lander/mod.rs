@@ -80,7 +80,8 @@
 //! one leg can add kinetic energy (79 J to 136 J in one step of a traced
 //! episode) and throw the lander up spinning, so in 3 of 200 random-action
 //! episodes the angle passes the observation space's ±2 pi bound (Box2D: 0
-//! of 200); see BENCHMARKS.md, "Hard leg impacts can add energy".
+//! of 200), mostly when a leg hits its outer joint limit hard; see
+//! BENCHMARKS.md, "Hard leg impacts can add energy".
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
