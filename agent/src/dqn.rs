@@ -204,10 +204,10 @@ pub fn task_dims(task: Task) -> Result<(usize, usize), DqnError> {
     }
 }
 
-/// Seed-sequence streams of one training run.
 /// The largest replay buffer accepted (transitions).
 pub const MAX_BUFFER_SIZE: usize = 1 << 24;
 
+/// Seed-sequence streams of one training run.
 const STREAM_ENV: u128 = 0;
 const STREAM_INIT: u128 = 1;
 const STREAM_EXPLORE: u128 = 2;

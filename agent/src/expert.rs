@@ -87,9 +87,7 @@ pub enum ExpertError {
     Network(String),
     /// No expert is shipped for the task (LunarLanderContinuous-v3: the DQN
     /// experts need discrete actions).
-    #[error(
-        "no expert is shipped for {0} (the DQN experts need a discrete action space; use a policy file or `random`)"
-    )]
+    #[error("no expert is shipped for {0}: the DQN experts need a discrete action space (`random` works)")]
     NotShipped(Task),
     /// The expert is for another task than requested.
     #[error("expert is for {found}, not {expected}")]

@@ -778,7 +778,10 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
         "{e}"
     );
     let e = train_fails("acrobot", &["--data", &s(&root)]);
-    assert!(!e.contains("panicked"), "{e}");
+    assert!(
+        e.contains("ibc_gym/acrobot/expert-e0-v0") && !e.contains("panicked"),
+        "{e}"
+    );
     // reproduce --plan lists only jobs that can run.
     let plan = ["reproduce", "--tasks", "cartpole", "--methods", "bc", "--plan"];
     let e = fails(&[&plan[..], &["--seeds", "900"]].concat());

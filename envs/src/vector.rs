@@ -116,6 +116,10 @@ pub struct VectorEnv<D: Dynamics> {
     injection: Option<SpuriousInjection>,
     shared_rng: Pcg64,
     seeded: bool,
+    /// The caller set [`VectorEnv::np_random`]'s generator before the first
+    /// reset: an unseeded first reset keeps it (and seeds the rest from OS
+    /// entropy).
+    np_random_set: bool,
     reset_called: bool,
     closed: bool,
     bounds: (f64, f64),
@@ -317,6 +321,7 @@ impl<D: Dynamics> VectorEnv<D> {
             injection,
             shared_rng: Pcg64::from_seed(0),
             seeded: false,
+            np_random_set: false,
             reset_called: false,
             closed: false,
             bounds: (0.0, 0.0),
@@ -390,7 +395,7 @@ impl<D: Dynamics> VectorEnv<D> {
     }
     /// Mutable access to the generator of [`VectorEnv::np_random`].
     pub fn np_random_mut(&mut self) -> &mut Pcg64 {
-        self.seeded = true;
+        self.np_random_set = true;
         match self.config.rng_mode {
             RngMode::Shared => &mut self.shared_rng,
             RngMode::PerEnv => &mut self.slots[0].rng,
@@ -436,6 +441,7 @@ impl<D: Dynamics> VectorEnv<D> {
             "copies": copies,
             "shared_rng": crate::env::state_value(self.shared_rng.state()),
             "seeded": self.seeded,
+            "np_random_set": self.np_random_set,
             "reset_called": self.reset_called,
             "closed": self.closed,
             "bounds": [self.bounds.0, self.bounds.1],
@@ -494,6 +500,11 @@ impl<D: Dynamics> VectorEnv<D> {
         let shared: crate::seeding::Pcg64State = field(v, "shared_rng")?;
         let bounds: [f64; 2] = field(v, "bounds")?;
         self.seeded = field(v, "seeded")?;
+        // Absent from snapshots made before the field existed.
+        self.np_random_set = v
+            .get("np_random_set")
+            .and_then(serde_json::Value::as_bool)
+            .unwrap_or(false);
         self.reset_called = field(v, "reset_called")?;
         self.closed = field(v, "closed")?;
         for (slot, (dynamics, rng, noise, prev, steps, done)) in self.slots.iter_mut().zip(parsed) {
@@ -588,14 +599,20 @@ impl<D: Dynamics> VectorEnv<D> {
             }
         };
         let first = !self.seeded;
-        for (slot, seed) in self.slots.iter_mut().zip(seeds) {
+        // A generator the caller set before this first reset drives it.
+        let keep = first && self.np_random_set;
+        let per_env = self.config.rng_mode == RngMode::PerEnv;
+        let (keep_copy0, keep_shared) = (keep && per_env, keep && !per_env);
+        for (i, (slot, seed)) in self.slots.iter_mut().zip(seeds).enumerate() {
             match seed {
                 Some(s) => {
                     slot.rng = Pcg64::from_big_seed(s);
                     slot.noise = SpuriousInjection::noise_rng(s);
                 }
                 None if first => {
-                    slot.rng = Pcg64::from_os_entropy();
+                    if !(keep_copy0 && i == 0) {
+                        slot.rng = Pcg64::from_os_entropy();
+                    }
                     slot.noise = Pcg64::from_os_entropy();
                 }
                 None => {}
@@ -608,7 +625,7 @@ impl<D: Dynamics> VectorEnv<D> {
         }
         match batch_seed {
             Some(s) => self.shared_rng = Pcg64::from_big_seed(s),
-            None if first => self.shared_rng = Pcg64::from_os_entropy(),
+            None if first && !keep_shared => self.shared_rng = Pcg64::from_os_entropy(),
             None => {}
         }
         self.seeded = true;

@@ -571,3 +571,33 @@ def test_lunar_lander_arguments_are_readable():
     env = gym.make("ibc_gym/LunarLander-v3", gravity=-9.0, enable_wind=True, wind_power=5.0,
                    turbulence_power=0.5).unwrapped
     assert (env.gravity, env.enable_wind, env.wind_power, env.turbulence_power) == (-9.0, True, 5.0, 0.5)
+    assert env.continuous is False
+    for name in ("gravity", "enable_wind", "wind_power", "turbulence_power", "continuous"):
+        _raises_exactly(AttributeError, setattr, env, name, 1)
+
+
+@pytest.mark.parametrize("task_id", ["CartPole-v1", "Acrobot-v1"])
+def test_reading_np_random_before_reset_keeps_unseeded_resets_random(task_id):
+    first = []
+    for _ in range(2):
+        v = gym.make_vec(ibc(task_id), num_envs=3, env_index=0)
+        assert isinstance(v.np_random, np.random.Generator)
+        obs, _ = v.reset()
+        # Copies start apart (their own entropy), and so do the spurious dims' noise.
+        assert not np.array_equal(obs[1], obs[2])
+        first.append(obs)
+    assert not np.array_equal(first[0], first[1])
+
+
+def test_np_random_set_before_reset_drives_the_first_reset():
+    # Shared generator (CartPole): the whole batch's start states come from it.
+    a, b = (gym.make_vec(ibc("CartPole-v1"), num_envs=3) for _ in range(2))
+    a.np_random = np.random.default_rng(5)
+    b.np_random = np.random.default_rng(5)
+    assert np.array_equal(a.reset()[0], b.reset()[0])
+    # One generator per copy (Acrobot): copy 0's is the one set, the others' from entropy.
+    a, b = (gym.make_vec(ibc("Acrobot-v1"), num_envs=3) for _ in range(2))
+    a.np_random = np.random.default_rng(5)
+    b.np_random = np.random.default_rng(5)
+    oa, ob = a.reset()[0], b.reset()[0]
+    assert np.array_equal(oa[0], ob[0]) and not np.array_equal(oa[1:], ob[1:])

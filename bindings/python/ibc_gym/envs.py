@@ -510,7 +510,11 @@ class LunarLanderEnv(RustEnv):
         core, own = lunar_lander_args(continuous, gravity, enable_wind, wind_power, turbulence_power)
         super().__init__(render_mode, env_index, lunar_lander=core, **injection)
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
-        self.continuous = bool(continuous)
+
+    @property
+    def continuous(self) -> bool:
+        """The ``continuous`` argument (read-only)."""
+        return bool(self._init_kwargs["continuous"])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """As gymnasium's LunarLander: ``options`` are ignored."""

@@ -122,6 +122,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     };
     if let Some(path) = &args.job {
         let job = read_job(path)?;
+        crate::check_output_dir(&args.out)?;
         let report = run_sweep(std::slice::from_ref(&job), &sweep)?;
         out!(
             "{} {} ({})",

@@ -227,6 +227,17 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         _ => family,
     };
     env.env_index = env_indices.first().copied();
+    // The policy file must load back (PolicyCheckpoint::check_env): the
+    // demonstrations must be as wide as the environment they are said to be from.
+    let width = ibc_agent::envs::make(&env)?.observation_space().dim();
+    if width != demos.dim() {
+        return Err(CliError::Usage(format!(
+            "the demonstrations have {} dims, their environment ({}, env {:?}) observes {width}",
+            demos.dim(),
+            env.task,
+            env.env_index
+        )));
+    }
     let selection_env = if args.plain {
         None
     } else {
