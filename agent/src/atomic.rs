@@ -46,7 +46,6 @@ pub fn check_writable(path: &Path) -> io::Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    std::fs::create_dir_all(&dir)?;
     check_writable_dir(&dir)
 }
 

@@ -284,7 +284,9 @@ impl<D: Dynamics> VectorEnv<D> {
             + std::mem::size_of::<Option<Transition>>()
             + (2 * dim + base_space.dim()) * std::mem::size_of::<f32>()
             + MAX_RESET_DRAWS * std::mem::size_of::<f64>()
-            + 32;
+            + std::mem::size_of::<f64>() // reward
+            + std::mem::size_of::<usize>() // pending autoreset index
+            + 3 * std::mem::size_of::<bool>(); // termination, truncation, final mask
         let fits = n
             .checked_mul(per_env)
             .is_some_and(|bytes| Vec::<u8>::new().try_reserve_exact(bytes).is_ok());

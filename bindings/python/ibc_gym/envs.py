@@ -175,12 +175,16 @@ class RustEnv(gym.Env[np.ndarray, Any]):
                 self._core.reseed(seed_words(entropy))
                 self._np_random_seed = entropy
         self._ibc_seeded = True
-        low, high = parse_reset_options(options)
+        low, high = self._reset_bounds(options)
         obs = self._core.reset(None, low, high)
         self._pull_rust_generator()
         if self.render_mode == "human":
             self.render()
         return obs, {}
+
+    def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+        """The start-state bounds of ``reset``'s options (CartPole and Acrobot read low/high)."""
+        return parse_reset_options(options)
 
     def step(self, action):
         out = self._core.step(action)
@@ -362,6 +366,11 @@ def _fixed(name: str, value: Any) -> property:
     return property(get, set_, doc=f"gymnasium's ``{name}`` ({value!r}), read-only.")
 
 
+def _argument(name: str, cast: Any) -> property:
+    """A read-only attribute holding the constructor argument ``name``."""
+    return property(lambda self: cast(self._init_kwargs[name]), doc=f"The ``{name}`` argument (read-only).")
+
+
 class CartPoleEnv(RustEnv):
     """CartPole-v1 bit for bit with gymnasium, plus spurious injection.
 
@@ -389,10 +398,7 @@ class CartPoleEnv(RustEnv):
     theta_threshold_radians = _fixed("theta_threshold_radians", 12 * 2 * np.pi / 360)
     x_threshold = _fixed("x_threshold", 2.4)
 
-    @property
-    def sutton_barto_reward(self) -> bool:
-        """Whether the reward is Sutton and Barto's (0, -1 on termination)."""
-        return bool(self._init_kwargs["sutton_barto_reward"])
+    sutton_barto_reward = _argument("sutton_barto_reward", bool)
 
     @property
     def steps_beyond_terminated(self) -> int | None:
@@ -511,34 +517,14 @@ class LunarLanderEnv(RustEnv):
         super().__init__(render_mode, env_index, lunar_lander=core, **injection)
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
 
-    @property
-    def continuous(self) -> bool:
-        """The ``continuous`` argument (read-only)."""
-        return bool(self._init_kwargs["continuous"])
+    continuous = _argument("continuous", bool)
+    gravity = _argument("gravity", float)
+    enable_wind = _argument("enable_wind", bool)
+    wind_power = _argument("wind_power", float)
+    turbulence_power = _argument("turbulence_power", float)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """As gymnasium's LunarLander: ``options`` are ignored."""
-        return super().reset(seed=seed)
-
-    @property
-    def gravity(self) -> float:
-        """The ``gravity`` argument (read-only)."""
-        return float(self._init_kwargs["gravity"])
-
-    @property
-    def enable_wind(self) -> bool:
-        """The ``enable_wind`` argument (read-only)."""
-        return bool(self._init_kwargs["enable_wind"])
-
-    @property
-    def wind_power(self) -> float:
-        """The ``wind_power`` argument (read-only)."""
-        return float(self._init_kwargs["wind_power"])
-
-    @property
-    def turbulence_power(self) -> float:
-        """The ``turbulence_power`` argument (read-only)."""
-        return float(self._init_kwargs["turbulence_power"])
+    def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+        return None, None  # as gymnasium's LunarLander: options are ignored
 
     @property
     def state(self) -> np.ndarray | None:

@@ -191,6 +191,7 @@ class RustVectorEnv(VectorEnv):
         return obs, {}
 
     def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
+        """The start-state bounds of ``reset``'s options (CartPole and Acrobot read low/high)."""
         return parse_reset_options(options)
 
     def step(self, actions):

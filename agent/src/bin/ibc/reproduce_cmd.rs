@@ -120,9 +120,11 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         progress: !args.quiet,
         command: command_line(),
     };
+    if !args.plan {
+        crate::check_output_dir(&args.out)?;
+    }
     if let Some(path) = &args.job {
         let job = read_job(path)?;
-        crate::check_output_dir(&args.out)?;
         let report = run_sweep(std::slice::from_ref(&job), &sweep)?;
         out!(
             "{} {} ({})",
@@ -157,7 +159,6 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         }
         return Ok(());
     }
-    crate::check_output_dir(&args.out)?;
     if args.cached {
         let part = cached_part(&jobs, &args.out)?;
         for (hash, reason) in &part.unusable {
