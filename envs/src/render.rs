@@ -1,14 +1,20 @@
-//! gymnasium-lookalike `rgb_array` rendering for CartPole-v1 and Acrobot-v1,
-//! drawn with tiny-skia instead of pygame.
+//! The drawing primitives of the gymnasium-lookalike `rgb_array` frames,
+//! drawn with tiny-skia instead of pygame: [`RgbImage`] (with a PNG
+//! encoder), [`Canvas`] and the pygame-like rasterizing helpers the scenes
+//! use. Each task draws its own scene in its own module
+//! ([`crate::cartpole::render`], [`crate::acrobot::render`],
+//! `lunar_lander::render`); the scene functions and constants of CartPole
+//! and Acrobot are also re-exported here under their `CARTPOLE_`/`ACROBOT_`
+//! names.
 //!
 //! gymnasium (1.x) draws its classic-control scenes with `pygame.gfxdraw` on a
 //! surface whose y axis points *down*, using coordinates written as if y
 //! pointed *up*, and then flips the surface vertically. [`Canvas`] works in
-//! exactly those y-up coordinates, so the scene code below reads like
+//! exactly those y-up coordinates, so the scene code reads like
 //! gymnasium's.
 //!
 //! To come out pixel-close to pygame, the scene functions also mimic pygame's
-//! pixel conventions:
+//! pixel conventions (the helpers below):
 //!
 //! * every vertex handed to `gfxdraw` is truncated to an integer pixel index
 //!   and that index names a pixel *centre* (`i + 0.5` in continuous
@@ -26,47 +32,23 @@
 
 use tiny_skia::{Color, FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
-/// Width of a CartPole-v1 frame in pixels (`CartPoleEnv.screen_width`).
-pub const CARTPOLE_SCREEN_WIDTH: u32 = 600;
-/// Height of a CartPole-v1 frame in pixels (`CartPoleEnv.screen_height`).
-pub const CARTPOLE_SCREEN_HEIGHT: u32 = 400;
-/// Cart position at which a CartPole-v1 episode terminates, in metres
-/// (`CartPoleEnv.x_threshold`); the visible world is twice as wide.
-pub const CARTPOLE_X_THRESHOLD: f64 = 2.4;
-/// Half the pole's length in metres (`CartPoleEnv.length`).
-pub const CARTPOLE_POLE_HALF_LENGTH: f64 = 0.5;
-/// Horizontal pixels per metre in a CartPole-v1 frame (`600 / 4.8 = 125`).
-pub const CARTPOLE_SCALE: f64 = CARTPOLE_SCREEN_WIDTH as f64 / (2.0 * CARTPOLE_X_THRESHOLD);
-/// Width of the drawn pole in pixels.
-pub const CARTPOLE_POLE_WIDTH: f64 = 10.0;
-/// Width of the drawn cart in pixels.
-pub const CARTPOLE_CART_WIDTH: f64 = 50.0;
-/// Height of the drawn cart in pixels.
-pub const CARTPOLE_CART_HEIGHT: f64 = 30.0;
-/// Height (y-up, in pixels) of the cart's centre and of the track line.
-pub const CARTPOLE_CART_Y: f64 = 100.0;
-/// Colour of the cart and of the track line.
-pub const CARTPOLE_CART_COLOR: [u8; 3] = [0, 0, 0];
-/// Colour of the pole.
-pub const CARTPOLE_POLE_COLOR: [u8; 3] = [202, 152, 101];
-/// Colour of the axle disc at the pole's pivot.
-pub const CARTPOLE_AXLE_COLOR: [u8; 3] = [129, 132, 203];
-
-/// Side of the (square) Acrobot-v1 frame in pixels (`AcrobotEnv.SCREEN_DIM`).
-pub const ACROBOT_SCREEN_DIM: u32 = 500;
-/// Length of the first link in metres (`AcrobotEnv.LINK_LENGTH_1`).
-pub const ACROBOT_LINK_LENGTH_1: f64 = 1.0;
-/// Length of the second link in metres (`AcrobotEnv.LINK_LENGTH_2`).
-pub const ACROBOT_LINK_LENGTH_2: f64 = 1.0;
-/// Colour of the Acrobot links.
-pub const ACROBOT_LINK_COLOR: [u8; 3] = [0, 204, 204];
-/// Colour of the Acrobot joints.
-pub const ACROBOT_JOINT_COLOR: [u8; 3] = [204, 204, 0];
-/// Colour of the Acrobot target line.
-pub const ACROBOT_TARGET_COLOR: [u8; 3] = [0, 0, 0];
-
-/// Background colour of both scenes.
+/// Background colour of the CartPole and Acrobot scenes.
 pub const BACKGROUND_COLOR: [u8; 3] = [255, 255, 255];
+
+// The scenes and their constants, defined in the tasks' modules, under
+// prefixed names (`CARTPOLE_X_THRESHOLD` is `cartpole::X_THRESHOLD`).
+pub use crate::acrobot::render::{
+    JOINT_COLOR as ACROBOT_JOINT_COLOR, LINK_COLOR as ACROBOT_LINK_COLOR, SCREEN_DIM as ACROBOT_SCREEN_DIM,
+    TARGET_COLOR as ACROBOT_TARGET_COLOR, render_acrobot,
+};
+pub use crate::acrobot::{LINK_LENGTH_1 as ACROBOT_LINK_LENGTH_1, LINK_LENGTH_2 as ACROBOT_LINK_LENGTH_2};
+pub use crate::cartpole::render::{
+    AXLE_COLOR as CARTPOLE_AXLE_COLOR, CART_COLOR as CARTPOLE_CART_COLOR, CART_HEIGHT as CARTPOLE_CART_HEIGHT,
+    CART_WIDTH as CARTPOLE_CART_WIDTH, CART_Y as CARTPOLE_CART_Y, POLE_COLOR as CARTPOLE_POLE_COLOR,
+    POLE_WIDTH as CARTPOLE_POLE_WIDTH, SCALE as CARTPOLE_SCALE, SCREEN_HEIGHT as CARTPOLE_SCREEN_HEIGHT,
+    SCREEN_WIDTH as CARTPOLE_SCREEN_WIDTH, render_cartpole,
+};
+pub use crate::cartpole::{HALF_LENGTH as CARTPOLE_POLE_HALF_LENGTH, X_THRESHOLD as CARTPOLE_X_THRESHOLD};
 
 /// An RGB image, row-major, 3 bytes per pixel, (height, width, 3) like
 /// gymnasium's `rgb_array` frames.
@@ -369,13 +351,13 @@ fn paint(rgb: [u8; 3]) -> Paint<'static> {
 
 /// The canvas point at the centre of the pixel pygame addresses with the
 /// (truncated) coordinates `(x, y)`.
-fn pixel_centre(x: f64, y: f64) -> (f32, f32) {
+pub(crate) fn pixel_centre(x: f64, y: f64) -> (f32, f32) {
     ((x.trunc() + 0.5) as f32, (y.trunc() + 0.5) as f32)
 }
 
 /// `gfxdraw.aapolygon` followed by `gfxdraw.filled_polygon` with the same
 /// vertices: a fill plus a one-pixel outline through the pixel centres.
-fn gfx_polygon(canvas: &mut Canvas, pts: &[(f64, f64)], rgb: [u8; 3]) {
+pub(crate) fn gfx_polygon(canvas: &mut Canvas, pts: &[(f64, f64)], rgb: [u8; 3]) {
     let centres: Vec<(f32, f32)> = pts.iter().map(|&(x, y)| pixel_centre(x, y)).collect();
     canvas.fill_polygon(&centres, rgb);
     for (&a, &b) in centres.iter().zip(centres.iter().cycle().skip(1)) {
@@ -385,7 +367,7 @@ fn gfx_polygon(canvas: &mut Canvas, pts: &[(f64, f64)], rgb: [u8; 3]) {
 
 /// `gfxdraw.aacircle` followed by `gfxdraw.filled_circle` at the integer
 /// pixel `(x, y)` with integer radius `r`.
-fn gfx_circle(canvas: &mut Canvas, x: f64, y: f64, r: f64, rgb: [u8; 3]) {
+pub(crate) fn gfx_circle(canvas: &mut Canvas, x: f64, y: f64, r: f64, rgb: [u8; 3]) {
     let (cx, cy) = pixel_centre(x, y);
     canvas.fill_circle(cx, cy, (r.trunc() + 0.5) as f32, rgb);
 }
@@ -393,7 +375,7 @@ fn gfx_circle(canvas: &mut Canvas, x: f64, y: f64, r: f64, rgb: [u8; 3]) {
 /// `pygame.math.Vector2(v).rotate_rad(angle)`: counter-clockwise rotation in
 /// the drawing coordinates, with pygame's exact handling of angles within
 /// `1e-6` of a multiple of 90 degrees.
-fn rotate_rad(v: (f64, f64), angle: f64) -> (f64, f64) {
+pub(crate) fn rotate_rad(v: (f64, f64), angle: f64) -> (f64, f64) {
     const EPSILON: f64 = 1e-6;
     use std::f64::consts::{FRAC_PI_2, TAU};
     let mut angle = angle % TAU;
@@ -413,99 +395,4 @@ fn rotate_rad(v: (f64, f64), angle: f64) -> (f64, f64) {
     }
     let (sin, cos) = angle.sin_cos();
     (cos * x - sin * y, sin * x + cos * y)
-}
-
-/// CartPole-v1 frame (600x400) for state [x, x_dot, theta, theta_dot].
-///
-/// Same scene as gymnasium's `CartPoleEnv.render()` in `rgb_array` mode: a
-/// black 50x30 px cart centred 100 px above the bottom edge at
-/// `x * 125 + 300` px, a 10 px wide pole of colour (202, 152, 101) pivoting
-/// 7.5 px above the cart's centre and leaning right for positive `theta`, a
-/// (129, 132, 203) axle disc, and a black track line through the cart's
-/// centre, all on white.
-pub fn render_cartpole(state: &[f64; 4]) -> RgbImage {
-    let (width, height) = (CARTPOLE_SCREEN_WIDTH, CARTPOLE_SCREEN_HEIGHT);
-    let Ok(mut canvas) = Canvas::new(width, height, BACKGROUND_COLOR) else {
-        return RgbImage::new(width, height, BACKGROUND_COLOR);
-    };
-    let x = state[0];
-    let theta = state[2];
-
-    let pole_len = CARTPOLE_SCALE * (2.0 * CARTPOLE_POLE_HALF_LENGTH);
-    let axle_offset = CARTPOLE_CART_HEIGHT / 4.0;
-    let cart_x = x * CARTPOLE_SCALE + f64::from(width) / 2.0;
-    let cart_y = CARTPOLE_CART_Y;
-
-    let (l, r) = (-CARTPOLE_CART_WIDTH / 2.0, CARTPOLE_CART_WIDTH / 2.0);
-    let (t, b) = (CARTPOLE_CART_HEIGHT / 2.0, -CARTPOLE_CART_HEIGHT / 2.0);
-    let cart = [(l, b), (l, t), (r, t), (r, b)].map(|(px, py)| (px + cart_x, py + cart_y));
-    gfx_polygon(&mut canvas, &cart, CARTPOLE_CART_COLOR);
-
-    let half = CARTPOLE_POLE_WIDTH / 2.0;
-    let (l, r, t, b) = (-half, half, pole_len - half, -half);
-    let pole = [(l, b), (l, t), (r, t), (r, b)].map(|corner| {
-        let (px, py) = rotate_rad(corner, -theta);
-        (px + cart_x, py + cart_y + axle_offset)
-    });
-    gfx_polygon(&mut canvas, &pole, CARTPOLE_POLE_COLOR);
-
-    gfx_circle(&mut canvas, cart_x, cart_y + axle_offset, half, CARTPOLE_AXLE_COLOR);
-
-    // gfxdraw.hline(surf, 0, screen_width, carty): both ends inclusive.
-    let (x0, y0) = pixel_centre(0.0, cart_y);
-    let (x1, _) = pixel_centre(f64::from(width), cart_y);
-    canvas.line((x0, y0), (x1, y0), 1.0, CARTPOLE_CART_COLOR);
-
-    canvas.finish()
-}
-
-/// Acrobot-v1 frame (500x500) for state [theta1, theta2, dtheta1, dtheta2].
-///
-/// Same scene as gymnasium's `AcrobotEnv.render()` in `rgb_array` mode: the
-/// pivot at the image centre, both links (colour (0, 204, 204), 0.2 m wide)
-/// hanging straight down at `theta1 = theta2 = 0`, a (204, 204, 0) joint
-/// disc at the pivot and at the elbow, and a black target line one link
-/// length above the pivot, all on white, at `500 / 4.4` px per metre.
-pub fn render_acrobot(state: &[f64; 4]) -> RgbImage {
-    let dim = ACROBOT_SCREEN_DIM;
-    let Ok(mut canvas) = Canvas::new(dim, dim, BACKGROUND_COLOR) else {
-        return RgbImage::new(dim, dim, BACKGROUND_COLOR);
-    };
-    let (theta1, theta2) = (state[0], state[1]);
-
-    let bound = ACROBOT_LINK_LENGTH_1 + ACROBOT_LINK_LENGTH_2 + 0.2;
-    let scale = f64::from(dim) / (bound * 2.0);
-    let offset = f64::from(dim) / 2.0;
-
-    // pygame.draw.line, width 1, both end points inclusive.
-    let target_y = 1.0 * scale + offset;
-    let a = pixel_centre(-2.2 * scale + offset, target_y);
-    let b = pixel_centre(2.2 * scale + offset, target_y);
-    canvas.line(a, b, 1.0, ACROBOT_TARGET_COLOR);
-
-    // Joint positions with x and y swapped, exactly as gymnasium builds them;
-    // together with the final flip this makes the links hang down at 0.
-    let elbow = (
-        ACROBOT_LINK_LENGTH_1 * theta1.sin() * scale,
-        -ACROBOT_LINK_LENGTH_1 * theta1.cos() * scale,
-    );
-    let joints = [(0.0, 0.0), elbow];
-    let angles = [
-        theta1 - std::f64::consts::FRAC_PI_2,
-        theta1 + theta2 - std::f64::consts::FRAC_PI_2,
-    ];
-    let lengths = [ACROBOT_LINK_LENGTH_1 * scale, ACROBOT_LINK_LENGTH_2 * scale];
-
-    for ((&(jx, jy), &angle), &len) in joints.iter().zip(&angles).zip(&lengths) {
-        let (x, y) = (jx + offset, jy + offset);
-        let (l, r, t, b) = (0.0, len, 0.1 * scale, -0.1 * scale);
-        let link = [(l, b), (l, t), (r, t), (r, b)].map(|corner| {
-            let (px, py) = rotate_rad(corner, angle);
-            (px + x, py + y)
-        });
-        gfx_polygon(&mut canvas, &link, ACROBOT_LINK_COLOR);
-        gfx_circle(&mut canvas, x, y, 0.1 * scale, ACROBOT_JOINT_COLOR);
-    }
-
-    canvas.finish()
 }

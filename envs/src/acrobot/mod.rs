@@ -22,14 +22,18 @@
 //! ([`np_sin_f32`], [`np_cos_f32`]), which can differ by one ulp from the
 //! correctly rounded value.
 
+pub mod render;
+
 use serde::{Deserialize, Serialize};
 
 use crate::cartpole::discrete_action;
 use crate::env::{Action, Dynamics, Info, ResetOptions, Transition};
 use crate::error::EnvError;
-use crate::render::{RgbImage, render_acrobot};
+use crate::render::RgbImage;
+
 use crate::seeding::Pcg64;
 use crate::spaces::{BoxSpace, Discrete, Space};
+use render::render_acrobot;
 
 use std::f64::consts::PI;
 
@@ -59,6 +63,10 @@ pub const AVAIL_TORQUE: [f64; 3] = [-1.0, 0.0, 1.0];
 pub const MAX_EPISODE_STEPS: u32 = 500;
 /// Reward threshold of Acrobot-v1 in gymnasium's registry.
 pub const REWARD_THRESHOLD: f64 = -100.0;
+/// gymnasium's `torque_noise_max`: no noise on the applied torque.
+pub const TORQUE_NOISE_MAX: f64 = 0.0;
+/// gymnasium's `book_or_nips`: the book's dynamics, the only ones ported.
+pub const BOOK_OR_NIPS: &str = "book";
 const G: f64 = 9.8;
 
 /// Acrobot's arguments. gymnasium's Acrobot-v1 takes none; the struct exists

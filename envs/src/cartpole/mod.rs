@@ -24,13 +24,17 @@
 //! Version history: v1 raised the time limit to 500 (gymnasium); this port
 //! follows gymnasium 1.4.0, including `sutton_barto_reward` (gymnasium 1.0).
 
+pub mod render;
+
 use serde::{Deserialize, Serialize};
 
 use crate::env::{Action, Dynamics, Info, ResetOptions, Transition};
 use crate::error::EnvError;
-use crate::render::{RgbImage, render_cartpole};
+use crate::render::RgbImage;
+
 use crate::seeding::Pcg64;
 use crate::spaces::{BoxSpace, Discrete, Space};
+use render::render_cartpole;
 
 /// Gravity (m/s^2).
 pub const GRAVITY: f64 = 9.8;
@@ -51,9 +55,12 @@ pub const MAX_EPISODE_STEPS: u32 = 500;
 /// Reward threshold of CartPole-v1 in gymnasium's registry.
 pub const REWARD_THRESHOLD: f64 = 475.0;
 
-// Derived exactly as gymnasium computes them (same operation order).
-const TOTAL_MASS: f64 = MASS_POLE + MASS_CART;
-const POLEMASS_LENGTH: f64 = MASS_POLE * HALF_LENGTH;
+/// Mass of cart and pole (kg), `masspole + masscart` as gymnasium sums it.
+pub const TOTAL_MASS: f64 = MASS_POLE + MASS_CART;
+/// `masspole * length` (kg m), as gymnasium computes it.
+pub const POLEMASS_LENGTH: f64 = MASS_POLE * HALF_LENGTH;
+/// gymnasium's `kinematics_integrator`: explicit Euler, the only one ported.
+pub const KINEMATICS_INTEGRATOR: &str = "euler";
 /// Pole angle beyond which the episode terminates: `12 * 2 * pi / 360` rad.
 pub const THETA_THRESHOLD: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
 
