@@ -221,6 +221,44 @@ fn process_chunk<D: Dynamics>(slots: &mut [Slot<D>], start: usize, b: Batch<'_>,
     }
 }
 
+/// [`process_chunk`] over runs of [`PAR_CHUNK`] copies on rayon's threads
+/// (of the pool the caller installed).
+fn process_parallel<D: Dynamics>(slots: &mut [Slot<D>], b: Batch<'_>, p: &Params<'_>, dim: usize) {
+    let Batch {
+        obs,
+        rewards,
+        terminations,
+        truncations,
+        final_obs,
+        final_mask,
+        trans,
+    } = b;
+    slots
+        .par_chunks_mut(PAR_CHUNK)
+        .zip(obs.par_chunks_mut(PAR_CHUNK * dim))
+        .zip(rewards.par_chunks_mut(PAR_CHUNK))
+        .zip(terminations.par_chunks_mut(PAR_CHUNK))
+        .zip(truncations.par_chunks_mut(PAR_CHUNK))
+        .zip(final_obs.par_chunks_mut(PAR_CHUNK * dim))
+        .zip(final_mask.par_chunks_mut(PAR_CHUNK))
+        .zip(trans.par_chunks_mut(PAR_CHUNK))
+        .enumerate()
+        .for_each(
+            |(c, (((((((sl, obs), rewards), terminations), truncations), final_obs), final_mask), trans))| {
+                let part = Batch {
+                    obs,
+                    rewards,
+                    terminations,
+                    truncations,
+                    final_obs,
+                    final_mask,
+                    trans,
+                };
+                process_chunk(sl, c * PAR_CHUNK, part, p, dim);
+            },
+        );
+}
+
 /// Per-copy outputs of one step, borrowed from the batch buffers.
 struct Out<'a> {
     obs: &'a mut [f32],
@@ -229,6 +267,83 @@ struct Out<'a> {
     truncated: &'a mut bool,
     final_obs: &'a mut [f32],
     final_flag: &'a mut bool,
+}
+
+/// Start-state draws per copy of a batched reset: 0 in PerEnv mode; in
+/// Shared mode the task's batched reset (of at most [`MAX_RESET_DRAWS`]),
+/// which it must have.
+fn reset_draws<D: Dynamics>(dynamics: &D, rng_mode: RngMode) -> Result<usize, EnvError> {
+    match (rng_mode, dynamics.batched_reset(&ResetOptions::default())) {
+        (RngMode::PerEnv, _) => Ok(0),
+        (RngMode::Shared, Some(Ok((n, _, _)))) if n <= MAX_RESET_DRAWS => Ok(n),
+        (RngMode::Shared, _) => Err(EnvError::InvalidConfig(format!(
+            "{} has no batched reset (of at most {MAX_RESET_DRAWS} draws): use rng_mode per_env",
+            dynamics.id()
+        ))),
+    }
+}
+
+/// The observation space of one copy under `inj`, which must fit the task:
+/// its base dims and, with copycat, its action space.
+fn injected_space<D: Dynamics>(
+    dynamics: &D,
+    inj: &SpuriousInjection,
+    base_space: &BoxSpace,
+) -> Result<BoxSpace, EnvError> {
+    if inj.base_dim != base_space.dim() {
+        return Err(EnvError::InvalidConfig(format!(
+            "the injection expects {} base dims, {} has {}",
+            inj.base_dim,
+            dynamics.id(),
+            base_space.dim()
+        )));
+    }
+    if let Some(c) = &inj.copycat
+        && c.action_space != dynamics.action_space()
+    {
+        return Err(EnvError::InvalidConfig(format!(
+            "the injection copies actions of {}, {} acts in {}",
+            c.action_space,
+            dynamics.id(),
+            dynamics.action_space()
+        )));
+    }
+    Ok(inj.observation_space(base_space))
+}
+
+/// An absurd number of copies is an error, not an allocation abort later:
+/// reserves (and releases at once) what the buffers of `n` copies will
+/// hold.
+fn check_memory<D: Dynamics>(n: usize, dim: usize, base_dim: usize) -> Result<(), EnvError> {
+    let per_env = std::mem::size_of::<Slot<D>>()
+        + std::mem::size_of::<Option<Transition>>()
+        + (2 * dim + base_dim) * std::mem::size_of::<f32>()
+        + MAX_RESET_DRAWS * std::mem::size_of::<f64>()
+        + std::mem::size_of::<f64>() // reward
+        + std::mem::size_of::<usize>() // pending autoreset index
+        + 3 * std::mem::size_of::<bool>(); // termination, truncation, final mask
+    let fits = n
+        .checked_mul(per_env)
+        .is_some_and(|bytes| Vec::<u8>::new().try_reserve_exact(bytes).is_ok());
+    if !fits {
+        return Err(EnvError::InvalidConfig(format!(
+            "num_envs {n} needs more memory than this machine can allocate ({per_env} bytes per copy)"
+        )));
+    }
+    Ok(())
+}
+
+/// The dedicated pool of `num_threads > 1` threads; none for 0 (rayon's
+/// global pool) or 1 (the calling thread).
+fn thread_pool(num_threads: usize) -> Result<Option<Arc<rayon::ThreadPool>>, EnvError> {
+    match num_threads {
+        0 | 1 => Ok(None),
+        t => rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .map(|p| Some(Arc::new(p)))
+            .map_err(|e| EnvError::InvalidConfig(format!("cannot start {t} threads: {e}"))),
+    }
 }
 
 impl<D: Dynamics> VectorEnv<D> {
@@ -242,68 +357,15 @@ impl<D: Dynamics> VectorEnv<D> {
             return Err(EnvError::InvalidConfig("max_episode_steps must be at least 1".into()));
         }
         let base_space = dynamics.observation_space();
-        let reset_draws = match (config.rng_mode, dynamics.batched_reset(&ResetOptions::default())) {
-            (RngMode::PerEnv, _) => 0,
-            (RngMode::Shared, Some(Ok((n, _, _)))) if n <= MAX_RESET_DRAWS => n,
-            (RngMode::Shared, _) => {
-                return Err(EnvError::InvalidConfig(format!(
-                    "{} has no batched reset (of at most {MAX_RESET_DRAWS} draws): use rng_mode per_env",
-                    dynamics.id()
-                )));
-            }
-        };
+        let reset_draws = reset_draws(&dynamics, config.rng_mode)?;
         let single_observation_space = match &injection {
-            Some(inj) => {
-                if inj.base_dim != base_space.dim() {
-                    return Err(EnvError::InvalidConfig(format!(
-                        "the injection expects {} base dims, {} has {}",
-                        inj.base_dim,
-                        dynamics.id(),
-                        base_space.dim()
-                    )));
-                }
-                if let Some(c) = &inj.copycat
-                    && c.action_space != dynamics.action_space()
-                {
-                    return Err(EnvError::InvalidConfig(format!(
-                        "the injection copies actions of {}, {} acts in {}",
-                        c.action_space,
-                        dynamics.id(),
-                        dynamics.action_space()
-                    )));
-                }
-                inj.observation_space(&base_space)
-            }
+            Some(inj) => injected_space(&dynamics, inj, &base_space)?,
             None => base_space.clone(),
         };
         let n = config.num_envs;
+        check_memory::<D>(n, single_observation_space.dim(), base_space.dim())?;
+        let pool = thread_pool(config.num_threads)?;
         let dim = single_observation_space.dim();
-        // An absurd num_envs is an error here, not an allocation abort
-        // below: reserve (and release at once) what the buffers will hold.
-        let per_env = std::mem::size_of::<Slot<D>>()
-            + std::mem::size_of::<Option<Transition>>()
-            + (2 * dim + base_space.dim()) * std::mem::size_of::<f32>()
-            + MAX_RESET_DRAWS * std::mem::size_of::<f64>()
-            + std::mem::size_of::<f64>() // reward
-            + std::mem::size_of::<usize>() // pending autoreset index
-            + 3 * std::mem::size_of::<bool>(); // termination, truncation, final mask
-        let fits = n
-            .checked_mul(per_env)
-            .is_some_and(|bytes| Vec::<u8>::new().try_reserve_exact(bytes).is_ok());
-        if !fits {
-            return Err(EnvError::InvalidConfig(format!(
-                "num_envs {n} needs more memory than this machine can allocate ({per_env} bytes per copy)"
-            )));
-        }
-        let pool = match config.num_threads {
-            0 | 1 => None,
-            t => Some(Arc::new(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| EnvError::InvalidConfig(format!("cannot start {t} threads: {e}")))?,
-            )),
-        };
         let slot = Slot {
             dynamics: dynamics.clone(),
             rng: Pcg64::from_seed(0),
@@ -737,6 +799,31 @@ impl<D: Dynamics> VectorEnv<D> {
         Ok(())
     }
 
+    /// Shared mode: resets the copies that ended (marked `pending_reset`)
+    /// from the batch generator and writes their first observations.
+    /// This runs after the parallel phase, in index order, so the draw order
+    /// (and the result) does not depend on the thread count.
+    fn reset_pending(&mut self, obs_out: &mut [f32], dim: usize) {
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.clear();
+        pending.extend(
+            self.slots
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.pending_reset)
+                .map(|(i, _)| i),
+        );
+        self.batched_reset_of(&pending);
+        let inj = self.injection.as_ref();
+        for &i in &pending {
+            let slot = &mut self.slots[i];
+            slot.pending_reset = false;
+            slot.done = false;
+            observe(slot, inj, &mut obs_out[i * dim..(i + 1) * dim]);
+        }
+        self.pending = pending;
+    }
+
     /// Steps every copy with its action; results in the internal buffers.
     pub fn step(&mut self, actions: BatchAction<'_>) -> Result<&[f32], EnvError> {
         let mut obs = std::mem::take(&mut self.obs);
@@ -791,79 +878,14 @@ impl<D: Dynamics> VectorEnv<D> {
             let sequential = self.config.num_threads == 1 || work_ns < PAR_MIN_WORK_NS;
             match &self.pool {
                 _ if sequential => process_chunk(slots, 0, batch, &params, dim),
-                pool => {
-                    let run = || {
-                        let Batch {
-                            obs,
-                            rewards,
-                            terminations,
-                            truncations,
-                            final_obs,
-                            final_mask,
-                            trans,
-                        } = batch;
-                        slots
-                            .par_chunks_mut(PAR_CHUNK)
-                            .zip(obs.par_chunks_mut(PAR_CHUNK * dim))
-                            .zip(rewards.par_chunks_mut(PAR_CHUNK))
-                            .zip(terminations.par_chunks_mut(PAR_CHUNK))
-                            .zip(truncations.par_chunks_mut(PAR_CHUNK))
-                            .zip(final_obs.par_chunks_mut(PAR_CHUNK * dim))
-                            .zip(final_mask.par_chunks_mut(PAR_CHUNK))
-                            .zip(trans.par_chunks_mut(PAR_CHUNK))
-                            .enumerate()
-                            .for_each(
-                                |(
-                                    c,
-                                    (
-                                        ((((((sl, obs), rewards), terminations), truncations), final_obs), final_mask),
-                                        trans,
-                                    ),
-                                )| {
-                                    let part = Batch {
-                                        obs,
-                                        rewards,
-                                        terminations,
-                                        truncations,
-                                        final_obs,
-                                        final_mask,
-                                        trans,
-                                    };
-                                    process_chunk(sl, c * PAR_CHUNK, part, &params, dim);
-                                },
-                            );
-                    };
-                    match pool {
-                        Some(p) => p.install(run),
-                        None => run(),
-                    }
-                }
+                Some(pool) => pool.install(|| process_parallel(slots, batch, &params, dim)),
+                None => process_parallel(slots, batch, &params, dim),
             }
             self.trans = trans;
         }
 
         if shared {
-            // Resets that draw from the batch generator run after the
-            // parallel phase, in index order, so the draw order (and the
-            // result) does not depend on the thread count.
-            let mut pending = std::mem::take(&mut self.pending);
-            pending.clear();
-            pending.extend(
-                self.slots
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| s.pending_reset)
-                    .map(|(i, _)| i),
-            );
-            self.batched_reset_of(&pending);
-            let inj = self.injection.as_ref();
-            for &i in &pending {
-                let slot = &mut self.slots[i];
-                slot.pending_reset = false;
-                slot.done = false;
-                observe(slot, inj, &mut obs_out[i * dim..(i + 1) * dim]);
-            }
-            self.pending = pending;
+            self.reset_pending(obs_out, dim);
         }
         Ok(())
     }
