@@ -6,6 +6,8 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+#: ``{task id: {gymnasium attribute: value}}`` of CartPole-v1 and Acrobot-v1.
+TASK_CONSTANTS: dict[str, dict[str, Any]]
 
 class Env:
     def __init__(

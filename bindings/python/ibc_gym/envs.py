@@ -366,6 +366,11 @@ def _fixed(name: str, value: Any) -> property:
     return property(get, set_, doc=f"gymnasium's ``{name}`` ({value!r}), read-only.")
 
 
+def _constant(task: str, name: str) -> property:
+    """gymnasium's attribute ``name`` of ``task``: a constant of the Rust dynamics, read-only."""
+    return _fixed(name, _core.TASK_CONSTANTS[task][name])
+
+
 def _argument(name: str, cast: Any) -> property:
     """A read-only attribute holding the constructor argument ``name``."""
     return property(lambda self: cast(self._init_kwargs[name]), doc=f"The ``{name}`` argument (read-only).")
@@ -386,17 +391,17 @@ class CartPoleEnv(RustEnv):
     _task_kwargs = ("sutton_barto_reward",)
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
-    gravity = _fixed("gravity", 9.8)
-    masscart = _fixed("masscart", 1.0)
-    masspole = _fixed("masspole", 0.1)
-    total_mass = _fixed("total_mass", 0.1 + 1.0)
-    length = _fixed("length", 0.5)
-    polemass_length = _fixed("polemass_length", 0.1 * 0.5)
-    force_mag = _fixed("force_mag", 10.0)
-    tau = _fixed("tau", 0.02)
-    kinematics_integrator = _fixed("kinematics_integrator", "euler")
-    theta_threshold_radians = _fixed("theta_threshold_radians", 12 * 2 * np.pi / 360)
-    x_threshold = _fixed("x_threshold", 2.4)
+    gravity = _constant(_task, "gravity")
+    masscart = _constant(_task, "masscart")
+    masspole = _constant(_task, "masspole")
+    total_mass = _constant(_task, "total_mass")
+    length = _constant(_task, "length")
+    polemass_length = _constant(_task, "polemass_length")
+    force_mag = _constant(_task, "force_mag")
+    tau = _constant(_task, "tau")
+    kinematics_integrator = _constant(_task, "kinematics_integrator")
+    theta_threshold_radians = _constant(_task, "theta_threshold_radians")
+    x_threshold = _constant(_task, "x_threshold")
 
     sutton_barto_reward = _argument("sutton_barto_reward", bool)
 
@@ -430,19 +435,19 @@ class AcrobotEnv(RustEnv):
     _task = "Acrobot-v1"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
 
-    dt = _fixed("dt", 0.2)
-    LINK_LENGTH_1 = _fixed("LINK_LENGTH_1", 1.0)
-    LINK_LENGTH_2 = _fixed("LINK_LENGTH_2", 1.0)
-    LINK_MASS_1 = _fixed("LINK_MASS_1", 1.0)
-    LINK_MASS_2 = _fixed("LINK_MASS_2", 1.0)
-    LINK_COM_POS_1 = _fixed("LINK_COM_POS_1", 0.5)
-    LINK_COM_POS_2 = _fixed("LINK_COM_POS_2", 0.5)
-    LINK_MOI = _fixed("LINK_MOI", 1.0)
-    MAX_VEL_1 = _fixed("MAX_VEL_1", 4 * np.pi)
-    MAX_VEL_2 = _fixed("MAX_VEL_2", 9 * np.pi)
-    AVAIL_TORQUE = _fixed("AVAIL_TORQUE", (-1.0, 0.0, 1))
-    torque_noise_max = _fixed("torque_noise_max", 0.0)
-    book_or_nips = _fixed("book_or_nips", "book")
+    dt = _constant(_task, "dt")
+    LINK_LENGTH_1 = _constant(_task, "LINK_LENGTH_1")
+    LINK_LENGTH_2 = _constant(_task, "LINK_LENGTH_2")
+    LINK_MASS_1 = _constant(_task, "LINK_MASS_1")
+    LINK_MASS_2 = _constant(_task, "LINK_MASS_2")
+    LINK_COM_POS_1 = _constant(_task, "LINK_COM_POS_1")
+    LINK_COM_POS_2 = _constant(_task, "LINK_COM_POS_2")
+    LINK_MOI = _constant(_task, "LINK_MOI")
+    MAX_VEL_1 = _constant(_task, "MAX_VEL_1")
+    MAX_VEL_2 = _constant(_task, "MAX_VEL_2")
+    AVAIL_TORQUE = _constant(_task, "AVAIL_TORQUE")
+    torque_noise_max = _constant(_task, "torque_noise_max")
+    book_or_nips = _constant(_task, "book_or_nips")
 
     def __init__(self, render_mode: str | None = None, env_index: int | None = None, **injection: Any) -> None:
         """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
