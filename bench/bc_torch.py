@@ -39,7 +39,8 @@ def torch_updates_per_s(hidden: str, updates: int, repeats: int, threads: int) -
     def net() -> torch.nn.Module:
         act = torch.nn.ReLU if hidden != "reference" else torch.nn.ELU
         if hidden == "reference":
-            # SPEC §6: encoder 8-64-64-16 (linear feature), head 16-64-64-2.
+            # The policy network of the paper (docs/reproduce.md): encoder
+            # 8-64-64-16 (linear feature), head 16-64-64-2, ELU.
             return torch.nn.Sequential(
                 torch.nn.Linear(dim, 64), act(), torch.nn.Linear(64, 64), act(), torch.nn.Linear(64, 16),
                 torch.nn.Linear(16, 64), act(), torch.nn.Linear(64, 64), act(), torch.nn.Linear(64, 2),
@@ -116,7 +117,7 @@ def main() -> None:
         print("| network | ibc (burn flex, 1 thread) | PyTorch 1 thread | PyTorch all cores | ibc / PyTorch (1 thread) |")
         print("|---|---:|---:|---:|---:|")
         for hidden, ibc, t1, tn in rows:
-            name = "MLP 64-64 ReLU" if hidden == "64,64" else "SPEC §6 reference (64-64-16 / 64-64, ELU)"
+            name = "MLP 64-64 ReLU" if hidden == "64,64" else "paper's network (64-64-16 / 64-64, ELU)"
             print(f"| {name} | {ibc:,.0f}/s | {t1:,.0f}/s | {tn:,.0f}/s | {ibc / t1:.2f}x |")
     else:
         print(machine)

@@ -8,6 +8,24 @@
 //! correlates injected into the observation ([`spurious`]), numpy-exact
 //! seeding ([`seeding`]), and a native vector env ([`vector`]).
 //!
+//! ## Modules
+//!
+//! - The tasks, one per module: [`cartpole`], [`acrobot`] and
+//!   [`lunar_lander`]. Each module doc states the task's spaces, reward,
+//!   start state, episode end, arguments and versions, gymnasium style; its
+//!   constants stand at its top and its frames are drawn in its own
+//!   `render` submodule.
+//! - [`env`](mod@env): what a task implements ([`Dynamics`]), the gymnasium-like
+//!   [`Env`] API over it ([`TaskEnv`]) and the time limit ([`TimeLimit`]).
+//! - [`spurious`]: the injected observation dims of environment `e`
+//!   (configuration, copycat dims, the injection, the [`Spurious`] wrapper).
+//! - [`vector`]: `N` copies stepped in one call, with gymnasium's autoreset.
+//! - [`registry`]: task ids and [`EnvSpec`], and [`make`]/[`make_vec`]
+//!   building what a spec describes.
+//! - [`seeding`]: numpy's `SeedSequence` and `PCG64`, bit for bit.
+//! - [`spaces`], [`error`] and [`render`]: the spaces, the error type, and
+//!   [`RgbImage`] with the drawing primitives the scenes share.
+//!
 //! ```
 //! use ibc_envs::{Action, CartPole, Env, ResetOptions, Spurious, SpuriousConfig, TaskEnv, TimeLimit};
 //!

@@ -382,14 +382,16 @@ mod tests {
         assert_eq!(words, vec![3_444_837_047, 2_669_555_309, 2_046_530_742, 3_581_440_988]);
     }
 
-    // np.random.PCG64(42).random_raw() == 14276969152011380360 (SPEC §2.1).
+    // np.random.PCG64(42).random_raw() == 14276969152011380360, a seeding
+    // check value of docs/guarantees.md.
     #[test]
     fn pcg64_first_output_matches_numpy() {
         let mut g = Pcg64::from_seed(42);
         assert_eq!(g.next_u64(), 14_276_969_152_011_380_360);
     }
 
-    // The SPEC's check value: CartPole reset(seed=42).
+    // The seeding check value of docs/guarantees.md: CartPole's
+    // reset(seed=42), four uniform(-0.05, 0.05) draws.
     #[test]
     fn uniform_reproduces_cartpole_reset() {
         let mut g = Pcg64::from_seed(42);

@@ -83,8 +83,8 @@ def test_sutton_barto_reward_identical():
     assert mismatches == [], mismatches[:5]
 
 
-def test_spec_check_value_seed_42():
-    """SPEC 2.1 check value: CartPole reset(seed=42) state."""
+def test_check_value_seed_42():
+    """The seeding check value of docs/guarantees.md: CartPole reset(seed=42) state."""
     env = gym.make(ibc("CartPole-v1"))
     obs, info = env.reset(seed=42)
     expected = [0.027395604855596334, -0.006112156024794771, 0.03585979199113824, 0.019736802905936393]
@@ -146,7 +146,7 @@ def test_reset_options_wide_bounds_identical(task, bound):
     reduce large angles more precisely than the Cody-Waite reduction ported
     in ibc-envs, so a few resets differ by exactly one ulp in one component
     (measured: 3 of 2000 seeds at +-1e5, 1 of 2000 at +-1e6; README documents
-    it, as SPEC 2.3 allows). The test counts them: only 1-ulp differences,
+    it; docs/guarantees.md allows 1-ulp differences where numpy and libm differ). The test counts them: only 1-ulp differences,
     at most 0.5% of resets, and none below +-1e4.
     """
     ours, ref = gym.make(ibc(task)).unwrapped, gym.make(task).unwrapped

@@ -254,7 +254,11 @@ def test_custom_source_dims_and_k(task):
 
 
 def test_env_index_via_module_prefix_make():
-    """SPEC 4: gymnasium.make("ibc_gym:ibc_gym/CartPole-v1", env_index=1) is the spurious env."""
+    """gymnasium.make("ibc_gym:ibc_gym/CartPole-v1", env_index=1) is the spurious env.
+
+    The registered ``ibc_gym/...`` ids take ``env_index`` (docs/python.md), also
+    through the ``module:id`` form that imports the package on the fly.
+    """
     a = gym.make("ibc_gym:ibc_gym/CartPole-v1", env_index=1)
     b = gym.make(ibc("CartPole-v1"), env_index=1)
     assert np.array_equal(a.reset(seed=1)[0], b.reset(seed=1)[0])
