@@ -57,6 +57,15 @@ def parse_reset_options(options: dict[str, Any] | None) -> tuple[float | None, f
     return out[0], out[1]
 
 
+def core_spaces(core: Any) -> tuple[spaces.Box, spaces.Space]:
+    """The observation and action spaces of (one copy of) a native env."""
+    observation_space = spaces.Box(core.obs_low(), core.obs_high(), dtype=np.float32)
+    info = core.action_space_info()
+    if info[0] == "discrete":
+        return observation_space, spaces.Discrete(int(info[1]), start=int(info[2]))
+    return observation_space, spaces.Box(info[1], info[2], dtype=np.float32)
+
+
 def check_task_kwargs(env: Any, task_kwargs: dict[str, Any]) -> None:
     """Rejects keyword arguments of another task (as Python rejects an unexpected keyword)."""
     for key in task_kwargs:
@@ -141,12 +150,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             # method directly (wrappers call `env.step`, which finds it). A
             # subclass that overrides `step` keeps its own.
             self.step = self._core.step  # type: ignore[method-assign]
-        self.observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
-        info = self._core.action_space_info()
-        if info[0] == "discrete":
-            self.action_space = spaces.Discrete(int(info[1]), start=int(info[2]))
-        else:
-            self.action_space = spaces.Box(info[1], info[2], dtype=np.float32)
+        self.observation_space, self.action_space = core_spaces(self._core)
         self._ibc_gen: np.random.Generator | None = None
         self._ibc_gen_state: tuple[int, int, bool, int] | None = None
         self._ibc_seeded = False

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import error, spaces
+from gymnasium import error
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -27,6 +27,7 @@ from .envs import (
     _state_of,
     check_seed,
     check_task_kwargs,
+    core_spaces,
     lunar_lander_args,
     parse_reset_options,
     seed_words,
@@ -146,13 +147,8 @@ class RustVectorEnv(VectorEnv):
         self.env_index = env_index
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
-        self.single_observation_space = spaces.Box(self._core.obs_low(), self._core.obs_high(), dtype=np.float32)
+        self.single_observation_space, self.single_action_space = core_spaces(self._core)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        info = self._core.action_space_info()
-        if info[0] == "discrete":
-            self.single_action_space = spaces.Discrete(int(info[1]), start=int(info[2]))
-        else:
-            self.single_action_space = spaces.Box(info[1], info[2], dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._ibc_gen: np.random.Generator | None = None
         self._ibc_seeded = False
