@@ -6,12 +6,13 @@
 //! cargo run --release -p ibc-agent --example bc_throughput -- [UPDATES] [HIDDEN] [REPEATS]
 //! ```
 //! HIDDEN is `64,64` (an MLP with those hidden widths, ReLU) or `reference`
-//! (SPEC §6's encoder-head network).
+//! (the paper's encoder-head network, `docs/reproduce.md`).
 
-use ibc_agent::bc::{self, BcConfig};
+use ibc_agent::data::Demonstrations;
 use ibc_agent::envs::Pcg64;
-use ibc_agent::learner::{Demonstrations, PolicyNetConfig};
+use ibc_agent::methods::bc::{self, BcConfig};
 use ibc_agent::nn::Activation;
+use ibc_agent::nn::PolicyNetConfig;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

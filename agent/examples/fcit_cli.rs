@@ -1,4 +1,4 @@
-//! Runs FCIT ([`ibc_agent::fcit`]) on cases read as JSON, for the Python
+//! Runs FCIT ([`ibc_agent::stats::fcit`]) on cases read as JSON, for the Python
 //! parity tests and the side-by-side benchmark.
 //!
 //! ```text
@@ -10,7 +10,7 @@
 //! "draws": Draws | absent, "repeat": int | absent}` and
 //! `M = {"rows": int, "cols": int, "data": [row-major floats]}`. Without
 //! `draws` the test draws from `config.seed`; with them it replays them
-//! ([`ibc_agent::fcit::test_with_draws`]). The output (stdout without
+//! ([`ibc_agent::stats::fcit::test_with_draws`]). The output (stdout without
 //! `OUTPUT.json`) is `{"results": [{"outcome": FcitOutcome, "seconds":
 //! [per repeat]} | {"error": message}, ...]}`; `seconds` times the test
 //! alone, JSON excluded.
@@ -19,7 +19,7 @@ use std::io::Read;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use ibc_agent::fcit::{self, Draws, FcitConfig, FcitError, FcitOutcome, Matrix};
+use ibc_agent::stats::fcit::{self, Draws, FcitConfig, FcitError, FcitOutcome, Matrix};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 

@@ -1,37 +1,51 @@
 //! # ibc-agent
 //!
-//! Offline imitation learners evaluated in unseen environments: the
-//! demonstration datasets ([`dataset`]: Minari's arrow layout, written and
-//! read in Rust, and their collection), the DQN experts that generate them
-//! ([`dqn`], [`expert`]), the offline learners on one shared layer
-//! ([`learner`]: BC and BC+IRMv1 in [`bc`], CCIL in [`ccil`], policy files
-//! in [`checkpoint`], one entry point in [`train`]), parallel evaluation
-//! ([`rollout`]), Invariant Behavioral Cloning ([`ibc`]: the NF-iVAE with
-//! SSM-VR, phase 2's parent discovery in [`parents`] on the FCIT test of
-//! [`fcit`], the invariant policy), the paper's experiments as cached,
-//! parallel sweeps ([`reproduce`]), and the `ibc` command-line tool.
+//! Offline imitation learners evaluated in unseen environments, laid out
+//! along the path a demonstration takes:
+//!
+//! 1. [`data`]: demonstrations. Minari datasets written and read in Rust,
+//!    their collection from a policy, and the table a learner reads them
+//!    into ([`data::Demonstrations`]) with its minibatch sampler.
+//! 2. [`methods`]: the offline learners, BC and BC+IRMv1 ([`methods::bc`]),
+//!    CCIL ([`methods::ccil`]) and Invariant Behavioral Cloning
+//!    ([`methods::ibc`]: the NF-iVAE, phase 2's parent discovery, the
+//!    invariant policy), behind one typed layer ([`methods::Method`],
+//!    [`methods::MethodConfig`], [`methods::MethodReport`]) and one entry
+//!    point ([`methods::train()`]). They build on [`nn`] (the MLPs, the
+//!    policy network, the losses) and [`stats`] (the FCIT independence test
+//!    and the MCC of identifiability).
+//! 3. [`policy`]: the policy file a learner writes
+//!    ([`policy::PolicyCheckpoint`]), the [`policy::Policy`] trait and
+//!    4. its evaluation: seeded, parallel rollouts
+//!    ([`policy::evaluate_parallel`]).
+//! 5. [`experiments`]: the paper's experiments as cached, parallel sweeps
+//!    over methods, numbers of trajectories and seeds, and their report.
+//!
+//! Beside the pipeline: the DQN experts that generate the demonstrations
+//! ([`experts`]), the per-task facts ([`tasks`]) and the progress sink every
+//! long computation reports to ([`progress`]). The `ibc` command-line tool
+//! (`src/bin/ibc`) drives every stage.
 
 #![warn(missing_docs)]
 
-pub mod atomic;
-pub mod bc;
-pub mod ccil;
-pub mod checkpoint;
-pub mod dataset;
-pub mod dqn;
-pub mod expert;
-pub mod fcit;
-pub mod gif;
-pub mod ibc;
-pub mod jsonfile;
-pub mod learner;
+mod atomic;
+pub mod data;
+pub mod experiments;
+pub mod experts;
+mod jsonfile;
+pub mod methods;
 pub mod nn;
-pub mod parents;
 pub mod policy;
 pub mod progress;
-pub mod reproduce;
-pub mod rollout;
+pub mod stats;
 pub mod tasks;
-pub mod train;
 
+pub use atomic::{check_writable, check_writable_dir, write_atomic};
 pub use ibc_envs as envs;
+
+/// The demonstration datasets under their former name: an alias of
+/// [`data`] (`ibc_agent::dataset::Dataset` is [`data::Dataset`]).
+pub use data as dataset;
+/// The training entry point under its former name: an alias of
+/// [`methods`] (`ibc_agent::train::train` is [`methods::train()`]).
+pub use methods as train;

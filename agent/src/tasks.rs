@@ -18,7 +18,8 @@ pub struct TaskInfo {
 
 /// The facts of `task`.
 ///
-/// Targets: CartPole 495 and LunarLander 270 are SPEC §5's. Acrobot has
+/// Targets: CartPole 495 and LunarLander 270 are the paper's DQN stop
+/// targets (`docs/experts.md`). Acrobot has
 /// none in the reference; -90 is ours, a little above gymnasium's
 /// registered threshold of -100, because training returns include
 /// epsilon-greedy exploration and the greedy expert should land near the

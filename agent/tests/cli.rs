@@ -305,7 +305,7 @@ fn bad_arguments_and_files_fail_clearly() {
     assert!(e.contains("/nonexistent/expert.json"), "{e}");
     let dir = scratch("bad");
     let cut = dir.join("cut.json");
-    let text = ibc_agent::expert::shipped::json(ibc_agent::envs::Task::Acrobot).unwrap();
+    let text = ibc_agent::experts::shipped::json(ibc_agent::envs::Task::Acrobot).unwrap();
     std::fs::write(&cut, &text[..text.len() / 2]).unwrap();
     let e = fails(&[
         "expert",
@@ -452,7 +452,7 @@ fn train_eval_and_rollout_a_learned_policy() {
         policy.to_str().unwrap(),
     ]);
     assert!(out.contains("bc ->"), "{out}");
-    let cp = ibc_agent::checkpoint::PolicyCheckpoint::load(&policy).unwrap();
+    let cp = ibc_agent::policy::PolicyCheckpoint::load(&policy).unwrap();
     assert_eq!(
         cp.report["rows"], 2000,
         "2 expert episodes of 500 steps in each of 2 environments"
@@ -475,7 +475,7 @@ fn train_eval_and_rollout_a_learned_policy() {
         mem.to_str().unwrap(),
         "--quiet",
     ]);
-    let cp_mem = ibc_agent::checkpoint::PolicyCheckpoint::load(&mem).unwrap();
+    let cp_mem = ibc_agent::policy::PolicyCheckpoint::load(&mem).unwrap();
     assert_eq!(
         cp_mem.net, cp.net,
         "same demonstrations, same seed, same weights (with or without progress bars)"
@@ -588,8 +588,8 @@ fn train_and_eval_ibc() {
     ]);
     assert!(out.contains("IBC: parents"), "{out}");
     assert!(out.contains("identifiability MCC"), "{out}");
-    let cp = ibc_agent::checkpoint::PolicyCheckpoint::load(&policy).unwrap();
-    assert_eq!(cp.method, ibc_agent::checkpoint::Method::Ibc);
+    let cp = ibc_agent::policy::PolicyCheckpoint::load(&policy).unwrap();
+    assert_eq!(cp.method, ibc_agent::policy::Method::Ibc);
     // --seed reaches every phase; the file keeps the whole config.
     for p in [
         "/config/phase1/seed",

@@ -2,16 +2,17 @@
 
 use std::time::Instant;
 
-use ibc_agent::dqn::{DqnConfig, StopReason, TrainOptions, evaluate_greedy, train};
 use ibc_agent::envs::{EnvSpec, Task};
-use ibc_agent::expert::{recipe, shipped};
-use ibc_agent::rollout::EVAL_SEED;
+use ibc_agent::experts::dqn::{DqnConfig, StopReason, evaluate_greedy, train};
+use ibc_agent::experts::{recipe, shipped};
+use ibc_agent::policy::EVAL_SEED;
 
 fn bits(net: &ibc_agent::nn::DenseMlp) -> Vec<u32> {
     net.parameters().map(f32::to_bits).collect()
 }
 
-/// CartPole from scratch with the shipped recipe and seed 0 (SPEC §5 DQN +
+/// CartPole from scratch with the shipped recipe and seed 0 (the paper's
+/// DQN of `docs/experts.md` +
 /// checkpoint selection on the selection seeds): the greedy policy must
 /// average >= 475 over the 100 evaluation episodes, which the selection
 /// never saw. Measured: 1390 episodes, 142,834 steps, ~22 s in the test
@@ -20,7 +21,7 @@ fn bits(net: &ibc_agent::nn::DenseMlp) -> Vec<u32> {
 fn dqn_learns_cartpole_from_scratch() {
     let start = Instant::now();
     let config = recipe(Task::CartPole);
-    let trained = train(Task::CartPole, &config, &TrainOptions { quiet: true }).unwrap();
+    let trained = train(Task::CartPole, &config).unwrap();
     let r = &trained.report;
     let eval = evaluate_greedy(&EnvSpec::new(Task::CartPole), &trained.q_net, 100, EVAL_SEED).unwrap();
     println!(
@@ -58,7 +59,7 @@ fn training_is_deterministic_for_a_seed() {
         max_episodes: 40,
         ..DqnConfig::default()
     };
-    let run = |c: &DqnConfig| train(Task::CartPole, c, &TrainOptions { quiet: true }).unwrap();
+    let run = |c: &DqnConfig| train(Task::CartPole, c).unwrap();
     let a = run(&config);
     let b = run(&config);
     assert!(a.report.updates > 100, "{} updates", a.report.updates);

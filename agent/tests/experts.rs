@@ -1,16 +1,16 @@
-//! The shipped experts reach their targets (SPEC §5, issue 4; LunarLander:
+//! The shipped experts reach their targets (`docs/experts.md`; LunarLander:
 //! its measured score, below the paper's) greedily on the evaluation seeds,
 //! in every environment, and the plain f32 network that runs them picks the
 //! same actions as the burn network.
 
 use burn::tensor::{Tensor, TensorData};
 use ibc_agent::envs::{Action, EnvSpec, ResetOptions, Task, make};
-use ibc_agent::expert::shipped;
+use ibc_agent::experts::shipped;
 use ibc_agent::nn::{self, Mlp, argmax};
 use ibc_agent::policy::Policy;
-use ibc_agent::rollout::{EVAL_SEED, evaluate};
+use ibc_agent::policy::{EVAL_SEED, evaluate};
 
-fn eval(task: Task, env_index: Option<u32>, episodes: usize) -> ibc_agent::rollout::EvalSummary {
+fn eval(task: Task, env_index: Option<u32>, episodes: usize) -> ibc_agent::policy::EvalSummary {
     let mut spec = EnvSpec::new(task);
     spec.env_index = env_index;
     let mut env = make(&spec).unwrap();
@@ -40,7 +40,7 @@ fn lunarlander_expert_reaches_the_target() {
     // test profile). Measured for the shipped file (recipe: Double DQN,
     // gamma 0.995, seed 1, 4000 episodes) with `ibc expert eval --task
     // lunarlander`: 272.51 ± 17.66, worst 237.4, all 100 >= 200 (README,
-    // "Experts"). The mean threshold is issue 4's target (paper 271.71 ±
+    // "Experts"). The mean threshold is the experts' target (paper 271.71 ±
     // 17.88); the episodes are deterministic, so it fails only if the env,
     // the file or inference changes.
     let s = eval(Task::LunarLander, None, 100);
@@ -144,7 +144,7 @@ fn shipped_files_carry_their_recipe_and_record() {
         let e = shipped::load(task).unwrap();
         assert_eq!(
             e.config,
-            ibc_agent::expert::recipe(task),
+            ibc_agent::experts::recipe(task),
             "{task}: the file was trained with the recipe"
         );
         let t = &e.training;

@@ -1,8 +1,8 @@
-//! FCIT ([`ibc_agent::fcit`]): determinism, errors, and p-values on data with
+//! FCIT ([`ibc_agent::stats::fcit`]): determinism, errors, and p-values on data with
 //! known (in)dependence. Parity with the Python package is tested in
 //! tests/python/test_fcit.py.
 
-use ibc_agent::fcit::{self, Draws, FcitConfig, FcitError, Matrix, MinSamplesSplit};
+use ibc_agent::stats::fcit::{self, Draws, FcitConfig, FcitError, Matrix, MinSamplesSplit};
 
 /// SplitMix64 and Box-Muller: test data without a dependency.
 struct Rng(u64);

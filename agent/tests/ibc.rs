@@ -1,15 +1,15 @@
 //! IBC end to end on demonstrations of the shipped CartPole expert, and
 //! its policy file. Every threshold says where its number came from.
 
-use ibc_agent::bc::BcConfig;
-use ibc_agent::checkpoint::{Method, PolicyCheckpoint, PolicyInput};
+use ibc_agent::data::Demonstrations;
 use ibc_agent::dataset::Dataset;
 use ibc_agent::envs::{EnvSpec, Task};
-use ibc_agent::expert::shipped;
-use ibc_agent::ibc::IbcConfig;
-use ibc_agent::learner::Demonstrations;
+use ibc_agent::experts::shipped;
+use ibc_agent::methods::bc::BcConfig;
+use ibc_agent::methods::ibc::IbcConfig;
 use ibc_agent::policy::Policy;
-use ibc_agent::rollout::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::policy::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::policy::{Method, PolicyCheckpoint, PolicyInput};
 use ibc_agent::train::{MethodConfig, demonstrations, train};
 
 /// Demonstrations reset with seeds 1000 + i, disjoint from evaluation's.

@@ -6,14 +6,14 @@
 //! with seed 1000 + i (disjoint from the evaluation seeds 0..). Every
 //! threshold below says where its number came from.
 
-use ibc_agent::bc::BcConfig;
-use ibc_agent::ccil::{CcilConfig, GraphSelection, PolicyExecution};
-use ibc_agent::checkpoint::{Method, PolicyCheckpoint};
+use ibc_agent::data::Demonstrations;
 use ibc_agent::dataset::Dataset;
 use ibc_agent::envs::{CopycatConfig, EnvSpec, SpuriousConfig, Task};
-use ibc_agent::expert::shipped;
-use ibc_agent::learner::Demonstrations;
-use ibc_agent::rollout::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::experts::shipped;
+use ibc_agent::methods::bc::BcConfig;
+use ibc_agent::methods::ccil::{CcilConfig, GraphSelection, PolicyExecution};
+use ibc_agent::policy::{EVAL_SEED, evaluate_parallel};
+use ibc_agent::policy::{Method, PolicyCheckpoint};
 use ibc_agent::train::{MethodConfig, demonstrations, train};
 
 const DEMO_SEED: u64 = 1000;
@@ -50,7 +50,8 @@ fn bc_clones_the_cartpole_expert_from_ten_trajectories() {
     )
     .unwrap();
     assert_eq!(cp.method, Method::Bc);
-    // Issue 5's bar: >= 475 with 10 expert trajectories (measured: 500.0
+    // The bar BC must clear on plain CartPole (`docs/reproduce.md`): >= 475
+    // with 10 expert trajectories (measured: 500.0
     // on seeds 0-49 with the default config and seed 0).
     let mean = score(&cp, None, 50);
     assert!(mean >= 475.0, "BC on plain CartPole scored {mean}");

@@ -1,4 +1,4 @@
-//! `ibc_agent::reproduce`: stable job hashes, the job cache (a finished
+//! `ibc_agent::experiments`: stable job hashes, the job cache (a finished
 //! sweep does no work, an interrupted one resumes, a damaged job file is
 //! detected and rerun), figures that carry results.csv's series, and score
 //! regressions of CI-sized fixed-seed runs of every method on every task.
@@ -6,15 +6,15 @@
 use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
-use ibc_agent::checkpoint::Method;
 use ibc_agent::envs::Task;
-use ibc_agent::reproduce;
-use ibc_agent::reproduce::cache::{self, CacheFault};
-use ibc_agent::reproduce::report::{self, write_outputs};
-use ibc_agent::reproduce::{
+use ibc_agent::experiments as reproduce;
+use ibc_agent::experiments::cache::{self, CacheFault};
+use ibc_agent::experiments::report::{self, write_outputs};
+use ibc_agent::experiments::{
     EnvRole, Job, JobPolicy, JobRecord, PlanOptions, Profile, Study, SweepOptions, TASKS, method_config, plan,
     run_sweep,
 };
+use ibc_agent::policy::Method;
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ibc-reproduce-{name}-{}", std::process::id()));
@@ -26,7 +26,6 @@ fn options(out: &Path, threads: usize) -> SweepOptions {
     SweepOptions {
         out: out.to_path_buf(),
         threads: Some(threads),
-        progress: false,
         command: "tests/reproduce.rs".into(),
     }
 }
@@ -71,7 +70,7 @@ fn scores(records: &[JobRecord]) -> BTreeMap<String, Returns> {
 
 #[test]
 fn job_hash_is_stable() {
-    // Computed once with this code (2026-12-14, x86-64 Linux, glibc) and
+    // Computed once with this code (x86-64 Linux, glibc) and
     // recorded: the hash must not change between runs, builds or machines of
     // that platform. It changes, legitimately, when a field or a default of
     // Job, EnvSpec or BcConfig changes, when experts/cartpole.json does, or
@@ -469,12 +468,10 @@ fn score_regressions() {
     std::fs::remove_dir_all(&out).unwrap();
     let (cp, ac, ll) = (Task::CartPole, Task::Acrobot, Task::LunarLander);
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
-    // Thresholds: the numbers measured by this test on 2026-12-13 (seed 0,
-    // 1,000 updates, 10 evaluation episodes; printed above; LunarLander with
-    // the gamma-0.995 expert shipped that day, and its crashing runs
-    // measured again on 2026-12-14 once a step that ends unphysical is re-run
-    // in finer rapier steps: random, BC+IRMv1 and IBC moved), each with a
-    // margin for floating-point differences between machines. The runs are
+    // Thresholds: the numbers this test measures (seed 0, 1,000 updates, 10
+    // evaluation episodes; printed above; LunarLander with the shipped
+    // gamma-0.995 expert, a step that ends unphysical re-run in finer
+    // rapier steps), each with a margin for floating-point differences between machines. The runs are
     // deterministic, so on one machine they reproduce exactly.
     //
     // The shipped experts near the paper's (measured 500.00, -82.10, 266.71;
@@ -723,7 +720,7 @@ fn jobs_that_compute_the_same_run_share_it() {
     // The main job's file lost: it is restored from the variant's copy, as
     // its own run (no same_run_as pointing at itself).
     std::fs::remove_file(cache::job_path(&out, &hm)).unwrap();
-    let part = ibc_agent::reproduce::cached_part(&jobs, &out).unwrap();
+    let part = ibc_agent::experiments::cached_part(&jobs, &out).unwrap();
     assert_eq!((part.records.len(), part.shared, part.missing.len()), (3, 1, 0));
     let restored = run_sweep(&jobs, &options(&out, 2)).unwrap();
     assert!(restored.executed.is_empty());

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 use ibc_agent::dataset::{CollectConfig, DatasetError, PolicyAction, WriteOptions, collect, dataset_dir};
 use ibc_agent::envs::{Action, SpuriousConfig, Task, make};
-use ibc_agent::expert::{Expert, shipped};
+use ibc_agent::experts::{Expert, shipped};
 use ibc_agent::policy::{Policy, RandomPolicy};
 
 use crate::{CliError, parse_spurious, parse_task};

@@ -4,10 +4,10 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
-use ibc_agent::atomic::write_atomic;
-use ibc_agent::checkpoint::PolicyCheckpoint;
 use ibc_agent::envs::EnvSpec;
-use ibc_agent::rollout::{EVAL_SEED, EvalSummary, evaluate_parallel};
+use ibc_agent::policy::PolicyCheckpoint;
+use ibc_agent::policy::{EVAL_SEED, EvalSummary, evaluate_parallel};
+use ibc_agent::write_atomic;
 use serde::Serialize;
 
 use crate::CliError;

@@ -3,11 +3,12 @@
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use ibc_agent::dqn::{DqnConfig, TrainOptions, evaluate_greedy, train};
 use ibc_agent::envs::{EnvSpec, Task};
-use ibc_agent::expert::{Evaluation, Expert, recipe, shipped};
-use ibc_agent::rollout::{EVAL_SEED, last_seed};
+use ibc_agent::experts::dqn::{DqnConfig, evaluate_greedy, train_with_progress};
+use ibc_agent::experts::{Evaluation, Expert, recipe, shipped};
+use ibc_agent::policy::{EVAL_SEED, last_seed};
 
+use crate::bars::CountBar;
 use crate::{CliError, command_line, parse_task};
 
 /// `ibc expert ...`.
@@ -44,7 +45,8 @@ pub struct TrainArgs {
     #[arg(long)]
     reference: bool,
     /// A JSON DqnConfig replacing the shipped recipe (missing fields take
-    /// the SPEC defaults; --seed, --double and --reference apply on top).
+    /// the paper's defaults, docs/experts.md; --seed, --double and
+    /// --reference apply on top).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// No progress bar (it is also hidden when stderr is not a terminal).
@@ -105,7 +107,10 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     let config_json = serde_json::to_string(&config).map_err(|e| CliError::Usage(e.to_string()))?;
     eprintln!("training {} with {config_json}", a.task);
 
-    let trained = train(a.task, &config, &TrainOptions { quiet: a.quiet })?;
+    let bar = CountBar::new(!a.quiet, "{elapsed_precise} [{bar:30}] ep {pos}/{len} | {msg}");
+    let trained = train_with_progress(a.task, &config, &bar);
+    bar.finish();
+    let trained = trained?;
     let r = &trained.report;
     out!(
         "{}: {} episodes, {} steps, {} updates in {:.1} s ({:.0} steps/s; learning {:.1} s, {:.0} updates/s; \
@@ -131,6 +136,10 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
             config.selection.episodes
         )?;
     }
+    // The notes are recorded in the expert file (the shipped experts carry
+    // this very text, and their bytes are part of every job's hash), so
+    // they keep their wording; "SPEC §5 DQN" is the paper's DQN of
+    // docs/experts.md.
     let notes = if config.selection.episodes > 0 {
         format!(
             "SPEC §5 DQN plus checkpoint selection: every {} training episodes the greedy policy played {} \

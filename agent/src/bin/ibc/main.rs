@@ -12,9 +12,11 @@ macro_rules! out {
     }};
 }
 
+mod bars;
 mod collect_cmd;
 mod eval_cmd;
 mod expert_cmd;
+mod gif;
 mod reproduce_cmd;
 mod rollout_cmd;
 mod train_cmd;
@@ -23,12 +25,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use ibc_agent::checkpoint::CheckpointError;
 use ibc_agent::dataset::DatasetError;
-use ibc_agent::dqn::DqnError;
 use ibc_agent::envs::{EnvError, SpuriousConfig, Task};
-use ibc_agent::expert::ExpertError;
-use ibc_agent::learner::LearnError;
+use ibc_agent::experts::ExpertError;
+use ibc_agent::experts::dqn::DqnError;
+use ibc_agent::methods::LearnError;
+use ibc_agent::policy::CheckpointError;
 use thiserror::Error;
 
 /// The ibc toolkit: rollouts of any policy in any environment, and the DQN
@@ -101,7 +103,7 @@ pub enum CliError {
     },
     /// A sweep error.
     #[error(transparent)]
-    Reproduce(#[from] ibc_agent::reproduce::ReproduceError),
+    Reproduce(#[from] ibc_agent::experiments::ReproduceError),
     /// Inconsistent arguments.
     #[error("{0}")]
     Usage(String),
@@ -111,9 +113,9 @@ pub enum CliError {
 }
 
 /// Fails before any work is done if `path` could not be written (see
-/// [`ibc_agent::atomic::check_writable`]).
+/// [`ibc_agent::check_writable`]).
 pub fn check_output(path: &std::path::Path) -> Result<(), CliError> {
-    ibc_agent::atomic::check_writable(path).map_err(|source| CliError::Io {
+    ibc_agent::check_writable(path).map_err(|source| CliError::Io {
         path: path.to_path_buf(),
         source,
     })
@@ -121,7 +123,7 @@ pub fn check_output(path: &std::path::Path) -> Result<(), CliError> {
 
 /// Fails before any work is done if files could not be written in `dir`.
 pub fn check_output_dir(dir: &std::path::Path) -> Result<(), CliError> {
-    ibc_agent::atomic::check_writable_dir(dir).map_err(|source| CliError::Io {
+    ibc_agent::check_writable_dir(dir).map_err(|source| CliError::Io {
         path: dir.to_path_buf(),
         source,
     })

@@ -4,13 +4,15 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use ibc_agent::checkpoint::Method;
 use ibc_agent::envs::Task;
-use ibc_agent::reproduce::report::{Outputs, write_outputs, write_partial_outputs};
-use ibc_agent::reproduce::{
-    DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, SweepOptions, TASKS, cached_part, plan, run_sweep,
+use ibc_agent::experiments::report::{Outputs, write_outputs, write_partial_outputs};
+use ibc_agent::experiments::{
+    DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, SweepOptions, SweepReport, TASKS, cached_part, plan,
+    run_sweep_with_progress,
 };
+use ibc_agent::policy::Method;
 
+use crate::bars::CountBar;
 use crate::{CliError, command_line, parse_task, read_json_file};
 
 /// Arguments of `ibc reproduce`.
@@ -117,7 +119,6 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     let sweep = SweepOptions {
         out: args.out.clone(),
         threads: args.threads,
-        progress: !args.quiet,
         command: command_line(),
     };
     if !args.plan {
@@ -125,7 +126,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     }
     if let Some(path) = &args.job {
         let job = read_job(path)?;
-        let report = run_sweep(std::slice::from_ref(&job), &sweep)?;
+        let report = sweep_with_bar(std::slice::from_ref(&job), &sweep, args.quiet)?;
         out!(
             "{} {} ({})",
             report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
@@ -181,7 +182,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         options.profile,
         args.out.display()
     );
-    let report = run_sweep(&jobs, &sweep)?;
+    let report = sweep_with_bar(&jobs, &sweep, args.quiet)?;
     for (hash, reason) in &report.reruns {
         eprintln!("reran {hash}: {reason}");
     }
@@ -209,4 +210,16 @@ fn print_outputs(out: &Path, outputs: &Outputs) -> Result<(), CliError> {
         outputs.figures.len()
     )?;
     Ok(())
+}
+
+/// [`run_sweep_with_progress`] with a bar of the jobs on stderr (unless
+/// `quiet`).
+fn sweep_with_bar(jobs: &[Job], options: &SweepOptions, quiet: bool) -> Result<SweepReport, CliError> {
+    let bar = CountBar::new(
+        !quiet,
+        "{elapsed_precise} [{bar:30}] {pos}/{len} jobs (eta {eta}) {msg}",
+    );
+    let report = run_sweep_with_progress(jobs, options, &bar);
+    bar.finish();
+    Ok(report?)
 }

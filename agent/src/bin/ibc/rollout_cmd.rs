@@ -3,15 +3,15 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::gif::GifEncoder;
 use clap::Args;
-use ibc_agent::atomic::write_atomic;
-use ibc_agent::checkpoint::PolicyCheckpoint;
 use ibc_agent::envs::{Env, EnvSpec, Task, make};
-use ibc_agent::expert::{Expert, shipped};
-use ibc_agent::gif::GifEncoder;
+use ibc_agent::experts::{Expert, shipped};
+use ibc_agent::policy::PolicyCheckpoint;
+use ibc_agent::policy::{EvalSummary, last_seed, run_episode};
 use ibc_agent::policy::{Policy, RandomPolicy};
-use ibc_agent::rollout::{EvalSummary, last_seed, run_episode};
 use ibc_agent::tasks;
+use ibc_agent::write_atomic;
 
 use crate::{CliError, parse_task};
 
@@ -76,7 +76,7 @@ fn load_policy_file(
         source: format!("not a policy or expert file (invalid or truncated JSON: {e})").into(),
     })?;
     let format = value.get("format").and_then(|f| f.as_str()).map(str::to_string);
-    if format.as_deref() == Some(ibc_agent::checkpoint::FORMAT) {
+    if format.as_deref() == Some(ibc_agent::policy::FORMAT) {
         let cp = PolicyCheckpoint::from_json(&text).map_err(|source| CliError::File {
             path: path.to_path_buf(),
             source: Box::new(source),

@@ -1,19 +1,17 @@
 //! `ibc train`: an offline learner on expert demonstrations.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 use clap::Args;
-use ibc_agent::checkpoint::Method;
+use ibc_agent::data::Demonstrations;
 use ibc_agent::dataset::{Dataset, dataset_id};
 use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
-use ibc_agent::expert::shipped;
-use ibc_agent::learner::Demonstrations;
-use ibc_agent::progress::{Progress, terminal_bar};
-use ibc_agent::train::{MethodConfig, demonstrations, train_with_progress};
-use indicatif::ProgressBar;
+use ibc_agent::experts::shipped;
+use ibc_agent::methods::{
+    LearnError, Method, MethodConfig, MethodReport, Trained, check_width, demonstrations, train_with_progress,
+};
 
+use crate::bars::StageBars;
 use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 
 /// Arguments of `ibc train`.
@@ -78,58 +76,6 @@ pub struct TrainArgs {
     quiet: bool,
 }
 
-/// One progress bar per stage of training on stderr; a finished stage's bar
-/// stays on screen as a line of the log.
-struct StageBars {
-    show: bool,
-    current: Mutex<Option<ProgressBar>>,
-}
-
-impl StageBars {
-    fn new(show: bool) -> Self {
-        StageBars {
-            show: show && std::io::stderr().is_terminal(),
-            current: Mutex::new(None),
-        }
-    }
-
-    fn finish(&self) {
-        if let Ok(mut current) = self.current.lock()
-            && let Some(bar) = current.take()
-        {
-            bar.finish();
-            // indicatif leaves the cursor at the end of the finished bar's
-            // line: the next bar, or stdout, starts on a line of its own.
-            if self.show {
-                eprintln!();
-            }
-        }
-    }
-}
-
-impl Progress for StageBars {
-    fn begin(&self, stage: &str, total: u64) {
-        self.finish();
-        let bar = terminal_bar(
-            total,
-            self.show,
-            "{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})",
-        );
-        bar.set_message(stage.to_string());
-        if let Ok(mut current) = self.current.lock() {
-            *current = Some(bar);
-        }
-    }
-
-    fn advance(&self, n: u64) {
-        if let Ok(current) = self.current.lock()
-            && let Some(bar) = current.as_ref()
-        {
-            bar.inc(n);
-        }
-    }
-}
-
 fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
     let value = read_json_file(path)?;
     let tagged = serde_json::json!({"method": method.name(), "config": value});
@@ -179,16 +125,7 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
     if !args.plain && args.envs.is_empty() {
         return Err(CliError::Usage("--envs needs at least one environment".into()));
     }
-    let mut config = match &args.config {
-        Some(path) => read_config(args.method, path)?,
-        None => MethodConfig::default_for(args.method),
-    };
-    if let Some(seed) = args.seed {
-        config.set_seed(seed);
-    }
-    if let Some(updates) = args.updates {
-        config.bc_mut().updates = updates;
-    }
+    let config = method_config(args)?;
     let env_indices: Vec<u32> = if args.plain { Vec::new() } else { args.envs.clone() };
     let mut family = EnvSpec::new(args.task);
     if let Some(sp) = &args.spurious {
@@ -199,23 +136,7 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         }
         family.spurious = sp.clone();
     }
-    let datasets: Vec<Dataset> = match &args.data {
-        Some(root) => {
-            if args.plain {
-                return Err(CliError::Usage(
-                    "--plain trains on in-memory demonstrations of the plain task; drop --data".into(),
-                ));
-            }
-            env_indices
-                .iter()
-                .map(|&e| Dataset::read(root, &dataset_id(args.task, &args.dataset_name, e, 0)))
-                .collect::<Result<_, _>>()?
-        }
-        None => {
-            let mut expert = shipped::load(args.task)?.policy();
-            demonstrations(&family, &env_indices, args.trajectories, args.demo_seed, &mut expert)?
-        }
-    };
+    let datasets = read_or_generate(args, &family, &env_indices)?;
     let refs: Vec<&Dataset> = datasets.iter().collect();
     let demos = Demonstrations::from_datasets(&refs, Some(args.trajectories))?;
     let mut env = match (
@@ -227,17 +148,11 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         _ => family,
     };
     env.env_index = env_indices.first().copied();
-    // The policy file must load back (PolicyCheckpoint::check_env): the
-    // demonstrations must be as wide as the environment they are said to be from.
-    let width = ibc_agent::envs::make(&env)?.observation_space().dim();
-    if width != demos.dim() {
-        return Err(CliError::Usage(format!(
-            "the demonstrations have {} dims, their environment ({}, env {:?}) observes {width}",
-            demos.dim(),
-            env.task,
-            env.env_index
-        )));
-    }
+    // Training checks this too; checked here, it fails before any output.
+    check_width(&demos, &env).map_err(|e| match e {
+        LearnError::Data(reason) => CliError::Usage(reason),
+        other => other.into(),
+    })?;
     let selection_env = if args.plain {
         None
     } else {
@@ -249,68 +164,126 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         demos.len(),
         args.trajectories,
         demos.env_indices(),
-        config.bc().updates
+        config.updates()
     );
-    let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!(
-            "policies/{}-{}{}-n{}-s{}.json",
-            ibc_agent::tasks::info(args.task).name,
-            args.method,
-            if args.plain { "-plain" } else { "" },
-            args.trajectories,
-            config.bc().seed
-        ))
-    });
+    let out = args.out.clone().unwrap_or_else(|| default_out(args, &config));
     crate::check_output(&out)?;
     let bars = StageBars::new(!args.quiet);
     let trained = train_with_progress(&demos, &config, Some(&env), selection_env, &command_line(), &bars);
     bars.finish();
-    let checkpoint = trained?;
+    let Trained { checkpoint, report } = trained?;
     checkpoint.save(&out)?;
-    if let Some(graph) = checkpoint.report.get("selection") {
-        out!(
-            "graph selection: mode {}, {} episodes in environment {}, graph {}",
-            graph["mode"],
-            graph["episodes_used"],
-            graph["env_index"],
-            graph["graph"]
-        )?;
-    }
-    if let Some(kept) = checkpoint.report.get("kept") {
-        let r = &checkpoint.report;
-        out!(
-            "IBC: parents {} of {} latents{} ({} tests at level {:.3e}), identifiability MCC {}, \
-             encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
-            kept,
-            r["phase1"]["latent_dim"],
-            if r["fallback"] == true {
-                " (none found: all kept)"
-            } else {
-                ""
-            },
-            r["parents"]["tests"],
-            r["parents"]["level"].as_f64().unwrap_or(f64::NAN),
-            r["identifiability"]["mcc"]
-                .as_f64()
-                .map_or_else(|| "n/a".to_string(), |m| format!("{m:.3}")),
-            r["encoder"]["r2"].as_f64().unwrap_or(f64::NAN),
-            r["timings"]["phase1"].as_f64().unwrap_or(f64::NAN),
-            r["timings"]["phase2"].as_f64().unwrap_or(f64::NAN),
-            r["timings"]["phase3"].as_f64().unwrap_or(f64::NAN),
-        )?;
-    }
-    let accuracy = checkpoint
-        .report
-        .pointer("/train_accuracy")
-        .or_else(|| checkpoint.report.pointer("/fit/train_accuracy"))
-        .or_else(|| checkpoint.report.pointer("/policy/train_accuracy"))
-        .and_then(serde_json::Value::as_f64)
-        .unwrap_or(f64::NAN);
+    print_report(&report)?;
     out!(
         "{} -> {} (training accuracy {:.4})",
         args.method,
         out.display(),
-        accuracy
+        report.headline().train_accuracy.map_or(f64::NAN, shown)
     )?;
+    Ok(())
+}
+
+/// The method's configuration: `--config` or the defaults, then `--seed`
+/// and `--updates`.
+fn method_config(args: &TrainArgs) -> Result<MethodConfig, CliError> {
+    let mut config = match &args.config {
+        Some(path) => read_config(args.method, path)?,
+        None => MethodConfig::default_for(args.method),
+    };
+    if let Some(seed) = args.seed {
+        config.set_seed(seed);
+    }
+    if let Some(updates) = args.updates {
+        config.set_updates(updates);
+    }
+    Ok(config)
+}
+
+/// The datasets under `--data`, or demonstrations of the shipped expert
+/// generated in memory.
+fn read_or_generate(args: &TrainArgs, family: &EnvSpec, env_indices: &[u32]) -> Result<Vec<Dataset>, CliError> {
+    match &args.data {
+        Some(root) => {
+            if args.plain {
+                return Err(CliError::Usage(
+                    "--plain trains on in-memory demonstrations of the plain task; drop --data".into(),
+                ));
+            }
+            Ok(env_indices
+                .iter()
+                .map(|&e| Dataset::read(root, &dataset_id(args.task, &args.dataset_name, e, 0)))
+                .collect::<Result<_, _>>()?)
+        }
+        None => {
+            let mut expert = shipped::load(args.task)?.policy();
+            Ok(demonstrations(
+                family,
+                env_indices,
+                args.trajectories,
+                args.demo_seed,
+                &mut expert,
+            )?)
+        }
+    }
+}
+
+/// `policies/TASK-METHOD[-plain]-nN-sSEED.json`.
+fn default_out(args: &TrainArgs, config: &MethodConfig) -> PathBuf {
+    PathBuf::from(format!(
+        "policies/{}-{}{}-n{}-s{}.json",
+        ibc_agent::tasks::info(args.task).name,
+        args.method,
+        if args.plain { "-plain" } else { "" },
+        args.trajectories,
+        config.seed()
+    ))
+}
+
+/// A value as the JSON text it is in the policy file.
+fn json(value: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_value(value).unwrap_or(serde_json::Value::Null)
+}
+
+/// A number as the policy file holds it: JSON has no NaN nor infinity
+/// (they are written `null`), and those show as NaN.
+fn shown(x: f64) -> f64 {
+    if x.is_finite() { x } else { f64::NAN }
+}
+
+/// What CCIL's selection and IBC's phases did, one line each.
+fn print_report(report: &MethodReport) -> Result<(), CliError> {
+    match report {
+        MethodReport::Bc(_) | MethodReport::BcIrm(_) => {}
+        MethodReport::Ccil(r) => {
+            let graph = &r.selection;
+            out!(
+                "graph selection: mode {}, {} episodes in environment {}, graph {}",
+                json(&graph.mode),
+                graph.episodes_used,
+                json(&graph.env_index),
+                json(&graph.graph)
+            )?;
+        }
+        MethodReport::Ibc(r) => {
+            out!(
+                "IBC: parents {} of {} latents{} ({} tests at level {:.3e}), identifiability MCC {}, \
+                 encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
+                json(&r.kept),
+                r.phase1.latent_dim,
+                if r.fallback { " (none found: all kept)" } else { "" },
+                r.parents.tests,
+                shown(r.parents.level),
+                r.identifiability
+                    .as_ref()
+                    .map(|m| m.mcc)
+                    .filter(|m| m.is_finite())
+                    .map_or_else(|| "n/a".to_string(), |m| format!("{m:.3}")),
+                shown(r.encoder.r2),
+                shown(r.timings.phase1),
+                shown(r.timings.phase2),
+                shown(r.timings.phase3),
+            )?;
+        }
+    }
     Ok(())
 }

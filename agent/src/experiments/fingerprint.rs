@@ -1,0 +1,148 @@
+//! What a job depends on beyond its configuration, as fingerprints: the
+//! shipped expert file ([`expert_fingerprint`]) and how this build
+//! simulates the job's environments ([`dynamics_fingerprint`] of its
+//! [`EnvSettings`]).
+
+use std::hash::Hasher;
+use std::sync::{Mutex, OnceLock, PoisonError};
+
+use ibc_envs::{Action, EnvError, EnvSpec, Pcg64, ResetOptions, Space, Task};
+use serde::{Deserialize, Serialize};
+
+use super::error::ReproduceError;
+use super::hash;
+
+/// Where a job trains and is evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSettings {
+    /// The environment family (task, arguments, injection); its
+    /// `env_index` is ignored.
+    pub family: EnvSpec,
+    /// Training environments (demonstrations, evaluation).
+    pub train_envs: Vec<u32>,
+    /// Unseen environments (evaluation only).
+    pub unseen_envs: Vec<u32>,
+    /// The environment a learner that interacts (CCIL's graph selection)
+    /// may use.
+    pub selection_env: Option<u32>,
+}
+
+impl EnvSettings {
+    /// The paper's settings for `task` (`docs/reproduce.md`): the default
+    /// injection, training
+    /// environments 0 and 1, the unseen environment 3, selection in 3.
+    pub fn paper(task: Task) -> Self {
+        Self {
+            family: EnvSpec::new(task),
+            train_envs: vec![0, 1],
+            unseen_envs: vec![3],
+            selection_env: Some(3),
+        }
+    }
+}
+
+/// FNV-1a 64 (16 hex digits) of the bytes of `task`'s shipped expert file
+/// (`experts/<task>.json`, built into the binary), if it has one.
+pub fn expert_fingerprint(task: Task) -> Option<String> {
+    // Hashed once per process: every job of a plan carries it, and
+    // validation checks it again (a plan has over a thousand jobs).
+    static FINGERPRINTS: OnceLock<Vec<(Task, Option<String>)>> = OnceLock::new();
+    let all = FINGERPRINTS.get_or_init(|| {
+        Task::ALL
+            .into_iter()
+            .map(|t| {
+                let fingerprint =
+                    crate::experts::shipped::json(t).map(|text| format!("{:016x}", hash::fnv1a64(text.as_bytes())));
+                (t, fingerprint)
+            })
+            .collect()
+    });
+    all.iter().find(|(t, _)| *t == task).and_then(|(_, f)| f.clone())
+}
+
+/// Steps of each rollout of [`dynamics_fingerprint`]. Under random actions
+/// that is about 25 CartPole episodes, about 5 LunarLander ones (a crash
+/// after about 100 steps) and one Acrobot episode (which runs to its
+/// 500-step limit).
+pub const FINGERPRINT_STEPS: usize = 500;
+
+/// What `env`'s environments do in this build, as FNV-1a 64 (16 hex
+/// digits): for the plain task, then each distinct environment index `env`
+/// names (training, unseen, selection) in ascending order, a fixed rollout of
+/// [`FINGERPRINT_STEPS`] steps (reset with seed 0, uniform random actions
+/// from a generator seeded with 0, unseeded resets at episode ends) whose
+/// observations, rewards and episode-end flags are hashed bit for bit.
+///
+/// A job's configuration names its environments, not the code that
+/// simulates them; this names the code's behaviour. Equal fingerprints do
+/// not prove equal dynamics (a change that shows only in states the
+/// rollouts never reach goes unseen), but a change to the physics, the
+/// reward or the injection almost always moves some bit of the 2,000 steps
+/// of the paper's settings (the plain task and environments 0, 1 and 3).
+/// The bits are those of this platform: the tasks call the system maths
+/// library (as numpy does, for parity with gymnasium), so a platform whose
+/// library rounds differently simulates another world, gets another
+/// fingerprint, and does not share a cache with this one. Computed once per
+/// settings and process.
+pub fn dynamics_fingerprint(env: &EnvSettings) -> Result<String, ReproduceError> {
+    static MEMO: Mutex<Vec<(EnvSettings, String)>> = Mutex::new(Vec::new());
+    let mut memo = MEMO.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some((_, fingerprint)) = memo.iter().find(|(settings, _)| settings == env) {
+        return Ok(fingerprint.clone());
+    }
+    let mut indices: Vec<u32> = env.train_envs.iter().chain(&env.unseen_envs).copied().collect();
+    indices.extend(env.selection_env);
+    indices.sort_unstable();
+    indices.dedup();
+    let mut h = hash::Fnv1a64::new();
+    for env_index in std::iter::once(None).chain(indices.into_iter().map(Some)) {
+        let spec = EnvSpec {
+            env_index,
+            ..env.family.clone()
+        };
+        fingerprint_rollout(&spec, &mut h).map_err(|source| ReproduceError::Env {
+            task: env.family.task.id(),
+            env_index,
+            source,
+        })?;
+    }
+    let fingerprint = format!("{:016x}", h.finish());
+    memo.push((env.clone(), fingerprint.clone()));
+    Ok(fingerprint)
+}
+
+/// Feeds one rollout of [`dynamics_fingerprint`] into `h`.
+fn fingerprint_rollout(spec: &EnvSpec, h: &mut hash::Fnv1a64) -> Result<(), EnvError> {
+    fn write_obs(h: &mut hash::Fnv1a64, obs: &[f32]) {
+        for x in obs {
+            h.write(&x.to_bits().to_le_bytes());
+        }
+    }
+    let mut env = ibc_envs::make(spec)?;
+    let space = env.action_space().clone();
+    let mut rng = Pcg64::from_seed(0);
+    let mut continuous = match &space {
+        Space::Box(b) => vec![0.0; b.dim()],
+        Space::Discrete(_) => Vec::new(),
+    };
+    let (obs, _) = env.reset(Some(0), &ResetOptions::default())?;
+    write_obs(h, obs);
+    for _ in 0..FINGERPRINT_STEPS {
+        let step = match &space {
+            Space::Discrete(d) => env.step(Action::Discrete(d.sample(&mut rng)))?,
+            Space::Box(b) => {
+                b.sample_into(&mut rng, &mut continuous);
+                env.step(Action::Continuous(&continuous))?
+            }
+        };
+        write_obs(h, step.obs);
+        h.write(&step.reward.to_bits().to_le_bytes());
+        h.write(&[u8::from(step.terminated), u8::from(step.truncated)]);
+        if step.terminated || step.truncated {
+            let (obs, _) = env.reset(None, &ResetOptions::default())?;
+            write_obs(h, obs);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,231 @@
+//! One run of a sweep ([`Job`]): what acts, where, on how many
+//! trajectories and with which seed, and the content hash that names its
+//! cache file.
+
+use ibc_envs::Task;
+use serde::{Deserialize, Serialize};
+
+use super::error::ReproduceError;
+use super::fingerprint::{EnvSettings, dynamics_fingerprint, expert_fingerprint};
+use super::hash;
+use crate::methods::MethodConfig;
+
+/// First reset seed of the demonstrations of seed 0; seed s starts at
+/// `DEMO_SEED_BASE + s * DEMO_SEED_STRIDE`.
+pub const DEMO_SEED_BASE: u64 = 100_000;
+/// Seeds reserved per job seed for demonstration episodes (the largest N).
+pub const DEMO_SEED_STRIDE: u64 = 1_000;
+/// The largest job seed: the demonstration seeds stay below the checkpoint
+/// selection seeds (`rollout::SELECTION_SEED`, 1,000,000).
+pub const MAX_SEED: u64 = 899;
+
+/// The first reset seed of job seed `seed`'s demonstrations:
+/// `100,000 + 1,000 * seed`, disjoint from the evaluation seeds (0 and up,
+/// at most a few hundred episodes) and from the selection seeds (1,000,000
+/// and up) for every seed up to [`MAX_SEED`] and N up to 1,000.
+pub fn demo_seed(seed: u64) -> u64 {
+    DEMO_SEED_BASE + seed * DEMO_SEED_STRIDE
+}
+
+/// What acts in a job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum JobPolicy {
+    /// An offline learner trained on N expert trajectories per training
+    /// environment (`plain`: on the plain task, the oracle line).
+    Learner {
+        /// The method and its whole configuration.
+        config: MethodConfig,
+        /// Trained and evaluated on the plain task (no injection).
+        plain: bool,
+    },
+    /// The shipped expert on the plain task (the upper reference line).
+    Expert,
+    /// Uniform random actions on the plain task, drawn from one stream
+    /// seeded with the job's seed across the episodes (as `ibc rollout
+    /// --policy random`), the lower reference line.
+    Random,
+}
+
+/// One point of an ablation study (Table 2, Fig. 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Study {
+    /// The study, used in file names: e.g. `table2-prior`,
+    /// `fig5-latent-dims`, `fig5-threshold`.
+    pub name: String,
+    /// What varies (the x-axis label).
+    pub parameter: String,
+    /// Its value in this job.
+    pub value: f64,
+}
+
+/// One run of the sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    /// The task.
+    pub task: Task,
+    /// The series this run belongs to in tables and figures: a method name
+    /// (`bc`, `bc-irm`, `ccil`), `bc-plain` (the oracle), `expert`,
+    /// `random`, or a variant such as `ibc/ivae`.
+    pub label: String,
+    /// What acts.
+    pub policy: JobPolicy,
+    /// Trajectories per training environment (0 for reference policies).
+    pub trajectories: usize,
+    /// The seed of everything random in the job (see the module docs).
+    pub seed: u64,
+    /// Evaluation episodes per environment (seeds `EVAL_SEED + i`).
+    pub eval_episodes: usize,
+    /// Environments.
+    pub env: EnvSettings,
+    /// The ablation this job belongs to, if any.
+    pub study: Option<Study>,
+    /// [`expert_fingerprint`] of the shipped expert whose demonstrations the
+    /// learner trains on (or who plays, for the expert line); `None` for the
+    /// random line. Part of the hash, so shipping a new expert makes new
+    /// jobs instead of reusing results of the old one.
+    pub expert: Option<String>,
+    /// [`dynamics_fingerprint`] of [`Job::env`] in the build that planned
+    /// the job (`None` if its environments do not build). Part of the hash:
+    /// a build that simulates another world (a physics or injection change
+    /// that no configuration field shows) makes new jobs instead of reusing
+    /// results of the old one, and refuses jobs planned by the other build.
+    pub dynamics: Option<String>,
+}
+
+impl Job {
+    /// A learner job: `config` with every seed of it set to `seed`.
+    pub fn learner(
+        task: Task,
+        label: &str,
+        mut config: MethodConfig,
+        plain: bool,
+        trajectories: usize,
+        seed: u64,
+        eval_episodes: usize,
+    ) -> Self {
+        config.set_seed(seed);
+        let env = EnvSettings::paper(task);
+        Self {
+            task,
+            label: label.to_string(),
+            policy: JobPolicy::Learner { config, plain },
+            trajectories,
+            seed,
+            eval_episodes,
+            dynamics: dynamics_fingerprint(&env).ok(),
+            env,
+            study: None,
+            expert: expert_fingerprint(task),
+        }
+    }
+
+    /// A reference job (expert or random) on the plain task.
+    pub fn reference(task: Task, policy: JobPolicy, eval_episodes: usize) -> Self {
+        let (label, expert) = match policy {
+            JobPolicy::Random => ("random", None),
+            _ => ("expert", expert_fingerprint(task)),
+        };
+        let env = EnvSettings::paper(task);
+        Self {
+            task,
+            label: label.to_string(),
+            policy,
+            trajectories: 0,
+            seed: 0,
+            eval_episodes,
+            dynamics: dynamics_fingerprint(&env).ok(),
+            env,
+            study: None,
+            expert,
+        }
+    }
+
+    /// The job as JSON (what is hashed and stored).
+    pub fn to_value(&self) -> Result<serde_json::Value, ReproduceError> {
+        serde_json::to_value(self).map_err(|e| ReproduceError::Output(format!("job does not serialize: {e}")))
+    }
+
+    /// The stable content hash: [`hash::content_hash`] of [`Job::to_value`],
+    /// 16 hex digits; the cache file is `jobs/<hash>.json`.
+    pub fn hash(&self) -> Result<String, ReproduceError> {
+        Ok(hash::content_hash(&self.to_value()?))
+    }
+
+    /// The hash of what the job computes: [`Job::hash`] of the job without
+    /// its label and study, which name it in results and change nothing in
+    /// the run. Jobs with the same run hash have the same outcome (an
+    /// ablation's variant that equals the main series' configuration, say
+    /// Table 2's NF-iVAE at N = 5), so a sweep runs them once.
+    pub fn run_hash(&self) -> Result<String, ReproduceError> {
+        Job {
+            label: String::new(),
+            study: None,
+            ..self.clone()
+        }
+        .hash()
+    }
+
+    /// Whether the job trains on the plain task or is a reference policy
+    /// (evaluated on the plain task only).
+    pub fn on_plain_task(&self) -> bool {
+        !matches!(self.policy, JobPolicy::Learner { plain: false, .. })
+    }
+
+    /// `task label N=n seed=s`, for messages.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} {} N={} seed={}{}",
+            crate::tasks::info(self.task).name,
+            self.label,
+            self.trajectories,
+            self.seed,
+            self.study
+                .as_ref()
+                .map(|s| format!(" {}={}", s.parameter, s.value))
+                .unwrap_or_default()
+        )
+    }
+
+    /// Checks what the seed layout and the learners need.
+    pub fn validate(&self) -> Result<(), ReproduceError> {
+        let bad = |reason: String| ReproduceError::InvalidJob {
+            label: self.describe(),
+            reason,
+        };
+        if self.seed > MAX_SEED {
+            return Err(bad(format!("seed above {MAX_SEED}")));
+        }
+        if self.eval_episodes == 0 {
+            return Err(bad("no evaluation episodes".into()));
+        }
+        let uses_expert = !matches!(self.policy, JobPolicy::Random);
+        let shipped = expert_fingerprint(self.task);
+        if uses_expert && self.expert != shipped {
+            return Err(bad(format!(
+                "made for the expert file {}, but this binary ships {} (plan the sweep again with this binary)",
+                self.expert.as_deref().unwrap_or("none"),
+                shipped.as_deref().unwrap_or("none")
+            )));
+        }
+        let simulated = dynamics_fingerprint(&self.env)?;
+        if self.dynamics.as_deref() != Some(simulated.as_str()) {
+            return Err(bad(format!(
+                "planned for environments with the dynamics fingerprint {}, but this binary simulates {simulated} \
+                 (another physics or injection; plan the sweep again with this binary)",
+                self.dynamics.as_deref().unwrap_or("none"),
+            )));
+        }
+        if let JobPolicy::Learner { plain, .. } = &self.policy {
+            if self.trajectories == 0 || self.trajectories as u64 > DEMO_SEED_STRIDE {
+                return Err(bad(format!("N must be 1..={DEMO_SEED_STRIDE}")));
+            }
+            if !plain && self.env.train_envs.is_empty() {
+                return Err(bad("no training environment".into()));
+            }
+        }
+        Ok(())
+    }
+}

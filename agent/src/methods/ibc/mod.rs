@@ -1,0 +1,464 @@
+//! Invariant Behavioral Cloning (the paper's Algorithm 1), readable top to
+//! bottom in [`train`]:
+//!
+//! 1. **Phase 1** ([`nfivae`]): an NF-iVAE `q(z | x, a, e)` learns latents
+//!    whose prior depends on the action and the environment (SSM-VR for the
+//!    prior, ELBO for the encoder and decoder; the iVAE for the ablation).
+//! 2. **Phase 2** ([`parents`]): the encoder means of the training
+//!    rows are tested pair by pair with FCIT, unconditionally and given the
+//!    action; latents in pairs whose dependence appears given the action
+//!    (colliders on `z_i -> a <- z_j`) are the action's parents PA(A).
+//! 3. **Phase 3**: a policy on PA(A) trained with BC+IRMv1 ([`crate::methods::bc`]),
+//!    and a new encoder `x -> PA(A)` fitted by regression, so the policy
+//!    can act on an observation alone (the NF-iVAE encoder also reads the
+//!    action and the environment). At test time `a = pi(g(x))`.
+//!
+//! Only the demonstrations given are used, in every phase: the reference
+//! code fitted its phase-3 encoder on all 2000 expert trajectories whatever
+//! `N` was (`docs/ibc.md`), which this does not repeat.
+//!
+//! When the true state is known (demonstrations of a task), the report
+//! carries the identifiability of phase 1: the MCC between the encoder
+//! means and the true state dims ([`crate::stats::mcc`]).
+
+pub mod nfivae;
+pub mod parents;
+
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use crate::data::{self, BatchSampler, Demonstrations, LearnError};
+use crate::methods::bc::{self, BcConfig, FitReport};
+use crate::nn::{self, Activation, DenseMlp, DensePolicyNet, Mlp, MlpConfig, scalar};
+use crate::policy::{LatentEncoder, PolicyInput};
+use crate::progress::Progress;
+use crate::stats::mcc;
+use parents::{ParentConfig, ParentReport};
+
+use self::nfivae::{NfIvae, Phase1Config, Phase1Report, standardize};
+use crate::stats::mcc::Mcc;
+
+/// Seed stream of the phase-3 encoder's weights.
+const STREAM_ENCODER_INIT: u128 = 0x7033_696e;
+/// Seed stream of its minibatches.
+const STREAM_ENCODER_BATCH: u128 = 0x7033_6261;
+/// Seed stream of phase 2's row subsample.
+const STREAM_PHASE2_ROWS: u128 = 0x7032_726f;
+
+/// The phase-3 encoder `x -> PA(A)`: an MLP fitted by mean squared error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegressionConfig {
+    /// Hidden layers.
+    pub net: MlpConfig,
+    /// Adam's step size.
+    pub learning_rate: f64,
+    /// Rows per minibatch.
+    pub batch_size: usize,
+    /// Adam updates.
+    pub updates: usize,
+    /// Seed of initialization and minibatches.
+    pub seed: u64,
+}
+
+impl Default for RegressionConfig {
+    fn default() -> Self {
+        Self {
+            net: MlpConfig {
+                hidden: vec![64, 64],
+                activation: Activation::Elu,
+            },
+            learning_rate: 1e-3,
+            batch_size: 64,
+            updates: 3000,
+            seed: 0,
+        }
+    }
+}
+
+/// Every setting of IBC, one per phase.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IbcConfig {
+    /// Phase 1: the NF-iVAE (or the iVAE).
+    pub phase1: Phase1Config,
+    /// Phase 2: the collider rule and FCIT.
+    pub parents: ParentConfig,
+    /// Phase 2 tests at most this many training rows (a seeded subsample;
+    /// `None`: all). FCIT's cost grows with the rows; the decision needs a
+    /// few thousand.
+    pub phase2_rows: Option<usize>,
+    /// Phase 3: the policy on PA(A), BC+IRMv1 by default.
+    pub policy: BcConfig,
+    /// Phase 3: the encoder `x -> PA(A)`.
+    pub encoder: RegressionConfig,
+}
+
+impl Default for IbcConfig {
+    fn default() -> Self {
+        Self {
+            phase1: Phase1Config::default(),
+            parents: ParentConfig::default(),
+            phase2_rows: Some(20_000),
+            policy: BcConfig::irm().into_optional(),
+            encoder: RegressionConfig::default(),
+        }
+    }
+}
+
+impl IbcConfig {
+    /// Sets the seed of every phase (weights, batches, noise, FCIT).
+    pub fn set_seed(&mut self, seed: u64) {
+        self.phase1.seed = seed;
+        self.parents.fcit.seed = seed;
+        self.policy.seed = seed;
+        self.encoder.seed = seed;
+    }
+
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        self.phase1.validate()?;
+        self.policy.validate()?;
+        let e = &self.encoder;
+        if e.net.hidden.contains(&0)
+            || e.batch_size == 0
+            || e.batch_size > crate::data::MAX_BATCH_SIZE
+            || !(e.learning_rate > 0.0 && e.learning_rate.is_finite())
+        {
+            return Err(LearnError::Config(format!(
+                "phase-3 encoder: widths must be positive, batch_size in 1..={}, learning_rate positive",
+                crate::data::MAX_BATCH_SIZE
+            )));
+        }
+        if self.phase2_rows.is_some_and(|r| r < 20) {
+            return Err(LearnError::Config("phase2_rows must be at least 20".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One logged point of the phase-3 encoder's fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegressionPoint {
+    /// Updates done.
+    pub update: usize,
+    /// Mean squared error averaged since the last point.
+    pub mse: f64,
+}
+
+/// What the phase-3 encoder's fit did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegressionReport {
+    /// The log.
+    pub losses: Vec<RegressionPoint>,
+    /// Mean squared error on all training rows at the end.
+    pub final_mse: f64,
+    /// Share of the targets' variance explained on the training rows.
+    pub r2: f64,
+}
+
+/// Precision and recall of the kept latents against the latents that
+/// stand for the true state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParentScores {
+    /// The latents paired with a true state dim.
+    pub true_latents: Vec<usize>,
+    /// Share of the kept latents that are true latents.
+    pub precision: f64,
+    /// Share of the true latents that are kept.
+    pub recall: f64,
+}
+
+impl ParentScores {
+    /// The scores of `kept` given the MCC assignment.
+    pub fn new(kept: &[usize], identifiability: &Mcc) -> Self {
+        let mut true_latents = identifiability.assignment.clone();
+        true_latents.sort_unstable();
+        let hits = kept.iter().filter(|k| true_latents.contains(k)).count() as f64;
+        Self {
+            precision: if kept.is_empty() { 0.0 } else { hits / kept.len() as f64 },
+            recall: if true_latents.is_empty() {
+                0.0
+            } else {
+                hits / true_latents.len() as f64
+            },
+            true_latents,
+        }
+    }
+}
+
+/// Wall time per phase, in seconds (machine-dependent).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Timings {
+    /// Phase 1.
+    pub phase1: f64,
+    /// Phase 2.
+    pub phase2: f64,
+    /// Phase 3 (policy and encoder).
+    pub phase3: f64,
+    /// All of it.
+    pub total: f64,
+}
+
+/// Everything an IBC run reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IbcReport {
+    /// Phase 1's losses and selection.
+    pub phase1: Phase1Report,
+    /// Rows phase 2 tested.
+    pub phase2_rows: usize,
+    /// Phase 2's tests and decision (every p-value).
+    pub parents: ParentReport,
+    /// The latents the policy reads: PA(A), or every latent when phase 2
+    /// kept none (`fallback`).
+    pub kept: Vec<usize>,
+    /// Phase 2 kept no latent, so the policy reads them all.
+    pub fallback: bool,
+    /// MCC between the encoder means and the true state dims (when known).
+    pub identifiability: Option<Mcc>,
+    /// How well the kept latents match the true causes (when known): the
+    /// latents the MCC assignment pairs with a true state dim count as true
+    /// causes.
+    pub parent_scores: Option<ParentScores>,
+    /// Phase 3's policy fit.
+    pub policy: FitReport,
+    /// Phase 3's encoder fit.
+    pub encoder: RegressionReport,
+    /// Wall times.
+    pub timings: Timings,
+}
+
+/// A trained IBC policy: the phase-3 encoder and the policy on its output.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    /// The policy network on PA(A).
+    pub net: DensePolicyNet,
+    /// `x -> PA(A)`.
+    pub encoder: LatentEncoder,
+    /// The record.
+    pub report: IbcReport,
+    /// The phase-1 model.
+    pub model: NfIvae,
+}
+
+impl Trained {
+    /// The policy's input map.
+    pub fn input(&self) -> PolicyInput {
+        PolicyInput::Latent(self.encoder.clone())
+    }
+}
+
+/// Runs IBC on `demos`. `true_dims`: the first that many observation dims
+/// are the true state (for the identifiability report), when known.
+///
+/// `progress` sees three stages: phase 1's updates, phase 2 (one step: the
+/// tests), and phase 3's policy and encoder updates together (they run on
+/// two threads).
+pub fn train(
+    demos: &Demonstrations,
+    config: &IbcConfig,
+    true_dims: Option<usize>,
+    progress: &dyn Progress,
+) -> Result<Trained, LearnError> {
+    config.validate()?;
+    let start = Instant::now();
+
+    // Phase 1: latents.
+    progress.begin("IBC phase 1 (latents)", config.phase1.updates as u64);
+    let (model, phase1) = nfivae::train(demos, &config.phase1, progress)?;
+    let d = model.latent_dim();
+    let means = model.means(demos)?;
+    let identifiability = true_dims.filter(|&t| t <= d && t <= demos.dim()).and_then(|t| {
+        let truth: Vec<f64> = demos
+            .observations()
+            .chunks_exact(demos.dim())
+            .flat_map(|row| row[..t].iter().map(|&v| f64::from(v)))
+            .collect();
+        mcc::mcc(&means, d, &truth, t)
+    });
+    let phase1_seconds = start.elapsed().as_secs_f64();
+
+    // Phase 2: the action's parents among the latents.
+    let t2 = Instant::now();
+    let mut rows: Vec<usize> = (0..demos.len()).collect();
+    if let Some(cap) = config.phase2_rows
+        && cap < rows.len()
+    {
+        let mut rng = data::stream(config.parents.fcit.seed, STREAM_PHASE2_ROWS);
+        data::shuffle(&mut rows, &mut rng);
+        rows.truncate(cap);
+        rows.sort_unstable();
+    }
+    let sub_means: Vec<f64> = rows
+        .iter()
+        .flat_map(|&i| means[i * d..(i + 1) * d].iter().copied())
+        .collect();
+    let sub_actions: Vec<i64> = rows.iter().map(|&i| demos.actions()[i]).collect();
+    progress.begin("IBC phase 2 (parents)", 1);
+    let parents = parents::discover(&sub_means, d, &sub_actions, &config.parents)
+        .map_err(|e| LearnError::Config(format!("phase 2: {e}")))?;
+    progress.advance(1);
+    let fallback = parents.parents.is_empty();
+    let kept: Vec<usize> = if fallback {
+        (0..d).collect()
+    } else {
+        parents.parents.clone()
+    };
+    let parent_scores = identifiability.as_ref().map(|m| ParentScores::new(&kept, m));
+    let phase2_seconds = t2.elapsed().as_secs_f64();
+
+    // Phase 3: the invariant policy on PA(A), and the encoder x -> PA(A).
+    let t3 = Instant::now();
+    let k = kept.len();
+    let targets: Vec<f32> = means
+        .chunks_exact(d)
+        .flat_map(|row| kept.iter().map(move |&j| row[j] as f32))
+        .collect();
+    let latent_demos = Demonstrations::from_parts(
+        k,
+        demos.n_actions(),
+        targets.clone(),
+        demos.actions().to_vec(),
+        demos.env_labels().to_vec(),
+    )?;
+    let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
+    // The policy and the encoder do not depend on each other: one thread each.
+    progress.begin(
+        "IBC phase 3 (policy, encoder)",
+        (config.policy.updates + config.encoder.updates) as u64,
+    );
+    let (fitted, regression) = rayon::join(
+        || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
+        || fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
+    );
+    let (fitted, (regression, encoder_report)) = (fitted?, regression?);
+    let encoder = LatentEncoder::new(model.x_mean.clone(), model.x_scale.clone(), regression, kept.clone())
+        .map_err(|e| LearnError::Config(format!("phase 3 encoder: {e}")))?;
+    let phase3_seconds = t3.elapsed().as_secs_f64();
+
+    Ok(Trained {
+        net: fitted.net,
+        encoder,
+        report: IbcReport {
+            phase1,
+            phase2_rows: rows.len(),
+            parents,
+            kept,
+            fallback,
+            identifiability,
+            parent_scores,
+            policy: fitted.report,
+            encoder: encoder_report,
+            timings: Timings {
+                phase1: phase1_seconds,
+                phase2: phase2_seconds,
+                phase3: phase3_seconds,
+                total: start.elapsed().as_secs_f64(),
+            },
+        },
+        model,
+    })
+}
+
+/// Fits an MLP `x [n, dx] -> y [n, dy]` (row-major) by mean squared error;
+/// each Adam update advances `progress` by one.
+pub fn fit_regression(
+    x: &[f32],
+    dx: usize,
+    y: &[f32],
+    dy: usize,
+    config: &RegressionConfig,
+    progress: &dyn Progress,
+) -> Result<(DenseMlp, RegressionReport), LearnError> {
+    let n = y.len() / dy.max(1);
+    if dx == 0 || dy == 0 || n == 0 || x.len() != n * dx || y.len() != n * dy {
+        return Err(LearnError::Data(format!(
+            "regression: {} inputs of width {dx} and {} targets of width {dy} do not line up",
+            x.len(),
+            y.len()
+        )));
+    }
+    let device = nn::cpu().autodiff();
+    let mut init_rng = data::stream(config.seed, STREAM_ENCODER_INIT);
+    let mut net = Mlp::init(dx, dy, &config.net, &mut init_rng, &device)?;
+    let mut optimizer = AdamConfig::new().init();
+    let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, dx]), &device);
+    let yt = Tensor::<2>::from_data(TensorData::new(y.to_vec(), [n, dy]), &device);
+    let mut sampler = BatchSampler::new((0..n as u32).collect(), data::stream(config.seed, STREAM_ENCODER_BATCH));
+    let mut idx = Vec::with_capacity(config.batch_size);
+    let log_every = (config.updates / 20).max(1);
+    let mut losses = Vec::new();
+    let mut sum = 0.0;
+    for u in 0..config.updates {
+        sampler.fill(config.batch_size, &mut idx);
+        let rows = Tensor::<1, burn::tensor::Int>::from_data(TensorData::new(idx.clone(), [idx.len()]), &device);
+        let pred = net.forward(xt.clone().select(0, rows.clone()));
+        let loss = (pred - yt.clone().select(0, rows)).powi_scalar(2).mean().reshape([1]);
+        sum += scalar(loss.clone().detach())?;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optimizer.step(config.learning_rate, net, grads);
+        progress.advance(1);
+        if (u + 1) % log_every == 0 || u + 1 == config.updates {
+            losses.push(RegressionPoint {
+                update: u + 1,
+                mse: sum / (u % log_every + 1) as f64,
+            });
+            sum = 0.0;
+        }
+    }
+    let net = net.valid();
+    let plain = nn::cpu();
+    let pred = net.forward(Tensor::from_data(TensorData::new(x.to_vec(), [n, dx]), &plain));
+    let target = Tensor::<2>::from_data(TensorData::new(y.to_vec(), [n, dy]), &plain);
+    let final_mse = scalar((pred - target.clone()).powi_scalar(2).mean().reshape([1]))?;
+    let variance = scalar((target.clone() - target.mean_dim(0)).powi_scalar(2).mean().reshape([1]))?;
+    let r2 = if variance > 0.0 {
+        1.0 - final_mse / variance
+    } else {
+        0.0
+    };
+    Ok((net.to_dense()?, RegressionReport { losses, final_mse, r2 }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+
+    #[test]
+    fn parent_scores_count_the_assigned_latents() {
+        let m = Mcc {
+            mcc: 0.9,
+            assignment: vec![3, 0],
+            correlations: vec![0.9, 0.9],
+        };
+        let s = ParentScores::new(&[0, 1, 2], &m);
+        assert_eq!(s.true_latents, vec![0, 3]);
+        assert!((s.precision - 1.0 / 3.0).abs() < 1e-12);
+        assert!((s.recall - 0.5).abs() < 1e-12);
+        let none = ParentScores::new(&[], &m);
+        assert_eq!((none.precision, none.recall), (0.0, 0.0));
+    }
+
+    #[test]
+    fn regression_fits_a_smooth_map() {
+        // y = [sin(x0), x0 * x1] on 400 rows: R^2 close to 1 after 1500 updates.
+        let mut rng = ibc_envs::Pcg64::from_seed(3);
+        let n = 400;
+        let x: Vec<f32> = (0..2 * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        let y: Vec<f32> = x.chunks_exact(2).flat_map(|r| [r[0].sin(), r[0] * r[1]]).collect();
+        let config = RegressionConfig {
+            updates: 1500,
+            ..RegressionConfig::default()
+        };
+        let (net, report) = fit_regression(&x, 2, &y, 2, &config, &Silent).unwrap();
+        assert_eq!((net.input_dim(), net.output_dim()), (2, 2));
+        assert!(report.r2 > 0.95, "R^2 {}", report.r2);
+        assert!(report.final_mse < report.losses[0].mse, "{report:?}");
+        assert!(fit_regression(&x, 3, &y, 2, &config, &Silent).is_err());
+    }
+}
