@@ -12,23 +12,36 @@ python3 -m pip install --quiet --disable-pip-version-check --force-reinstall --n
 
 SDL_VIDEODRIVER=dummy python3 -m pytest tests/python/test_parity.py -q
 SDL_VIDEODRIVER=dummy python3 -m pytest tests/python/test_lunar_lander.py -q -s -k heuristic
-cargo run -q -p ibc-agent --bin ibc -- expert eval --task cartpole
-cargo run -q -p ibc-agent --bin ibc -- expert eval --task acrobot
-cargo run -q -p ibc-agent --bin ibc -- expert eval --task lunarlander
+# One release build of the `ibc` binary; every step below runs it.
+cargo build -q --release -p ibc-agent --bin ibc
+ibc() { "${CARGO_TARGET_DIR:-target}/release/ibc" "$@"; }
+ibc expert eval --task cartpole
+ibc expert eval --task acrobot
+ibc expert eval --task lunarlander
 
 # The offline learners and IBC on CartPole, 10 expert trajectories per training
 # environment (policy files and JSON results under results/main/).
-ibc() { cargo run -q --release -p ibc-agent --bin ibc -- "$@"; }
 mkdir -p results/main
+results=()
 ibc train --method bc --task cartpole --plain --trajectories 10 --out results/main/cartpole-bc-plain.json
 ibc eval --policy results/main/cartpole-bc-plain.json --json results/main/cartpole-bc-plain-eval.json
+results+=(results/main/cartpole-bc-plain.json results/main/cartpole-bc-plain-eval.json)
 for method in bc bc-irm ccil ibc; do
     ibc train --method "$method" --task cartpole --trajectories 10 --out "results/main/cartpole-$method.json"
     ibc eval --policy "results/main/cartpole-$method.json" --json "results/main/cartpole-$method-eval.json"
+    results+=("results/main/cartpole-$method.json" "results/main/cartpole-$method-eval.json")
 done
 # The paper's sweep, CI-sized: every method, N and seed of the quick plan on
 # all three tasks (results/reproduce/: results.csv, results.json, summary.md,
 # figures/; job files are cached, so a rerun costs nothing).
 ibc reproduce --quick --out results/reproduce --quiet
+results+=(results/reproduce/results.csv results/reproduce/results.json results/reproduce/summary.md
+    results/reproduce/figures/ results/reproduce/jobs/)
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown
+
+# Where every result of this job lies.
+echo "results:"
+for path in "${results[@]}"; do
+    echo "  $path"
+done
