@@ -103,6 +103,79 @@ fn fmt_norm(p: Option<Point>, refs: Option<(f64, f64)>) -> String {
     }
 }
 
+/// The main series of `task`: one row per label and N.
+fn main_table(md: &mut String, records: &[JobRecord], task: Task, refs: Option<(f64, f64)>) {
+    md.push_str("| method | N | runs | plain task | training envs | unseen env | normalized |\n");
+    md.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+    for label in main_labels(records, task) {
+        let get = |role| {
+            series(
+                records,
+                &SeriesKey {
+                    task,
+                    label: &label,
+                    role,
+                    study: None,
+                },
+            )
+        };
+        let (plain, training, unseen) = (get(EnvRole::Plain), get(EnvRole::Training), get(EnvRole::Unseen));
+        let xs: BTreeSet<u64> = plain
+            .iter()
+            .chain(&training)
+            .chain(&unseen)
+            .map(|p| p.x as u64)
+            .collect();
+        for x in xs {
+            let x = x as f64;
+            let (p, t, u) = (cell(&plain, x), cell(&training, x), cell(&unseen, x));
+            let runs = p.or(t).or(u).map(|p| p.runs).unwrap_or(0);
+            let _ = writeln!(
+                md,
+                "| {label} | {x} | {runs} | {} | {} | {} | {} |",
+                fmt_point(p),
+                fmt_point(t),
+                fmt_point(u),
+                fmt_norm(u.or(p), refs)
+            );
+        }
+    }
+    md.push('\n');
+}
+
+/// The ablation study `name` of `task` (its parameter `parameter`): one
+/// row per variant and value.
+fn study_table(
+    md: &mut String,
+    records: &[JobRecord],
+    task: Task,
+    (name, parameter): (&str, &str),
+    refs: Option<(f64, f64)>,
+) {
+    let _ = writeln!(md, "### {name} ({})\n", task.id());
+    let _ = writeln!(md, "| variant | {parameter} | runs | unseen env | normalized |");
+    md.push_str("|---|---:|---:|---:|---:|\n");
+    for label in study_labels(records, task, name) {
+        let key = SeriesKey {
+            task,
+            label,
+            role: EnvRole::Unseen,
+            study: Some(name),
+        };
+        for p in series(records, &key) {
+            let _ = writeln!(
+                md,
+                "| {label} | {} | {} | {} | {} |",
+                p.x,
+                p.runs,
+                fmt_point(Some(p)),
+                fmt_norm(Some(p), refs)
+            );
+        }
+    }
+    md.push('\n');
+}
+
 /// summary.md: per task the reference scores, then mean ± std over seeds
 /// per label and N in the plain task, the training envs and the unseen
 /// env, with the normalized score of the unseen env (the plain task for
@@ -148,65 +221,9 @@ pub fn summary_markdown(
             fmt(random),
             fmt(paper.map(|p| p.2))
         );
-        md.push_str("| method | N | runs | plain task | training envs | unseen env | normalized |\n");
-        md.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
-        for label in main_labels(records, task) {
-            let get = |role| {
-                series(
-                    records,
-                    &SeriesKey {
-                        task,
-                        label: &label,
-                        role,
-                        study: None,
-                    },
-                )
-            };
-            let (plain, training, unseen) = (get(EnvRole::Plain), get(EnvRole::Training), get(EnvRole::Unseen));
-            let xs: BTreeSet<u64> = plain
-                .iter()
-                .chain(&training)
-                .chain(&unseen)
-                .map(|p| p.x as u64)
-                .collect();
-            for x in xs {
-                let x = x as f64;
-                let (p, t, u) = (cell(&plain, x), cell(&training, x), cell(&unseen, x));
-                let runs = p.or(t).or(u).map(|p| p.runs).unwrap_or(0);
-                let _ = writeln!(
-                    md,
-                    "| {label} | {x} | {runs} | {} | {} | {} | {} |",
-                    fmt_point(p),
-                    fmt_point(t),
-                    fmt_point(u),
-                    fmt_norm(u.or(p), refs)
-                );
-            }
-        }
-        md.push('\n');
+        main_table(&mut md, records, task, refs);
         for (name, parameter) in studies(records, task) {
-            let _ = writeln!(md, "### {name} ({})\n", task.id());
-            let _ = writeln!(md, "| variant | {parameter} | runs | unseen env | normalized |");
-            md.push_str("|---|---:|---:|---:|---:|\n");
-            for label in study_labels(records, task, &name) {
-                let key = SeriesKey {
-                    task,
-                    label,
-                    role: EnvRole::Unseen,
-                    study: Some(&name),
-                };
-                for p in series(records, &key) {
-                    let _ = writeln!(
-                        md,
-                        "| {label} | {} | {} | {} | {} |",
-                        p.x,
-                        p.runs,
-                        fmt_point(Some(p)),
-                        fmt_norm(Some(p), refs)
-                    );
-                }
-            }
-            md.push('\n');
+            study_table(&mut md, records, task, (&name, &parameter), refs);
         }
     }
     md.push_str("## Figures\n\n");

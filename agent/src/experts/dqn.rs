@@ -33,7 +33,7 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use ibc_envs::{Action, EnvError, EnvSpec, Pcg64, ResetOptions, SeedSequence, Space, Task, make};
+use ibc_envs::{Action, Env, EnvError, EnvSpec, Pcg64, ResetOptions, SeedSequence, Space, Task, make};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -391,6 +391,195 @@ pub fn train(task: Task, config: &DqnConfig) -> Result<Trained, DqnError> {
     train_with_progress(task, config, &Silent)
 }
 
+/// What a training run has done so far, and its record.
+struct Record {
+    /// Every episode's return.
+    returns: Vec<f64>,
+    /// The sum of the last `window` returns.
+    window_sum: f64,
+    steps: u64,
+    updates: u64,
+    target_reached_at: Option<usize>,
+    stop: StopReason,
+    learn_seconds: f64,
+    selection_seconds: f64,
+    checkpoints: Vec<Checkpoint>,
+    /// The best checkpoint so far, with its network.
+    best: Option<(Checkpoint, DenseMlp)>,
+}
+
+impl Record {
+    fn new() -> Self {
+        Record {
+            returns: Vec::new(),
+            window_sum: 0.0,
+            steps: 0,
+            updates: 0,
+            target_reached_at: None,
+            stop: StopReason::MaxEpisodes,
+            learn_seconds: 0.0,
+            selection_seconds: 0.0,
+            checkpoints: Vec::new(),
+            best: None,
+        }
+    }
+
+    /// Records an episode's return; the moving average of the last
+    /// `window` returns.
+    fn push_return(&mut self, episode_return: f64, window: usize) -> f64 {
+        self.returns.push(episode_return);
+        self.window_sum += episode_return;
+        if self.returns.len() > window {
+            self.window_sum -= self.returns[self.returns.len() - 1 - window];
+        }
+        self.window_sum / self.returns.len().min(window) as f64
+    }
+
+    /// Records a selection checkpoint, keeping the best (the earliest on
+    /// ties).
+    fn push_checkpoint(&mut self, cp: Checkpoint, net: DenseMlp) {
+        self.checkpoints.push(cp.clone());
+        if self.best.as_ref().is_none_or(|(b, _)| cp.mean > b.mean) {
+            self.best = Some((cp, net));
+        }
+    }
+
+    /// The report, and the network to keep (the best checkpoint, or `last`).
+    fn finish(self, window: usize, last: &Mlp, wall_seconds: f64) -> Result<(DenseMlp, TrainReport), DqnError> {
+        let window_len = self.returns.len().min(window).max(1);
+        let final_avg_return = self.window_sum / window_len as f64;
+        let (q_dense, selected) = match self.best {
+            Some((cp, net)) => (net, Some(cp)),
+            None => (last.valid().to_dense()?, None),
+        };
+        let report = TrainReport {
+            episodes: self.returns.len(),
+            steps: self.steps,
+            updates: self.updates,
+            final_avg_return,
+            target_reached_at: self.target_reached_at,
+            stop: self.stop,
+            wall_seconds,
+            learn_seconds: self.learn_seconds,
+            selection_seconds: self.selection_seconds,
+            checkpoints: self.checkpoints,
+            selected,
+            returns: self.returns,
+        };
+        Ok((q_dense, report))
+    }
+}
+
+/// The greedy policy of `q_net` played on the selection seeds: the
+/// checkpoint of `episode` and its network.
+fn selection_checkpoint(
+    q_net: &Mlp,
+    spec: &EnvSpec,
+    sel: &SelectionConfig,
+    episode: usize,
+) -> Result<(Checkpoint, DenseMlp), DqnError> {
+    let net = q_net.valid().to_dense()?;
+    let summary = evaluate_greedy(spec, &net, sel.episodes, sel.seed)?;
+    let cp = Checkpoint {
+        episode,
+        mean: summary.mean,
+        std: summary.std,
+    };
+    Ok((cp, net))
+}
+
+/// The online network (trained, on the autodiff device), the target
+/// network (a copy, on the plain device) and the optimizer.
+struct Nets {
+    q_net: Mlp,
+    target_net: Mlp,
+    optimizer: burn::optim::ModuleOptimizer,
+    /// The plain device.
+    device: Device,
+}
+
+impl Nets {
+    /// One Adam step on `batch`, then the soft update of the target.
+    fn learn(mut self, batch: &Minibatch, config: &DqnConfig) -> Self {
+        let q_net = learn(
+            self.q_net,
+            &self.target_net,
+            &mut self.optimizer,
+            batch,
+            config,
+            &self.device,
+        );
+        let target_net = self.target_net.soft_update(&q_net, config.tau);
+        Nets {
+            q_net,
+            target_net,
+            ..self
+        }
+    }
+}
+
+/// What an episode reads and writes besides the networks: the replay
+/// buffer, the current and next observation, the exploration and replay
+/// streams.
+struct Memory {
+    buffer: ReplayBuffer,
+    batch: Minibatch,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    explore_rng: Pcg64,
+    replay_rng: Pcg64,
+    n_actions: usize,
+}
+
+/// One training episode: act epsilon-greedily, store every transition and
+/// learn every `update_every` steps once the buffer holds a batch. Returns
+/// the networks and the episode's return.
+fn play_episode(
+    mut nets: Nets,
+    env: &mut dyn Env,
+    memory: &mut Memory,
+    epsilon: f64,
+    record: &mut Record,
+    config: &DqnConfig,
+) -> Result<(Nets, f64), DqnError> {
+    let (first, _) = env.reset(None, &ResetOptions::default())?;
+    memory.obs.copy_from_slice(first);
+    let mut episode_return = 0.0;
+    loop {
+        // Epsilon-greedy, drawn as the reference does: one uniform, then a
+        // uniform action when exploring.
+        let action = if memory.explore_rng.random() > epsilon {
+            greedy(&nets.q_net.valid(), &memory.obs, &nets.device)?
+        } else {
+            memory.explore_rng.integers(0, memory.n_actions as i64)
+        };
+        let step = env.step(Action::Discrete(action))?;
+        memory.next_obs.copy_from_slice(step.obs);
+        let (reward, terminated, truncated) = (step.reward, step.terminated, step.truncated);
+        memory
+            .buffer
+            .push(&memory.obs, action, reward as f32, &memory.next_obs, terminated);
+        episode_return += reward;
+        record.steps += 1;
+
+        if record.steps.is_multiple_of(config.update_every as u64) && memory.buffer.len() >= config.batch_size {
+            let t = Instant::now();
+            memory
+                .buffer
+                .sample(config.batch_size, &mut memory.replay_rng, &mut memory.batch);
+            nets = nets.learn(&memory.batch, config);
+            record.updates += 1;
+            record.learn_seconds += t.elapsed().as_secs_f64();
+        }
+
+        memory.obs.copy_from_slice(&memory.next_obs);
+        if terminated || truncated {
+            break;
+        }
+    }
+    Ok((nets, episode_return))
+}
+
 /// [`train`], reporting its episodes to `progress`: one stage of
 /// `max_episodes` steps, one per episode, with the moving-average return,
 /// epsilon and the steps per second as the message. The expert does not
@@ -406,139 +595,77 @@ pub fn train_with_progress(task: Task, config: &DqnConfig, progress: &dyn Progre
     // Independent random streams from the one seed.
     *env.np_random_mut() = stream(config.seed, STREAM_ENV);
     let mut init_rng = stream(config.seed, STREAM_INIT);
-    let mut explore_rng = stream(config.seed, STREAM_EXPLORE);
-    let mut replay_rng = stream(config.seed, STREAM_REPLAY);
+    let explore_rng = stream(config.seed, STREAM_EXPLORE);
+    let replay_rng = stream(config.seed, STREAM_REPLAY);
 
     // Online network (trained, on the autodiff device) and target network
     // (a copy, plain device).
     let device = nn::cpu();
     let train_device = device.clone().autodiff();
     let init = DenseMlp::init(obs_dim, n_actions, &config.net, &mut init_rng)?;
-    let mut q_net = Mlp::from_dense(&init, &train_device)?;
-    let mut target_net = Mlp::from_dense(&init, &device)?;
-    let mut optimizer = AdamConfig::new().with_epsilon(config.adam_epsilon as f32).init();
-
-    let mut buffer = ReplayBuffer::new(config.buffer_size, obs_dim);
-    let mut batch = Minibatch::default();
-    let mut obs = vec![0.0f32; obs_dim];
-    let mut next_obs = vec![0.0f32; obs_dim];
+    let mut nets = Nets {
+        q_net: Mlp::from_dense(&init, &train_device)?,
+        target_net: Mlp::from_dense(&init, &device)?,
+        optimizer: AdamConfig::new().with_epsilon(config.adam_epsilon as f32).init(),
+        device,
+    };
+    let mut memory = Memory {
+        buffer: ReplayBuffer::new(config.buffer_size, obs_dim),
+        batch: Minibatch::default(),
+        obs: vec![0.0f32; obs_dim],
+        next_obs: vec![0.0f32; obs_dim],
+        explore_rng,
+        replay_rng,
+        n_actions,
+    };
 
     progress.begin("DQN episodes", config.max_episodes as u64);
-    let mut returns: Vec<f64> = Vec::new();
-    let mut window_sum = 0.0;
     let mut epsilon = config.eps_start;
-    let (mut steps, mut updates) = (0u64, 0u64);
-    let mut target_reached_at = None;
-    let mut stop = StopReason::MaxEpisodes;
-    let (mut learn_seconds, mut selection_seconds) = (0.0, 0.0);
-    let mut checkpoints = Vec::new();
-    let mut best: Option<(Checkpoint, DenseMlp)> = None;
+    let mut record = Record::new();
+    let selecting = config.selection.episodes > 0;
+    let sel = &config.selection;
 
     for episode in 1..=config.max_episodes {
-        let (first, _) = env.reset(None, &ResetOptions::default())?;
-        obs.copy_from_slice(first);
-        let mut episode_return = 0.0;
-        loop {
-            // Epsilon-greedy, drawn as the reference does: one uniform,
-            // then a uniform action when exploring.
-            let action = if explore_rng.random() > epsilon {
-                greedy(&q_net.valid(), &obs, &device)?
-            } else {
-                explore_rng.integers(0, n_actions as i64)
-            };
-            let step = env.step(Action::Discrete(action))?;
-            next_obs.copy_from_slice(step.obs);
-            let (reward, terminated, truncated) = (step.reward, step.terminated, step.truncated);
-            buffer.push(&obs, action, reward as f32, &next_obs, terminated);
-            episode_return += reward;
-            steps += 1;
-
-            if steps.is_multiple_of(config.update_every as u64) && buffer.len() >= config.batch_size {
-                let t = Instant::now();
-                buffer.sample(config.batch_size, &mut replay_rng, &mut batch);
-                q_net = learn(q_net, &target_net, &mut optimizer, &batch, config, &device);
-                target_net = target_net.soft_update(&q_net, config.tau);
-                updates += 1;
-                learn_seconds += t.elapsed().as_secs_f64();
-            }
-
-            obs.copy_from_slice(&next_obs);
-            if terminated || truncated {
-                break;
-            }
-        }
+        let episode_return;
+        (nets, episode_return) = play_episode(nets, env.as_mut(), &mut memory, epsilon, &mut record, config)?;
         epsilon = (epsilon * config.eps_decay).max(config.eps_end);
 
-        returns.push(episode_return);
-        window_sum += episode_return;
-        if returns.len() > config.window {
-            window_sum -= returns[returns.len() - 1 - config.window];
-        }
-        let avg = window_sum / returns.len().min(config.window) as f64;
-        let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
+        let avg = record.push_return(episode_return, config.window);
+        let rate = record.steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
         progress.advance(1);
         progress.message(&format!(
             "avg{} {avg:8.2} | eps {epsilon:.3} | {rate:6.0} steps/s",
             config.window
         ));
 
-        let selecting = config.selection.episodes > 0;
-        if target_reached_at.is_none() && returns.len() >= config.window && avg >= target_return {
-            target_reached_at = Some(episode);
+        if record.target_reached_at.is_none() && record.returns.len() >= config.window && avg >= target_return {
+            record.target_reached_at = Some(episode);
             if !selecting {
-                stop = StopReason::Target;
+                record.stop = StopReason::Target;
                 break;
             }
         }
         // Checkpoint selection: greedy evaluation on the selection seeds.
-        let sel = &config.selection;
         if selecting && episode.is_multiple_of(sel.every) && sel.min_avg_return.is_none_or(|m| avg >= m) {
             let t = Instant::now();
-            let net = q_net.valid().to_dense()?;
-            let summary = evaluate_greedy(&spec, &net, sel.episodes, sel.seed)?;
-            let cp = Checkpoint {
-                episode,
-                mean: summary.mean,
-                std: summary.std,
-            };
-            checkpoints.push(cp.clone());
-            selection_seconds += t.elapsed().as_secs_f64();
-            if best.as_ref().is_none_or(|(b, _)| cp.mean > b.mean) {
-                best = Some((cp.clone(), net));
-            }
-            if sel.good_enough.is_some_and(|g| cp.mean >= g) {
-                stop = StopReason::GoodEnough;
+            let (cp, net) = selection_checkpoint(&nets.q_net, &spec, sel, episode)?;
+            let good_enough = sel.good_enough.is_some_and(|g| cp.mean >= g);
+            record.selection_seconds += t.elapsed().as_secs_f64();
+            record.push_checkpoint(cp, net);
+            if good_enough {
+                record.stop = StopReason::GoodEnough;
                 break;
             }
         }
-        if let (true, Some(at), Some(extra)) = (selecting, target_reached_at, sel.extra_episodes)
+        if let (true, Some(at), Some(extra)) = (selecting, record.target_reached_at, sel.extra_episodes)
             && episode - at >= extra
         {
-            stop = StopReason::ExtraEpisodes;
+            record.stop = StopReason::ExtraEpisodes;
             break;
         }
     }
 
-    let window_len = returns.len().min(config.window).max(1);
-    let final_avg_return = window_sum / window_len as f64;
-    let (q_dense, selected) = match best {
-        Some((cp, net)) => (net, Some(cp)),
-        None => (q_net.valid().to_dense()?, None),
-    };
-    let report = TrainReport {
-        episodes: returns.len(),
-        steps,
-        updates,
-        final_avg_return,
-        target_reached_at,
-        stop,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        learn_seconds,
-        selection_seconds,
-        checkpoints,
-        selected,
-        returns,
-    };
+    let (q_dense, report) = record.finish(config.window, &nets.q_net, start.elapsed().as_secs_f64())?;
     Ok(Trained {
         task,
         config: config.clone(),

@@ -308,6 +308,54 @@ pub fn train(demos: &Demonstrations, config: &BcConfig) -> Result<Fitted, LearnE
     fit(demos, config, &mut Identity, &Silent)
 }
 
+/// One sampler over all rows (BC) or one per training environment
+/// (BC+IRMv1), each from its stream of the seed.
+fn samplers(demos: &Demonstrations, config: &BcConfig) -> Vec<BatchSampler> {
+    let batch_rng = data::stream(config.seed, STREAM_BATCH);
+    match config.irm {
+        None => vec![BatchSampler::new((0..demos.len() as u32).collect(), batch_rng)],
+        Some(_) => demos
+            .env_indices()
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| {
+                let rng = data::stream(config.seed, STREAM_BATCH + 1 + i as u128);
+                BatchSampler::new(demos.rows_of_env(e), rng)
+            })
+            .collect(),
+    }
+}
+
+/// BC+IRMv1's loss at update `u`: the summed risk plus the penalty at its
+/// weight, plus the L2 term, divided by the weight when it exceeds 1.
+fn irm_loss(irm: &IrmConfig, u: usize, risk: Tensor<1>, penalty: Tensor<1>, net: &PolicyNet) -> Tensor<1> {
+    let w = irm.weight_at(u);
+    // The L2 term is part of the loss, so the rescaling below scales it
+    // too (as in Arjovsky et al.'s code).
+    let mut loss = risk + penalty.mul_scalar(w);
+    if irm.l2 > 0.0 {
+        loss = loss + net.squared_norm().mul_scalar(irm.l2);
+    }
+    if irm.rescale && w > 1.0 {
+        loss.div_scalar(w)
+    } else {
+        loss
+    }
+}
+
+/// How many training rows the greedy action of `trained` gets right.
+fn correct_actions(trained: &PolicyNet, input: &mut dyn InputMap, table: &DeviceTable) -> Result<i64, LearnError> {
+    let logits = trained.forward(input.apply_eval(table.obs.clone().inner(), &nn::cpu()));
+    let predicted = logits.argmax(1);
+    let correct = predicted.equal(table.actions.clone().inner()).int().sum();
+    Ok(correct
+        .try_into_data()
+        .map_err(|e| nn::NnError::Backend(e.to_string()))?
+        .iter::<i64>()
+        .next()
+        .unwrap_or(0))
+}
+
 /// The training loop of BC, BC+IRMv1 and CCIL (module docs), on a
 /// configuration whose penalty is an `Option` ([`BcConfig::into_optional`]
 /// makes one of any other). Each Adam
@@ -331,21 +379,8 @@ pub fn fit(
     let mut net = PolicyNet::from_dense(&init, &device)?;
     let mut optimizer = AdamConfig::new().init();
 
-    // One sampler over all rows (BC) or one per environment (IRM).
     let table = DeviceTable::new(demos, &device);
-    let batch_rng = data::stream(config.seed, STREAM_BATCH);
-    let mut samplers: Vec<BatchSampler> = match config.irm {
-        None => vec![BatchSampler::new((0..demos.len() as u32).collect(), batch_rng)],
-        Some(_) => demos
-            .env_indices()
-            .iter()
-            .enumerate()
-            .map(|(i, &e)| {
-                let rng = data::stream(config.seed, STREAM_BATCH + 1 + i as u128);
-                BatchSampler::new(demos.rows_of_env(e), rng)
-            })
-            .collect(),
-    };
+    let mut samplers = samplers(demos, config);
     let mut idx = Vec::with_capacity(config.batch_size);
     let mut losses = Vec::with_capacity(config.updates / config.log_every + 1);
     let (mut risk_sum, mut penalty_sum) = (0.0, 0.0);
@@ -377,18 +412,7 @@ pub fn fit(
         let loss = match (&config.irm, penalty) {
             (Some(irm), Some(p)) => {
                 penalty_sum += scalar(p.clone().detach())?;
-                let w = irm.weight_at(u);
-                // The L2 term is part of the loss, so the rescaling below
-                // scales it too (as in Arjovsky et al.'s code).
-                let mut loss = risk + p.mul_scalar(w);
-                if irm.l2 > 0.0 {
-                    loss = loss + net.squared_norm().mul_scalar(irm.l2);
-                }
-                if irm.rescale && w > 1.0 {
-                    loss.div_scalar(w)
-                } else {
-                    loss
-                }
+                irm_loss(irm, u, risk, p, &net)
             }
             _ => risk,
         };
@@ -409,15 +433,7 @@ pub fn fit(
     }
 
     let trained = net.valid();
-    let logits = trained.forward(input.apply_eval(table.obs.clone().inner(), &nn::cpu()));
-    let predicted = logits.argmax(1);
-    let correct = predicted.equal(table.actions.clone().inner()).int().sum();
-    let correct = correct
-        .try_into_data()
-        .map_err(|e| nn::NnError::Backend(e.to_string()))?
-        .iter::<i64>()
-        .next()
-        .unwrap_or(0);
+    let correct = correct_actions(&trained, input, &table)?;
     Ok(Fitted {
         net: trained.to_dense()?,
         report: FitReport {

@@ -84,38 +84,7 @@ fn read_job(path: &Path) -> Result<Job, CliError> {
 
 /// Runs `ibc reproduce`.
 pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
-    let mut options = PlanOptions::new(if args.full { Profile::Full } else { Profile::Quick });
-    if !args.tasks.is_empty() {
-        options.tasks = args.tasks.clone();
-    }
-    if !args.methods.is_empty() {
-        options.methods = args.methods.clone();
-    }
-    options.oracle = !args.no_oracle;
-    options.seeds = (!args.seeds.is_empty()).then(|| args.seeds.clone());
-    options.trajectories = (!args.trajectories.is_empty()).then(|| args.trajectories.clone());
-    options.updates = args.updates;
-    options.eval_episodes = args.episodes;
-    if let Some(t) = options.tasks.iter().find(|t| !TASKS.contains(t)) {
-        return Err(CliError::Usage(format!("{} is not one of the paper's tasks", t.id())));
-    }
-    // What every job checks, checked once before planning, so --plan lists
-    // only jobs that can run.
-    if let Some(s) = args.seeds.iter().find(|&&s| s > MAX_SEED) {
-        return Err(CliError::Usage(format!("--seeds: {s} is above {MAX_SEED}")));
-    }
-    if let Some(n) = args
-        .trajectories
-        .iter()
-        .find(|&&n| n == 0 || n as u64 > DEMO_SEED_STRIDE)
-    {
-        return Err(CliError::Usage(format!(
-            "--trajectories: {n} is not in 1..={DEMO_SEED_STRIDE}"
-        )));
-    }
-    if args.updates == Some(0) || args.episodes == Some(0) {
-        return Err(CliError::Usage("--updates and --episodes must be at least 1".into()));
-    }
+    let options = plan_options(args)?;
     let sweep = SweepOptions {
         out: args.out.clone(),
         threads: args.threads,
@@ -125,56 +94,14 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         crate::check_output_dir(&args.out)?;
     }
     if let Some(path) = &args.job {
-        let job = read_job(path)?;
-        let report = sweep_with_bar(std::slice::from_ref(&job), &sweep, args.quiet)?;
-        out!(
-            "{} {} ({})",
-            report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
-            if !report.executed.is_empty() {
-                "done"
-            } else if !report.shared.is_empty() {
-                "shared"
-            } else {
-                "cached"
-            },
-            job.describe()
-        )?;
-        return Ok(());
+        return run_one_job(path, &sweep, args.quiet);
     }
     let jobs = plan(&options);
     if args.plan {
-        let mut stdout = std::io::stdout().lock();
-        for job in &jobs {
-            let line = serde_json::json!({"hash": job.hash()?, "run_hash": job.run_hash()?, "job": job});
-            match writeln!(stdout, "{line}") {
-                Ok(()) => {}
-                // The reader stopped early (`| head`): nothing more to say.
-                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
-                Err(source) => {
-                    return Err(CliError::Io {
-                        path: "stdout".into(),
-                        source,
-                    });
-                }
-            }
-        }
-        return Ok(());
+        return print_plan(&jobs);
     }
     if args.cached {
-        let part = cached_part(&jobs, &args.out)?;
-        for (hash, reason) in &part.unusable {
-            eprintln!("unusable {hash}: {reason}");
-        }
-        let outputs = write_partial_outputs(&args.out, &part.records, part.not_cached())?;
-        out!(
-            "{} jobs: {} cached, {} missing, {} unusable, {} shared; nothing ran",
-            part.records.len() + part.not_cached(),
-            part.records.len(),
-            part.missing.len(),
-            part.unusable.len(),
-            part.shared
-        )?;
-        return print_outputs(&args.out, &outputs);
+        return write_cached(&jobs, &args.out);
     }
     eprintln!(
         "{} jobs ({:?} profile) into {}",
@@ -197,6 +124,99 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         report.wall_seconds
     )?;
     print_outputs(&args.out, &outputs)
+}
+
+/// The plan the arguments ask for, after the checks every job makes
+/// (checked once before planning, so --plan lists only jobs that can run).
+fn plan_options(args: &ReproduceArgs) -> Result<PlanOptions, CliError> {
+    let mut options = PlanOptions::new(if args.full { Profile::Full } else { Profile::Quick });
+    if !args.tasks.is_empty() {
+        options.tasks = args.tasks.clone();
+    }
+    if !args.methods.is_empty() {
+        options.methods = args.methods.clone();
+    }
+    options.oracle = !args.no_oracle;
+    options.seeds = (!args.seeds.is_empty()).then(|| args.seeds.clone());
+    options.trajectories = (!args.trajectories.is_empty()).then(|| args.trajectories.clone());
+    options.updates = args.updates;
+    options.eval_episodes = args.episodes;
+    if let Some(t) = options.tasks.iter().find(|t| !TASKS.contains(t)) {
+        return Err(CliError::Usage(format!("{} is not one of the paper's tasks", t.id())));
+    }
+    if let Some(s) = args.seeds.iter().find(|&&s| s > MAX_SEED) {
+        return Err(CliError::Usage(format!("--seeds: {s} is above {MAX_SEED}")));
+    }
+    if let Some(n) = args
+        .trajectories
+        .iter()
+        .find(|&&n| n == 0 || n as u64 > DEMO_SEED_STRIDE)
+    {
+        return Err(CliError::Usage(format!(
+            "--trajectories: {n} is not in 1..={DEMO_SEED_STRIDE}"
+        )));
+    }
+    if args.updates == Some(0) || args.episodes == Some(0) {
+        return Err(CliError::Usage("--updates and --episodes must be at least 1".into()));
+    }
+    Ok(options)
+}
+
+/// `--job FILE`: runs that one job into the cache.
+fn run_one_job(path: &Path, sweep: &SweepOptions, quiet: bool) -> Result<(), CliError> {
+    let job = read_job(path)?;
+    let report = sweep_with_bar(std::slice::from_ref(&job), sweep, quiet)?;
+    out!(
+        "{} {} ({})",
+        report.records.first().map(|r| r.hash.as_str()).unwrap_or(""),
+        if !report.executed.is_empty() {
+            "done"
+        } else if !report.shared.is_empty() {
+            "shared"
+        } else {
+            "cached"
+        },
+        job.describe()
+    )?;
+    Ok(())
+}
+
+/// `--plan`: every job as a JSON line on stdout.
+fn print_plan(jobs: &[Job]) -> Result<(), CliError> {
+    let mut stdout = std::io::stdout().lock();
+    for job in jobs {
+        let line = serde_json::json!({"hash": job.hash()?, "run_hash": job.run_hash()?, "job": job});
+        match writeln!(stdout, "{line}") {
+            Ok(()) => {}
+            // The reader stopped early (`| head`): nothing more to say.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+            Err(source) => {
+                return Err(CliError::Io {
+                    path: "stdout".into(),
+                    source,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `--cached`: the results folder from the jobs already cached.
+fn write_cached(jobs: &[Job], out: &Path) -> Result<(), CliError> {
+    let part = cached_part(jobs, out)?;
+    for (hash, reason) in &part.unusable {
+        eprintln!("unusable {hash}: {reason}");
+    }
+    let outputs = write_partial_outputs(out, &part.records, part.not_cached())?;
+    out!(
+        "{} jobs: {} cached, {} missing, {} unusable, {} shared; nothing ran",
+        part.records.len() + part.not_cached(),
+        part.records.len(),
+        part.missing.len(),
+        part.unusable.len(),
+        part.shared
+    )?;
+    print_outputs(out, &outputs)
 }
 
 /// The results folder's notes and what it holds, on stdout.

@@ -252,6 +252,34 @@ impl Trained {
     }
 }
 
+/// The MCC between the encoder means `[n, d]` and the first `true_dims`
+/// observation dims, when those are the true state and fit.
+fn identifiability(demos: &Demonstrations, means: &[f64], d: usize, true_dims: Option<usize>) -> Option<Mcc> {
+    true_dims.filter(|&t| t <= d && t <= demos.dim()).and_then(|t| {
+        let truth: Vec<f64> = demos
+            .observations()
+            .chunks_exact(demos.dim())
+            .flat_map(|row| row[..t].iter().map(|&v| f64::from(v)))
+            .collect();
+        mcc::mcc(means, d, &truth, t)
+    })
+}
+
+/// The rows phase 2 tests: every row, or `phase2_rows` of them drawn from
+/// the FCIT seed's stream, in row order.
+fn phase2_rows(n: usize, config: &IbcConfig) -> Vec<usize> {
+    let mut rows: Vec<usize> = (0..n).collect();
+    if let Some(cap) = config.phase2_rows
+        && cap < rows.len()
+    {
+        let mut rng = data::stream(config.parents.fcit.seed, STREAM_PHASE2_ROWS);
+        data::shuffle(&mut rows, &mut rng);
+        rows.truncate(cap);
+        rows.sort_unstable();
+    }
+    rows
+}
+
 /// Runs IBC on `demos`. `true_dims`: the first that many observation dims
 /// are the true state (for the identifiability report), when known.
 ///
@@ -272,27 +300,12 @@ pub fn train(
     let (model, phase1) = nfivae::train(demos, &config.phase1, progress)?;
     let d = model.latent_dim();
     let means = model.means(demos)?;
-    let identifiability = true_dims.filter(|&t| t <= d && t <= demos.dim()).and_then(|t| {
-        let truth: Vec<f64> = demos
-            .observations()
-            .chunks_exact(demos.dim())
-            .flat_map(|row| row[..t].iter().map(|&v| f64::from(v)))
-            .collect();
-        mcc::mcc(&means, d, &truth, t)
-    });
+    let identifiability = identifiability(demos, &means, d, true_dims);
     let phase1_seconds = start.elapsed().as_secs_f64();
 
     // Phase 2: the action's parents among the latents.
     let t2 = Instant::now();
-    let mut rows: Vec<usize> = (0..demos.len()).collect();
-    if let Some(cap) = config.phase2_rows
-        && cap < rows.len()
-    {
-        let mut rng = data::stream(config.parents.fcit.seed, STREAM_PHASE2_ROWS);
-        data::shuffle(&mut rows, &mut rng);
-        rows.truncate(cap);
-        rows.sort_unstable();
-    }
+    let rows = phase2_rows(demos.len(), config);
     let sub_means: Vec<f64> = rows
         .iter()
         .flat_map(|&i| means[i * d..(i + 1) * d].iter().copied())

@@ -545,6 +545,160 @@ impl NfIvae {
     }
 }
 
+/// The widths of a phase-1 batch's rows.
+#[derive(Debug, Clone, Copy)]
+struct Widths {
+    /// Observation.
+    dx: usize,
+    /// Conditioning `u = [one-hot a, one-hot e]`.
+    du: usize,
+    /// Latent.
+    d: usize,
+    /// SSM-VR projections per row.
+    m: usize,
+}
+
+/// The rows `idx` of a table of rows of width `w`, concatenated.
+fn gather(idx: impl Iterator<Item = usize>, src: &[f32], w: usize) -> Vec<f32> {
+    let mut out = Vec::new();
+    for i in idx {
+        out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+    out
+}
+
+/// The batch of rows `idx` (standardized observations `x_all`,
+/// conditioning `u_all`) with the noise `eps` `[n, d]` and projections
+/// `[n, m, d]`, on `device`.
+fn batch_of(
+    idx: impl Iterator<Item = usize> + Clone,
+    (x_all, u_all): (&[f32], &[f32]),
+    eps: Vec<f32>,
+    projections: Vec<f32>,
+    w: Widths,
+    device: &Device,
+) -> Batch {
+    let n = idx.clone().count();
+    Batch {
+        x: Tensor::from_data(TensorData::new(gather(idx.clone(), x_all, w.dx), [n, w.dx]), device),
+        u: Tensor::from_data(TensorData::new(gather(idx, u_all, w.du), [n, w.du]), device),
+        eps: Tensor::from_data(TensorData::new(eps, [n, w.d]), device),
+        projections: Tensor::from_data(TensorData::new(projections, [n, w.m, w.d]), device),
+    }
+}
+
+/// The held-out rows (a shuffle of every row from the seed's hold-out
+/// stream, the first `holdout_fraction` of it) and the rest, with that
+/// stream (which then draws the held-out batch's noise).
+fn split_holdout(n: usize, config: &Phase1Config) -> Result<(Vec<u32>, usize, Pcg64), LearnError> {
+    let mut rows: Vec<u32> = (0..n as u32).collect();
+    let mut holdout_rng = data::stream(config.seed, STREAM_HOLDOUT);
+    data::shuffle(&mut rows, &mut holdout_rng);
+    let n_holdout = ((n as f64) * config.holdout_fraction).round() as usize;
+    let n_holdout = n_holdout.min(n.saturating_sub(1));
+    if rows.len() == n_holdout {
+        return Err(LearnError::Data("phase 1 needs at least one training row".into()));
+    }
+    Ok((rows, n_holdout, holdout_rng))
+}
+
+/// The held-out batch with fixed noise, on the plain backend (`None`
+/// without held-out rows).
+fn holdout_batch(
+    holdout: &[u32],
+    table: (&[f32], &[f32]),
+    w: Widths,
+    rng: &mut Pcg64,
+    plain: &Device,
+) -> Option<Batch> {
+    if holdout.is_empty() {
+        return None;
+    }
+    let h = holdout.len();
+    let mut buf = Vec::new();
+    normals(rng, h * w.d, &mut buf);
+    let eps = buf.clone();
+    normals(rng, h * w.m * w.d, &mut buf);
+    Some(batch_of(holdout.iter().map(|&i| i as usize), table, eps, buf, w, plain))
+}
+
+/// The held-out loss `-ELBO + SSM` of a checkpoint (without held-out
+/// rows, `-update`, so the last weights are kept).
+fn holdout_loss(
+    vae: &Vae,
+    prior: &Prior,
+    batch: Option<&Batch>,
+    variance: f64,
+    update: usize,
+) -> Result<f64, LearnError> {
+    Ok(match batch {
+        Some(hb) => {
+            let t = terms(vae, prior, prior, hb, variance);
+            scalar(t.neg_elbo)? + scalar(t.ssm)?
+        }
+        None => -(update as f64),
+    })
+}
+
+/// The phase-1 networks at initialization: the VAE's encoder and decoder,
+/// then the prior, drawn from the seed's init stream.
+fn init_model(config: &Phase1Config, w: Widths, device: &Device) -> Result<(Vae, Prior), LearnError> {
+    let mut init_rng = data::stream(config.seed, STREAM_INIT);
+    let vae = Vae {
+        encoder: Mlp::init(w.dx + w.du, 2 * w.d, &config.encoder, &mut init_rng, device)?,
+        decoder: Mlp::init(w.d, w.dx, &config.decoder, &mut init_rng, device)?,
+        latent_dim: w.d,
+    };
+    let prior = Prior::init(config, w.d, w.du, &mut init_rng, device)?;
+    Ok((vae, prior))
+}
+
+/// Phase 1's loss log and its best checkpoint so far.
+#[derive(Default)]
+struct Log {
+    /// Losses summed since the last entry.
+    sum_elbo: f64,
+    sum_mse: f64,
+    sum_ssm: f64,
+    points: Vec<Phase1Point>,
+    /// Held-out loss, update and weights of the best checkpoint.
+    best: Option<(f64, usize, Vae, Prior)>,
+}
+
+impl Log {
+    /// Logs the interval ending at 0-based `update` and the held-out loss
+    /// of the weights after it, keeping them if they are the best so far.
+    fn checkpoint(
+        &mut self,
+        update: usize,
+        config: &Phase1Config,
+        (vae, prior): (&Vae, &Prior),
+        holdout: Option<&Batch>,
+    ) -> Result<(), LearnError> {
+        let span = (update % config.eval_every + 1) as f64;
+        let (v, p) = (vae.valid(), prior.valid());
+        let holdout_loss = holdout_loss(&v, &p, holdout, config.decoder_variance, update)?;
+        if !holdout_loss.is_finite() {
+            return Err(LearnError::Data(format!(
+                "phase 1 diverged at update {} (held-out loss {holdout_loss})",
+                update + 1
+            )));
+        }
+        self.points.push(Phase1Point {
+            update: update + 1,
+            neg_elbo: self.sum_elbo / span,
+            mse: self.sum_mse / span,
+            ssm: self.sum_ssm / span,
+            holdout: holdout_loss,
+        });
+        (self.sum_elbo, self.sum_mse, self.sum_ssm) = (0.0, 0.0, 0.0);
+        if self.best.as_ref().is_none_or(|(l, ..)| holdout_loss < *l) {
+            self.best = Some((holdout_loss, update + 1, v, p));
+        }
+        Ok(())
+    }
+}
+
 /// Trains phase 1 on `demos` (module docs); each Adam update advances
 /// `progress` by one (the caller announces the stage).
 pub fn train(
@@ -557,146 +711,69 @@ pub fn train(
     let (n, dx) = (demos.len(), demos.dim());
     let d = config.latent_dim.unwrap_or(dx);
     let du = demos.n_actions() + demos.env_indices().len();
-    let m = config.projections;
+    let w = Widths {
+        dx,
+        du,
+        d,
+        m: config.projections,
+    };
     let variance = config.decoder_variance;
 
     // Held-out rows for checkpoint selection.
-    let mut rows: Vec<u32> = (0..n as u32).collect();
-    let mut holdout_rng = data::stream(config.seed, STREAM_HOLDOUT);
-    data::shuffle(&mut rows, &mut holdout_rng);
-    let n_holdout = ((n as f64) * config.holdout_fraction).round() as usize;
-    let (holdout, train_rows) = rows.split_at(n_holdout.min(n.saturating_sub(1)));
-    if train_rows.is_empty() {
-        return Err(LearnError::Data("phase 1 needs at least one training row".into()));
-    }
+    let (rows, n_holdout, mut holdout_rng) = split_holdout(n, config)?;
+    let (holdout, train_rows) = rows.split_at(n_holdout);
 
     let (x_mean, x_scale) = standardization(demos.observations(), dx);
     let x_all = standardize(demos.observations(), &x_mean, &x_scale);
     let u_all = conditioning(demos, demos.env_indices());
+    let table = (x_all.as_slice(), u_all.as_slice());
 
     let device = nn::cpu().autodiff();
     let plain = nn::cpu();
-    let mut init_rng = data::stream(config.seed, STREAM_INIT);
-    let mut vae = Vae {
-        encoder: Mlp::init(dx + du, 2 * d, &config.encoder, &mut init_rng, &device)?,
-        decoder: Mlp::init(d, dx, &config.decoder, &mut init_rng, &device)?,
-        latent_dim: d,
-    };
-    let mut prior = Prior::init(config, d, du, &mut init_rng, &device)?;
+    let (mut vae, mut prior) = init_model(config, w, &device)?;
     let mut vae_opt = AdamConfig::new().init();
     let mut prior_opt = AdamConfig::new().init();
-
-    let gather = |idx: &mut dyn Iterator<Item = usize>, src: &[f32], w: usize| -> Vec<f32> {
-        let mut out = Vec::new();
-        for i in idx {
-            out.extend_from_slice(&src[i * w..(i + 1) * w]);
-        }
-        out
-    };
-    // The held-out batch with fixed noise, on the plain backend.
-    let holdout_batch = if holdout.is_empty() {
-        None
-    } else {
-        let h = holdout.len();
-        let mut buf = Vec::new();
-        normals(&mut holdout_rng, h * d, &mut buf);
-        let eps = buf.clone();
-        normals(&mut holdout_rng, h * m * d, &mut buf);
-        Some(Batch {
-            x: Tensor::from_data(
-                TensorData::new(gather(&mut holdout.iter().map(|&i| i as usize), &x_all, dx), [h, dx]),
-                &plain,
-            ),
-            u: Tensor::from_data(
-                TensorData::new(gather(&mut holdout.iter().map(|&i| i as usize), &u_all, du), [h, du]),
-                &plain,
-            ),
-            eps: Tensor::from_data(TensorData::new(eps, [h, d]), &plain),
-            projections: Tensor::from_data(TensorData::new(buf, [h, m, d]), &plain),
-        })
-    };
+    let holdout_batch = holdout_batch(holdout, table, w, &mut holdout_rng, &plain);
 
     let mut sampler = BatchSampler::new(train_rows.to_vec(), data::stream(config.seed, STREAM_BATCH));
     let mut noise_rng = data::stream(config.seed, STREAM_NOISE);
     let (mut idx, mut eps, mut proj) = (Vec::new(), Vec::new(), Vec::new());
     let b = config.batch_size;
-    let mut log = Vec::new();
-    let (mut sum_elbo, mut sum_mse, mut sum_ssm) = (0.0, 0.0, 0.0);
-    let mut best: Option<(f64, usize, Vae, Prior)> = None;
+    let mut log = Log::default();
     let nonfactorized = config.prior == PriorKind::NonFactorized;
 
     for update in 0..config.updates {
         sampler.fill(b, &mut idx);
         normals(&mut noise_rng, b * d, &mut eps);
-        normals(&mut noise_rng, b * m * d, &mut proj);
-        let batch = Batch {
-            x: Tensor::from_data(
-                TensorData::new(gather(&mut idx.iter().map(|&i| i as usize), &x_all, dx), [b, dx]),
-                &device,
-            ),
-            u: Tensor::from_data(
-                TensorData::new(gather(&mut idx.iter().map(|&i| i as usize), &u_all, du), [b, du]),
-                &device,
-            ),
-            eps: Tensor::from_data(TensorData::new(eps.clone(), [b, d]), &device),
-            projections: Tensor::from_data(TensorData::new(proj.clone(), [b, m, d]), &device),
-        };
-        if nonfactorized {
-            // The ELBO sees a copy of the prior without gradients.
-            let frozen = prior.clone().no_grad();
-            let t = terms(&vae, &frozen, &prior, &batch, variance);
-            sum_elbo += scalar(t.neg_elbo.clone().detach())?;
-            sum_mse += scalar(t.mse.detach())?;
-            sum_ssm += scalar(t.ssm.clone().detach())?;
-            let mut grads = (t.neg_elbo + t.ssm).backward();
-            let vae_grads = GradientsParams::from_module(&mut grads, &vae);
-            let prior_grads = GradientsParams::from_module(&mut grads, &prior);
-            vae = vae_opt.step(config.learning_rate, vae, vae_grads);
-            prior = prior_opt.step(config.learning_rate, prior, prior_grads);
+        normals(&mut noise_rng, b * w.m * d, &mut proj);
+        let rows = idx.iter().map(|&i| i as usize);
+        let batch = batch_of(rows, table, eps.clone(), proj.clone(), w, &device);
+        // The non-factorized prior learns by SSM-VR, and the ELBO sees a
+        // copy of it without gradients; the factorized one learns by the
+        // ELBO alone.
+        let frozen = nonfactorized.then(|| prior.clone().no_grad());
+        let t = terms(&vae, frozen.as_ref().unwrap_or(&prior), &prior, &batch, variance);
+        log.sum_elbo += scalar(t.neg_elbo.clone().detach())?;
+        log.sum_mse += scalar(t.mse.detach())?;
+        let loss = if nonfactorized {
+            log.sum_ssm += scalar(t.ssm.clone().detach())?;
+            t.neg_elbo + t.ssm
         } else {
-            let t = terms(&vae, &prior, &prior, &batch, variance);
-            sum_elbo += scalar(t.neg_elbo.clone().detach())?;
-            sum_mse += scalar(t.mse.detach())?;
-            let mut grads = t.neg_elbo.backward();
-            let vae_grads = GradientsParams::from_module(&mut grads, &vae);
-            let prior_grads = GradientsParams::from_module(&mut grads, &prior);
-            vae = vae_opt.step(config.learning_rate, vae, vae_grads);
-            prior = prior_opt.step(config.learning_rate, prior, prior_grads);
-        }
+            t.neg_elbo
+        };
+        let mut grads = loss.backward();
+        let vae_grads = GradientsParams::from_module(&mut grads, &vae);
+        let prior_grads = GradientsParams::from_module(&mut grads, &prior);
+        vae = vae_opt.step(config.learning_rate, vae, vae_grads);
+        prior = prior_opt.step(config.learning_rate, prior, prior_grads);
         progress.advance(1);
 
         if (update + 1) % config.eval_every == 0 || update + 1 == config.updates {
-            let span = (update % config.eval_every + 1) as f64;
-            let (v, p) = (vae.valid(), prior.valid());
-            let holdout_loss = match &holdout_batch {
-                Some(hb) => {
-                    let t = terms(&v, &p, &p, hb, variance);
-                    scalar(t.neg_elbo)? + scalar(t.ssm)?
-                }
-                // Without held-out rows the last weights are kept.
-                None => -(update as f64),
-            };
-            if !holdout_loss.is_finite() {
-                return Err(LearnError::Data(format!(
-                    "phase 1 diverged at update {} (held-out loss {holdout_loss})",
-                    update + 1
-                )));
-            }
-            log.push(Phase1Point {
-                update: update + 1,
-                neg_elbo: sum_elbo / span,
-                mse: sum_mse / span,
-                ssm: sum_ssm / span,
-                holdout: holdout_loss,
-            });
-            (sum_elbo, sum_mse, sum_ssm) = (0.0, 0.0, 0.0);
-            if best.as_ref().is_none_or(|(l, ..)| holdout_loss < *l) {
-                best = Some((holdout_loss, update + 1, v, p));
-            }
+            log.checkpoint(update, config, (&vae, &prior), holdout_batch.as_ref())?;
         }
     }
 
-    let (best_holdout, best_update, vae, prior) = match best {
+    let (best_holdout, best_update, vae, prior) = match log.best {
         Some(b) => b,
         None => (f64::NAN, 0, vae.valid(), prior.valid()),
     };
@@ -713,7 +790,7 @@ pub fn train(
         latent_dim: d,
         train_rows: train_rows.len(),
         holdout_rows: holdout.len(),
-        log,
+        log: log.points,
         best_update,
         best_holdout,
         wall_seconds: start.elapsed().as_secs_f64(),

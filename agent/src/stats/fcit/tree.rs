@@ -238,6 +238,59 @@ impl Builder<'_> {
     }
 }
 
+/// Every column's training rows in the column's order, each with its
+/// value and its first output.
+fn sorted_entries(columns: &[&Column], y: &[f64], k: usize, in_train: &[bool]) -> Vec<Vec<Entry>> {
+    columns
+        .iter()
+        .map(|col| {
+            col.order
+                .iter()
+                .filter(|&&row| in_train[row as usize])
+                .map(|&row| Entry {
+                    x: col.values[row as usize],
+                    row,
+                    y: y[row as usize * k],
+                })
+                .collect()
+        })
+        .collect()
+}
+
+impl Builder<'_> {
+    /// The node of sorted rows `start..end`: appends its mean outputs to
+    /// `values` and returns its impurity (the mean over outputs of the
+    /// variance). `sq` is scratch of `k` sums of squares.
+    fn node_values(&mut self, start: usize, end: usize, sq: &mut [f64], values: &mut Vec<f64>) -> f64 {
+        let (y, k) = (self.y, self.k);
+        self.sum.iter_mut().for_each(|s| *s = 0.0);
+        sq.iter_mut().for_each(|s| *s = 0.0);
+        let node = &self.sorted[0][start..end];
+        if k == 1 {
+            let (s, q) = node.iter().fold((0.0, 0.0), |(s, q), e| (s + e.y, q + e.y * e.y));
+            self.sum[0] = s;
+            sq[0] = q;
+        } else {
+            for e in node {
+                let row = e.row as usize;
+                for c in 0..k {
+                    let v = y[row * k + c];
+                    self.sum[c] += v;
+                    sq[c] += v * v;
+                }
+            }
+        }
+        let n = (end - start) as f64;
+        let mut impurity = 0.0;
+        for (&s, &q) in self.sum.iter().zip(sq.iter()) {
+            let mean = s / n;
+            values.push(mean);
+            impurity += q / n - mean * mean;
+        }
+        impurity / k as f64
+    }
+}
+
 impl Tree {
     /// Fits a tree on the rows with `in_train[row]` (all `columns` have
     /// `in_train.len()` rows; `y` is row-major with `k >= 1` outputs), with
@@ -247,20 +300,7 @@ impl Tree {
         let n_rows = in_train.len();
         debug_assert!(columns.iter().all(|c| c.len() == n_rows));
         debug_assert_eq!(y.len(), n_rows * k);
-        let sorted: Vec<Vec<Entry>> = columns
-            .iter()
-            .map(|col| {
-                col.order
-                    .iter()
-                    .filter(|&&row| in_train[row as usize])
-                    .map(|&row| Entry {
-                        x: col.values[row as usize],
-                        row,
-                        y: y[row as usize * k],
-                    })
-                    .collect()
-            })
-            .collect();
+        let sorted = sorted_entries(columns, y, k, in_train);
         if columns.is_empty() {
             return Self::constant(y, k, in_train);
         }
@@ -296,31 +336,7 @@ impl Tree {
                     tree.nodes[p].right = id as u32;
                 }
             }
-            builder.sum.iter_mut().for_each(|s| *s = 0.0);
-            sq.iter_mut().for_each(|s| *s = 0.0);
-            let node = &builder.sorted[0][start..end];
-            if k == 1 {
-                let (s, q) = node.iter().fold((0.0, 0.0), |(s, q), e| (s + e.y, q + e.y * e.y));
-                builder.sum[0] = s;
-                sq[0] = q;
-            } else {
-                for e in node {
-                    let row = e.row as usize;
-                    for c in 0..k {
-                        let v = y[row * k + c];
-                        builder.sum[c] += v;
-                        sq[c] += v * v;
-                    }
-                }
-            }
-            let n = (end - start) as f64;
-            let mut impurity = 0.0;
-            for (&s, &q) in builder.sum.iter().zip(&sq) {
-                let mean = s / n;
-                tree.values.push(mean);
-                impurity += q / n - mean * mean;
-            }
-            impurity /= k as f64;
+            let impurity = builder.node_values(start, end, &mut sq, &mut tree.values);
             let mut node = Node {
                 feature: LEAF,
                 threshold: 0.0,
