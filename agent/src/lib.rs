@@ -15,9 +15,11 @@
 //!    policy network, the losses) and [`stats`] (the FCIT independence test
 //!    and the MCC of identifiability).
 //! 3. [`policy`]: the policy file a learner writes
-//!    ([`policy::PolicyCheckpoint`]), the [`policy::Policy`] trait and
-//!    4. its evaluation: seeded, parallel rollouts
-//!    ([`policy::evaluate_parallel`]).
+//!    ([`policy::PolicyCheckpoint`]) and the [`policy::Policy`] trait every
+//!    actor implements;
+//! 4. evaluation, also in [`policy`]: seeded, parallel rollouts of any
+//!    policy in any environment of its family
+//!    ([`policy::evaluate_parallel`]);
 //! 5. [`experiments`]: the paper's experiments as cached, parallel sweeps
 //!    over methods, numbers of trajectories and seeds, and their report.
 //!
@@ -43,9 +45,9 @@ pub mod tasks;
 pub use atomic::{check_writable, check_writable_dir, write_atomic};
 pub use ibc_envs as envs;
 
-/// The demonstration datasets under their former name: an alias of
+/// The demonstration datasets by the name of what they hold: an alias of
 /// [`data`] (`ibc_agent::dataset::Dataset` is [`data::Dataset`]).
 pub use data as dataset;
-/// The training entry point under its former name: an alias of
+/// The training entry point by the name of what it does: an alias of
 /// [`methods`] (`ibc_agent::train::train` is [`methods::train()`]).
 pub use methods as train;

@@ -14,7 +14,7 @@ use ibc_envs::{Pcg64, SeedSequence, Space};
 use thiserror::Error;
 
 use super::collect::stored_injection;
-use super::{Actions, Dataset, DatasetError};
+use super::{Actions, Dataset, DatasetError, Episode};
 use crate::nn::NnError;
 
 /// The largest minibatch a learner accepts: a guard against a mistyped
@@ -52,6 +52,43 @@ pub struct Demonstrations {
     envs: Vec<u32>,
     env_indices: Vec<u32>,
     trajectories: usize,
+}
+
+/// The environment a dataset is from: the index of its stored injection
+/// (the plain task, without one: 0).
+fn env_of(ds: &Dataset) -> Result<u32, LearnError> {
+    Ok(match stored_injection(ds) {
+        Some(inj) => {
+            inj.map_err(|err| LearnError::Data(format!("{}: unreadable injection: {err}", ds.id())))?
+                .env_index
+        }
+        None => 0,
+    })
+}
+
+/// The rows of an episode: every observation with an action (the final
+/// one has none) and the actions, which must be discrete, the
+/// observations finite.
+fn steps_of<'e>(ds: &Dataset, ep: &'e Episode, dim: usize) -> Result<(&'e [f32], &'e [i64]), LearnError> {
+    let Actions::Discrete(actions) = ep.actions() else {
+        return Err(LearnError::Data(format!(
+            "{}: episode {} has continuous actions",
+            ds.id(),
+            ep.id()
+        )));
+    };
+    let obs = &ep.observations()[..actions.len() * dim];
+    if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+        return Err(LearnError::Data(format!(
+            "{}: episode {}, step {}: observation dim {} is {}",
+            ds.id(),
+            ep.id(),
+            i / dim.max(1),
+            i % dim.max(1),
+            obs[i]
+        )));
+    }
+    Ok((obs, actions.as_slice()))
 }
 
 impl Demonstrations {
@@ -99,13 +136,7 @@ impl Demonstrations {
                     ds.id()
                 )));
             }
-            let e = match stored_injection(ds) {
-                Some(inj) => {
-                    inj.map_err(|err| LearnError::Data(format!("{}: unreadable injection: {err}", ds.id())))?
-                        .env_index
-                }
-                None => 0,
-            };
+            let e = env_of(ds)?;
             if out.env_indices.contains(&e) {
                 return Err(LearnError::Data(format!(
                     "two datasets are from environment {e} ({} is the second)",
@@ -123,24 +154,7 @@ impl Demonstrations {
             let used = available.min(take);
             per_env = per_env.min(used);
             for ep in &ds.episodes()[..used] {
-                let Actions::Discrete(actions) = ep.actions() else {
-                    return Err(LearnError::Data(format!(
-                        "{}: episode {} has continuous actions",
-                        ds.id(),
-                        ep.id()
-                    )));
-                };
-                let obs = &ep.observations()[..actions.len() * dim];
-                if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
-                    return Err(LearnError::Data(format!(
-                        "{}: episode {}, step {}: observation dim {} is {}",
-                        ds.id(),
-                        ep.id(),
-                        i / dim.max(1),
-                        i % dim.max(1),
-                        obs[i]
-                    )));
-                }
+                let (obs, actions) = steps_of(ds, ep, dim)?;
                 out.obs.extend_from_slice(obs);
                 out.actions.extend_from_slice(actions);
                 out.envs.extend(std::iter::repeat_n(e, actions.len()));

@@ -80,6 +80,28 @@ pub fn run(cmd: &ExpertCommand) -> Result<(), CliError> {
     }
 }
 
+/// How the expert was trained, in words (its file's `notes`).
+fn notes(config: &DqnConfig) -> String {
+    // The notes are recorded in the expert file (the shipped experts carry
+    // this very text, and their bytes are part of every job's hash), so
+    // they keep their wording; "SPEC §5 DQN" is the paper's DQN of
+    // docs/experts.md.
+    if config.selection.episodes > 0 {
+        format!(
+            "SPEC §5 DQN plus checkpoint selection: every {} training episodes the greedy policy played {} \
+             episodes reset with seeds {}, {}, ...; the network with the best mean was kept (the earliest on \
+             ties). The selection seeds are disjoint from the evaluation seeds ({EVAL_SEED}, {}, ...).",
+            config.selection.every,
+            config.selection.episodes,
+            config.selection.seed,
+            config.selection.seed + 1,
+            EVAL_SEED + 1,
+        )
+    } else {
+        "SPEC §5 DQN alone: stopped at the moving-average target or max_episodes; the last network is kept.".into()
+    }
+}
+
 fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
     let mut config = match &a.config {
         Some(path) => {
@@ -136,24 +158,7 @@ fn train_cmd(a: &TrainArgs) -> Result<(), CliError> {
             config.selection.episodes
         )?;
     }
-    // The notes are recorded in the expert file (the shipped experts carry
-    // this very text, and their bytes are part of every job's hash), so
-    // they keep their wording; "SPEC §5 DQN" is the paper's DQN of
-    // docs/experts.md.
-    let notes = if config.selection.episodes > 0 {
-        format!(
-            "SPEC §5 DQN plus checkpoint selection: every {} training episodes the greedy policy played {} \
-             episodes reset with seeds {}, {}, ...; the network with the best mean was kept (the earliest on \
-             ties). The selection seeds are disjoint from the evaluation seeds ({EVAL_SEED}, {}, ...).",
-            config.selection.every,
-            config.selection.episodes,
-            config.selection.seed,
-            config.selection.seed + 1,
-            EVAL_SEED + 1,
-        )
-    } else {
-        "SPEC §5 DQN alone: stopped at the moving-average target or max_episodes; the last network is kept.".into()
-    };
+    let notes = notes(&config);
     let mut expert = Expert::from_trained(trained, command_line(), notes);
     let eval = evaluate_greedy(&EnvSpec::new(a.task), &expert.q_net, 100, EVAL_SEED)?;
     out!(

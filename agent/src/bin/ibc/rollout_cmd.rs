@@ -114,18 +114,10 @@ fn default_spec(task: Task, env_index: Option<u32>) -> EnvSpec {
     spec
 }
 
-/// Runs `ibc rollout`.
-pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
-    let recording = args.frames.is_some() || args.gif.is_some();
-    let episodes = args.episodes.unwrap_or(if recording { 1 } else { 10 });
-    if episodes == 0 {
-        return Err(CliError::Usage("--episodes must be at least 1".into()));
-    }
-    let fps = args.fps.unwrap_or_else(|| tasks::info(args.task).render_fps);
-    if fps == 0 {
-        return Err(CliError::Usage("--fps must be positive".into()));
-    }
-    let (mut policy, policy_name, spec): (Box<dyn Policy>, String, EnvSpec) = match args.policy.as_str() {
+/// The policy `--policy` names, its name for the log, and the
+/// environment it acts in.
+fn choose_policy(args: &RolloutArgs) -> Result<(Box<dyn Policy>, String, EnvSpec), CliError> {
+    Ok(match args.policy.as_str() {
         "expert" => (
             Box::new(shipped::load(args.task)?.policy()),
             format!("expert (built-in {})", shipped::repo_path(args.task)),
@@ -137,7 +129,21 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
             (Box::new(RandomPolicy::new(space, args.seed)), "random".into(), spec)
         }
         path => load_policy_file(Path::new(path), args.task, args.env_index)?,
-    };
+    })
+}
+
+/// Runs `ibc rollout`.
+pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
+    let recording = args.frames.is_some() || args.gif.is_some();
+    let episodes = args.episodes.unwrap_or(if recording { 1 } else { 10 });
+    if episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let fps = args.fps.unwrap_or_else(|| tasks::info(args.task).render_fps);
+    if fps == 0 {
+        return Err(CliError::Usage("--fps must be positive".into()));
+    }
+    let (mut policy, policy_name, spec) = choose_policy(args)?;
     let mut env = make(&spec)?;
     let where_ = match spec.injection()? {
         None => "plain task".to_string(),
