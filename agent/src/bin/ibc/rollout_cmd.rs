@@ -3,15 +3,15 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::gif::GifEncoder;
 use clap::Args;
-use ibc_agent::atomic::write_atomic;
-use ibc_agent::checkpoint::PolicyCheckpoint;
 use ibc_agent::envs::{Env, EnvSpec, Task, make};
-use ibc_agent::expert::{Expert, shipped};
-use ibc_agent::gif::GifEncoder;
+use ibc_agent::experts::{Expert, shipped};
+use ibc_agent::policy::PolicyCheckpoint;
+use ibc_agent::policy::{EvalSummary, last_seed, run_episode};
 use ibc_agent::policy::{Policy, RandomPolicy};
-use ibc_agent::rollout::{EvalSummary, last_seed, run_episode};
 use ibc_agent::tasks;
+use ibc_agent::write_atomic;
 
 use crate::{CliError, parse_task};
 
@@ -76,7 +76,7 @@ fn load_policy_file(
         source: format!("not a policy or expert file (invalid or truncated JSON: {e})").into(),
     })?;
     let format = value.get("format").and_then(|f| f.as_str()).map(str::to_string);
-    if format.as_deref() == Some(ibc_agent::checkpoint::FORMAT) {
+    if format.as_deref() == Some(ibc_agent::policy::FORMAT) {
         let cp = PolicyCheckpoint::from_json(&text).map_err(|source| CliError::File {
             path: path.to_path_buf(),
             source: Box::new(source),
@@ -114,18 +114,10 @@ fn default_spec(task: Task, env_index: Option<u32>) -> EnvSpec {
     spec
 }
 
-/// Runs `ibc rollout`.
-pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
-    let recording = args.frames.is_some() || args.gif.is_some();
-    let episodes = args.episodes.unwrap_or(if recording { 1 } else { 10 });
-    if episodes == 0 {
-        return Err(CliError::Usage("--episodes must be at least 1".into()));
-    }
-    let fps = args.fps.unwrap_or_else(|| tasks::info(args.task).render_fps);
-    if fps == 0 {
-        return Err(CliError::Usage("--fps must be positive".into()));
-    }
-    let (mut policy, policy_name, spec): (Box<dyn Policy>, String, EnvSpec) = match args.policy.as_str() {
+/// The policy `--policy` names, its name for the log, and the
+/// environment it acts in.
+fn choose_policy(args: &RolloutArgs) -> Result<(Box<dyn Policy>, String, EnvSpec), CliError> {
+    Ok(match args.policy.as_str() {
         "expert" => (
             Box::new(shipped::load(args.task)?.policy()),
             format!("expert (built-in {})", shipped::repo_path(args.task)),
@@ -137,7 +129,21 @@ pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
             (Box::new(RandomPolicy::new(space, args.seed)), "random".into(), spec)
         }
         path => load_policy_file(Path::new(path), args.task, args.env_index)?,
-    };
+    })
+}
+
+/// Runs `ibc rollout`.
+pub fn run(args: &RolloutArgs) -> Result<(), CliError> {
+    let recording = args.frames.is_some() || args.gif.is_some();
+    let episodes = args.episodes.unwrap_or(if recording { 1 } else { 10 });
+    if episodes == 0 {
+        return Err(CliError::Usage("--episodes must be at least 1".into()));
+    }
+    let fps = args.fps.unwrap_or_else(|| tasks::info(args.task).render_fps);
+    if fps == 0 {
+        return Err(CliError::Usage("--fps must be positive".into()));
+    }
+    let (mut policy, policy_name, spec) = choose_policy(args)?;
     let mut env = make(&spec)?;
     let where_ = match spec.injection()? {
         None => "plain task".to_string(),
