@@ -61,5 +61,7 @@ pub use registry::{BatchEnv, EnvSpec, Task, make, make_vec};
 pub use render::RgbImage;
 pub use seeding::{Pcg64, Seed, SeedSequence};
 pub use spaces::{BoxSpace, Discrete, Space};
-pub use spurious::{CopycatConfig, CopycatInjection, Spurious, SpuriousConfig, SpuriousInjection};
+pub use spurious::{
+    CopycatConfig, CopycatInjection, EntangleConfig, EntangleInjection, Spurious, SpuriousConfig, SpuriousInjection,
+};
 pub use vector::{AutoresetMode, BatchAction, RngMode, VectorConfig, VectorEnv};

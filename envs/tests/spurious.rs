@@ -157,6 +157,7 @@ fn custom_sources_and_no_indicator() {
         noise_std: 0.0,
         indicator: false,
         copycat: None,
+        entangle: None,
     };
     let mut env = Spurious::new(TaskEnv::new(CartPole::default()), 0, &cfg).unwrap();
     let (x, _) = env.reset(Some(1), &ResetOptions::default()).unwrap();

@@ -52,6 +52,19 @@ impl CopycatConfig {
     }
 }
 
+/// The entangled observation mode: one fixed orthogonal matrix `A` (the
+/// same in every environment, a function of the task id, the seed and the
+/// number of dims) mixes the whole observation but the indicator,
+/// `x' = [A x[:-1], e]`, so no single coordinate is the true state (see
+/// [`entangle_matrix`](super::entangle_matrix)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EntangleConfig {
+    /// The seed of the matrix (combined with the task id, so each task has
+    /// its own).
+    pub seed: u64,
+}
+
 /// How the spurious dims of every environment are built.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -72,6 +85,12 @@ pub struct SpuriousConfig {
     /// Previous-action dims (de Haan's copycat case) after the spurious
     /// dims; `None` leaves them out.
     pub copycat: Option<CopycatConfig>,
+    /// Entangled observations: `None` (the default) leaves the observation
+    /// as it is; `Some` mixes everything but the indicator with one fixed
+    /// orthogonal matrix. Left out of the serialization when `None`, so
+    /// configurations without it serialize as before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entangle: Option<EntangleConfig>,
 }
 
 impl Default for SpuriousConfig {
@@ -85,6 +104,7 @@ impl Default for SpuriousConfig {
             noise_std: DEFAULT_NOISE_STD,
             indicator: true,
             copycat: None,
+            entangle: None,
         }
     }
 }

@@ -6,7 +6,7 @@
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
-use super::{CopycatInjection, SpuriousConfig};
+use super::{CopycatInjection, EntangleInjection, SpuriousConfig};
 use crate::env::Action;
 use crate::error::EnvError;
 use crate::seeding::{Pcg64, Seed, SeedSequence};
@@ -22,9 +22,25 @@ pub const MIXING_STREAM: u128 = 0x4d_4958;
 /// standard deviations. A 10-sigma draw has probability about 1.5e-23.
 const NOISE_BOUND_SIGMAS: f64 = 10.0;
 
+/// Observations of at most this many dims are entangled through a stack
+/// buffer by [`SpuriousInjection::inject`] and
+/// [`SpuriousInjection::inject_with_prev`] (longer ones allocate one).
+const STACK_SCRATCH: usize = 64;
+
+/// Runs `f` on a scratch buffer of `n` floats, on the stack when it fits.
+#[inline(always)]
+fn with_scratch(n: usize, f: impl FnOnce(&mut [f32])) {
+    if n <= STACK_SCRATCH {
+        let mut buf = [0.0f32; STACK_SCRATCH];
+        f(&mut buf[..n]);
+    } else {
+        f(&mut vec![0.0; n]);
+    }
+}
+
 /// FNV-1a, a stable 64-bit hash of the task id (std's hasher is not stable
 /// across releases).
-fn stable_hash(s: &str) -> u64 {
+pub(super) fn stable_hash(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
     })
@@ -93,6 +109,10 @@ pub struct SpuriousInjection {
     /// before they existed).
     #[serde(default)]
     pub copycat: Option<CopycatInjection>,
+    /// The entangling matrix, if entangled (left out of the serialization
+    /// when `None`, so injections without it serialize as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entangle: Option<EntangleInjection>,
 }
 
 impl SpuriousInjection {
@@ -158,7 +178,7 @@ impl SpuriousInjection {
                 ));
             }
         };
-        Ok(Self {
+        let mut injection = Self {
             env_index,
             is_training,
             source_dims,
@@ -168,7 +188,26 @@ impl SpuriousInjection {
             indicator: config.indicator,
             base_dim,
             copycat,
-        })
+            entangle: None,
+        };
+        if let Some(c) = config.entangle {
+            let dim = injection.obs_dim() - usize::from(injection.indicator);
+            injection.entangle = Some(EntangleInjection::new(task_id, c.seed, dim));
+        }
+        Ok(injection)
+    }
+
+    /// The entangling matrix `A`, row-major `n x n` over the first
+    /// `n = obs_dim() - indicator` dims, or `None` when not entangled.
+    pub fn entangle_matrix(&self) -> Option<&[f64]> {
+        self.entangle.as_ref().map(|e| e.matrix.as_slice())
+    }
+
+    /// The length of the scratch buffer
+    /// [`SpuriousInjection::inject_with_prev_into`] needs: `obs_dim()` when
+    /// entangled, else 0.
+    pub fn scratch_len(&self) -> usize {
+        if self.entangle.is_some() { self.obs_dim() } else { 0 }
     }
 
     /// Number of previous-action dims (0 without copycat).
@@ -242,28 +281,88 @@ impl SpuriousInjection {
             low.push(0.0);
             high.push((self.env_index.max(1)) as f32);
         }
+        if let Some(ent) = &self.entangle {
+            ent.mix_bounds(&mut low, &mut high);
+        }
         BoxSpace::new(low, high)
     }
 
     /// Writes `x = [s, spurious, e]` into `out`, drawing noise from `noise`,
     /// as right after reset: the previous-action dims, if any, read `fill`.
+    /// Entangled, `out` gets `[A x[:-1], e]` (see
+    /// [`SpuriousInjection::inject_with_prev`]).
     #[inline]
     pub fn inject(&self, s: &[f32], noise: &mut Pcg64, out: &mut [f32]) {
-        self.inject_spurious(s, noise, out);
-        let range = self.copycat_range();
-        self.clear_prev(&mut out[range]);
-        self.write_indicator(out);
+        match &self.entangle {
+            None => self.write_raw(s, None, noise, out),
+            Some(ent) => with_scratch(self.obs_dim(), |raw| {
+                self.write_raw(s, None, noise, raw);
+                self.write_mixed(ent, raw, out);
+            }),
+        }
     }
 
     /// Writes `x = [s, spurious, previous action, e]` into `out`, drawing
     /// noise from `noise`; `prev` holds the previous-action values
     /// (`copycat_dim()` of them, see [`SpuriousInjection::record_action`]).
+    /// Entangled, `out` gets `x' = [A x[:-1], e]` (`[A x]` without the
+    /// indicator), through a stack buffer for observations of up to 64
+    /// dims; an env that owns a scratch buffer calls
+    /// [`SpuriousInjection::inject_with_prev_into`].
     #[inline]
     pub fn inject_with_prev(&self, s: &[f32], prev: &[f32], noise: &mut Pcg64, out: &mut [f32]) {
+        match &self.entangle {
+            None => self.write_raw(s, Some(prev), noise, out),
+            Some(ent) => with_scratch(self.obs_dim(), |raw| {
+                self.write_raw(s, Some(prev), noise, raw);
+                self.write_mixed(ent, raw, out);
+            }),
+        }
+    }
+
+    /// [`SpuriousInjection::inject_with_prev`] with the un-entangled
+    /// observation written into `scratch` (of
+    /// [`SpuriousInjection::scratch_len`] floats, which then holds it; unused
+    /// when not entangled), so stepping allocates nothing whatever the
+    /// dimension.
+    #[inline]
+    pub fn inject_with_prev_into(
+        &self,
+        s: &[f32],
+        prev: &[f32],
+        noise: &mut Pcg64,
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
+        match &self.entangle {
+            None => self.write_raw(s, Some(prev), noise, out),
+            Some(ent) => {
+                self.write_raw(s, Some(prev), noise, scratch);
+                self.write_mixed(ent, scratch, out);
+            }
+        }
+    }
+
+    /// Writes the un-entangled observation into `out`: the previous-action
+    /// dims read `prev`, or `fill` for `None`.
+    #[inline(always)]
+    fn write_raw(&self, s: &[f32], prev: Option<&[f32]>, noise: &mut Pcg64, out: &mut [f32]) {
         self.inject_spurious(s, noise, out);
         let range = self.copycat_range();
-        out[range].copy_from_slice(prev);
+        match prev {
+            Some(p) => out[range].copy_from_slice(p),
+            None => self.clear_prev(&mut out[range]),
+        }
         self.write_indicator(out);
+    }
+
+    /// `out = [A raw[:-1], raw[-1]]` (the indicator unmixed).
+    #[inline(always)]
+    fn write_mixed(&self, ent: &EntangleInjection, raw: &[f32], out: &mut [f32]) {
+        ent.mix(raw, out);
+        if self.indicator {
+            out[ent.dim] = raw[ent.dim];
+        }
     }
 
     #[inline(always)]
@@ -290,8 +389,17 @@ impl SpuriousInjection {
         }
     }
 
-    /// The true-cause mask of the injected observation.
+    /// The true-cause mask of the injected observation: true for the dims
+    /// of `s`, false for the injected ones.
+    ///
+    /// Undefined when entangled (every dim but the indicator mixes the true
+    /// state with the nuisances, and no dim is a cause by itself): all
+    /// false then. Check [`SpuriousInjection::entangle`] before scoring a
+    /// choice of parents against it.
     pub fn true_cause_mask(&self) -> Vec<bool> {
+        if self.entangle.is_some() {
+            return vec![false; self.obs_dim()];
+        }
         let mut m = vec![true; self.base_dim];
         m.resize(self.obs_dim(), false);
         m

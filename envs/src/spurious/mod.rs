@@ -27,6 +27,13 @@
 //!   dims read `fill` right after reset (no previous action yet) and in the
 //!   environments that do not copy.
 //!
+//! - Optionally ([`EntangleConfig`]), the entangled mode: one fixed
+//!   orthogonal matrix `A`, the same in every environment, mixes the whole
+//!   observation but the indicator, `x' = [A x[:-1], e]`, so no single
+//!   coordinate is the true state ([`entangle_matrix`]). The true-cause
+//!   mask is then undefined: [`SpuriousInjection::true_cause_mask`] reads
+//!   all false.
+//!
 //! Every part is configurable ([`SpuriousConfig`]) and serializable.
 //!
 //! The configuration of every environment ([`SpuriousConfig`], with
@@ -37,10 +44,12 @@
 
 mod config;
 mod copycat;
+mod entangle;
 mod injection;
 mod wrapper;
 
-pub use config::{CopycatConfig, DEFAULT_NOISE_STD, SpuriousConfig};
+pub use config::{CopycatConfig, DEFAULT_NOISE_STD, EntangleConfig, SpuriousConfig};
 pub use copycat::CopycatInjection;
+pub use entangle::{ENTANGLE_STREAM, EntangleInjection, entangle_matrix};
 pub use injection::{MIXING_STREAM, NOISE_STREAM, SpuriousInjection, unseen_mixing};
 pub use wrapper::Spurious;

@@ -18,6 +18,8 @@ pub struct Spurious<E: Env> {
     obs: Vec<f32>,
     /// The previous-action values (copycat; empty without).
     prev: Vec<f32>,
+    /// The un-entangled observation (entangled mode; empty without).
+    scratch: Vec<f32>,
 }
 
 impl<E: Env> Spurious<E> {
@@ -30,12 +32,19 @@ impl<E: Env> Spurious<E> {
         Ok(Self {
             obs: vec![0.0; injection.obs_dim()],
             prev: injection.initial_prev(),
+            scratch: vec![0.0; injection.scratch_len()],
             inner,
             injection,
             noise: Pcg64::from_seed(0),
             noise_seeded: false,
             space,
         })
+    }
+
+    /// The entangling matrix `A` (row-major, over every dim but the
+    /// indicator), or `None` when not entangled.
+    pub fn entangle_matrix(&self) -> Option<&[f64]> {
+        self.injection.entangle_matrix()
     }
 
     /// The injection in use (mixing matrix, noise, indicator).
@@ -87,7 +96,7 @@ impl<E: Env> Env for Spurious<E> {
         let (s, info) = self.inner.reset(None, options)?;
         self.injection.clear_prev(&mut self.prev);
         self.injection
-            .inject_with_prev(s, &self.prev, &mut self.noise, &mut self.obs);
+            .inject_with_prev_into(s, &self.prev, &mut self.noise, &mut self.scratch, &mut self.obs);
         Ok((&self.obs, info))
     }
     fn reseed(&mut self, seed: &Seed) {
@@ -100,7 +109,7 @@ impl<E: Env> Env for Spurious<E> {
         let st = self.inner.step(action)?;
         self.injection.record_action(action, &mut self.prev);
         self.injection
-            .inject_with_prev(st.obs, &self.prev, &mut self.noise, &mut self.obs);
+            .inject_with_prev_into(st.obs, &self.prev, &mut self.noise, &mut self.scratch, &mut self.obs);
         Ok(Step {
             obs: &self.obs,
             reward: st.reward,

@@ -103,6 +103,8 @@ struct Slot<D> {
     base: Vec<f32>,
     /// The previous-action values (copycat; empty without).
     prev: Vec<f32>,
+    /// The un-entangled observation (entangled mode; empty without).
+    scratch: Vec<f32>,
     steps: u32,
     done: bool,
     pending_reset: bool,
@@ -189,7 +191,7 @@ fn injected_space<D: Dynamics>(
 fn check_memory<D: Dynamics>(n: usize, dim: usize, base_dim: usize) -> Result<(), EnvError> {
     let per_env = std::mem::size_of::<Slot<D>>()
         + std::mem::size_of::<Option<Transition>>()
-        + (2 * dim + base_dim) * std::mem::size_of::<f32>()
+        + (3 * dim + base_dim) * std::mem::size_of::<f32>()
         + MAX_RESET_DRAWS * std::mem::size_of::<f64>()
         + std::mem::size_of::<f64>() // reward
         + std::mem::size_of::<usize>() // pending autoreset index
@@ -246,6 +248,7 @@ impl<D: Dynamics> VectorEnv<D> {
             prev: injection
                 .as_ref()
                 .map_or_else(Vec::new, SpuriousInjection::initial_prev),
+            scratch: vec![0.0; injection.as_ref().map_or(0, SpuriousInjection::scratch_len)],
             steps: 0,
             done: false,
             pending_reset: false,
@@ -337,7 +340,8 @@ impl<D: Dynamics> VectorEnv<D> {
             RngMode::PerEnv => &mut self.slots[0].rng,
         }
     }
-    /// The true-cause mask of one copy's observation.
+    /// The true-cause mask of one copy's observation (all false when
+    /// entangled: see [`SpuriousInjection::true_cause_mask`]).
     pub fn true_cause_mask(&self) -> Vec<bool> {
         match &self.injection {
             Some(inj) => inj.true_cause_mask(),

@@ -151,7 +151,7 @@ pub(super) fn observe<D: Dynamics>(slot: &mut Slot<D>, inj: Option<&SpuriousInje
     match inj {
         Some(inj) => {
             slot.dynamics.observe(&mut slot.base);
-            inj.inject_with_prev(&slot.base, &slot.prev, &mut slot.noise, row);
+            inj.inject_with_prev_into(&slot.base, &slot.prev, &mut slot.noise, &mut slot.scratch, row);
         }
         None => slot.dynamics.observe(row),
     }
