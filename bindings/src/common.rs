@@ -4,8 +4,8 @@
 //! the classes only say which env, space or generator it works on.
 
 use ibc_envs::seeding::Pcg64State;
-use ibc_envs::{EnvError, Pcg64, RgbImage, Space};
-use numpy::{PyArray1, PyArray3, PyArrayMethods};
+use ibc_envs::{EnvError, EnvSpec, Pcg64, RgbImage, Space};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyAssertionError, PyRuntimeError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -140,4 +140,18 @@ pub(crate) fn restore(
 ) -> PyResult<()> {
     let value = serde_json::from_str(snapshot).map_err(|e| PyValueError::new_err(format!("invalid snapshot: {e}")))?;
     restore(&value).map_err(|e| to_py_err(py, e))
+}
+
+/// The entangling matrix of a spec's environment as an `n x n` float64
+/// array (a fresh copy), or None when it is not entangled.
+pub(crate) fn entangle_matrix<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+    let Some(inj) = spec.injection().map_err(value_error)? else {
+        return Ok(None);
+    };
+    match &inj.entangle {
+        None => Ok(None),
+        Some(ent) => PyArray1::from_slice(py, &ent.matrix)
+            .reshape([ent.dim, ent.dim])
+            .map(Some),
+    }
 }

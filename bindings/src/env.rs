@@ -143,6 +143,11 @@ impl PyEnv {
         self.env.true_cause_mask()
     }
 
+    /// The entangling matrix (`n x n` float64), or None when not entangled.
+    fn entangle_matrix<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, numpy::PyArray2<f64>>>> {
+        crate::common::entangle_matrix(py, &self.spec)
+    }
+
     /// The injection of this env as JSON (mixing matrix included), or None.
     fn injection_json(&self) -> PyResult<Option<String>> {
         match self.spec.injection().map_err(value_error)? {

@@ -262,6 +262,11 @@ impl PyVectorEnv {
         self.env.true_cause_mask()
     }
 
+    /// The entangling matrix (`n x n` float64), or None when not entangled.
+    fn entangle_matrix<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, numpy::PyArray2<f64>>>> {
+        crate::common::entangle_matrix(py, &self.spec)
+    }
+
     fn spec_json(&self) -> PyResult<String> {
         json(serde_json::to_string(&self.spec))
     }

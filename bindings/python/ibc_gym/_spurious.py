@@ -10,13 +10,43 @@ from typing import Any
 import numpy as np
 
 #: The keyword arguments that configure the injection, with their meaning.
-SPURIOUS_KWARGS = ("num_spurious", "source_dims", "train_mixing", "noise_std", "indicator", "copycat")
+SPURIOUS_KWARGS = ("num_spurious", "source_dims", "train_mixing", "noise_std", "indicator", "copycat", "entangle")
 
 #: The largest finite float32 (observations are float32).
 F32_MAX = float(np.finfo(np.float32).max)
 
 #: The keys of a ``copycat`` dict.
 COPYCAT_KEYS = ("envs", "fill")
+
+#: The keys of an ``entangle`` dict.
+ENTANGLE_KEYS = ("seed",)
+
+
+def entangle_config(entangle: Any) -> dict[str, Any] | None:
+    """The Rust ``EntangleConfig`` of the ``entangle`` kwarg, or None for none.
+
+    ``entangle`` is None or False (observations as they are), True (seed 0)
+    or a dict ``{"seed": s}`` with an int ``0 <= s < 2**64``. Raises
+    TypeError for values of the wrong type (or unknown keys) and ValueError
+    for a seed out of range.
+    """
+    if entangle is None or entangle is False or (isinstance(entangle, np.bool_) and not entangle):
+        return None
+    if entangle is True or isinstance(entangle, np.bool_):
+        return {"seed": 0}
+    if not isinstance(entangle, Mapping):
+        raise TypeError(
+            f"entangle must be a bool, None or a dict with keys {list(ENTANGLE_KEYS)}, got {entangle!r} ({type(entangle)})"
+        )
+    unknown = sorted(str(k) for k in entangle if k not in ENTANGLE_KEYS)
+    if unknown:
+        raise TypeError(f"entangle got unknown keys {unknown}; expected some of {list(ENTANGLE_KEYS)}")
+    seed = entangle.get("seed", 0)
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"entangle seed must be an int, got {seed!r} ({type(seed)})")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"entangle seed must be a non-negative integer below 2**64, got {int(seed)}")
+    return {"seed": int(seed)}
 
 
 def copycat_config(copycat: Any) -> dict[str, Any] | None:
@@ -84,6 +114,7 @@ def spurious_json(
     noise_std: float | None,
     indicator: bool | None,
     copycat: Any = None,
+    entangle: Any = None,
 ) -> str | None:
     """The JSON ``SpuriousConfig`` for the Rust core, or None for defaults.
 
@@ -92,17 +123,23 @@ def spurious_json(
     of the wrong type.
     """
     copy_cfg = copycat_config(copycat)
+    ent_cfg = entangle_config(entangle)
     given = {
         k: v
         for k, v in zip(
             SPURIOUS_KWARGS,
-            (num_spurious, source_dims, train_mixing, noise_std, indicator, copy_cfg),
+            (num_spurious, source_dims, train_mixing, noise_std, indicator, copy_cfg, ent_cfg),
             strict=True,
         )
         if v is not None
     }
     if not given:
         return None
+    if env_index is None and ent_cfg is not None:
+        raise ValueError(
+            "entangle needs an env_index: the plain task (env_index=None) observes only the true state s, "
+            "there is nothing to entangle it with"
+        )
     if env_index is None:
         raise ValueError(
             f"spurious-injection options {sorted(given)} need an env_index; env_index=None is the plain task"
@@ -147,6 +184,33 @@ def spurious_json(
         cfg["indicator"] = bool(indicator)
     if copy_cfg is not None:
         cfg["copycat"] = copy_cfg
+    if ent_cfg is not None:
+        cfg["entangle"] = ent_cfg
     # Fields not given keep the Rust defaults (serde `default`), except the
     # mixing matrices, whose default shape follows num_spurious = 3.
     return json.dumps(cfg)
+
+
+#: The message of ``true_cause_mask`` in entangled mode.
+ENTANGLED_MASK_MESSAGE = (
+    "true_cause_mask is undefined in entangled mode: every observation dim but the indicator mixes the "
+    "true state with the injected dims (x' = [A @ x[:-1], e]); entangle_matrix holds A, and "
+    "entangle_matrix.T @ obs[:-1] recovers the un-entangled dims, whose mask is [True] * len(s) + [False] * ..."
+)
+
+
+def mask_or_raise(core: Any) -> np.ndarray:
+    """The core's true-cause mask; ValueError when the observation is entangled."""
+    if core.entangle_matrix() is not None:
+        raise ValueError(ENTANGLED_MASK_MESSAGE)
+    return np.asarray(core.true_cause_mask(), dtype=bool)
+
+
+def read_only_matrix(core: Any) -> np.ndarray | None:
+    """The core's entangling matrix as a read-only float64 copy, or None."""
+    a = core.entangle_matrix()
+    if a is None:
+        return None
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import error, spaces
 
 from . import _core
-from ._spurious import check_env_index, spurious_json
+from ._spurious import check_env_index, mask_or_raise, read_only_matrix, spurious_json
 
 def _generator_from_state(state: tuple[int, int, bool, int], gen: np.random.Generator | None) -> np.random.Generator:
     s, inc, has32, u32 = state
@@ -105,6 +105,10 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     environment; ``copycat={"envs": [0, 1], "fill": 0.0}`` copies in the
     listed environments only, the others (and every env right after reset)
     reading ``fill``. With copycat, ``num_spurious`` may be 0.
+    ``entangle``: ``True`` (seed 0) or ``{"seed": s}`` mixes the whole
+    observation but the indicator with one fixed orthogonal matrix ``A``
+    (the same in every environment), ``x' = [A @ x[:-1], e]``; see
+    ``entangle_matrix``. Needs ``env_index``.
     """
 
     _task: ClassVar[str]
@@ -124,13 +128,15 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         noise_std: float | None = None,
         indicator: bool | None = None,
         copycat: bool | dict[str, Any] | None = None,
+        entangle: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
         check_task_kwargs(self, task_kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         env_index = check_env_index(env_index)
-        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat,
+                           entangle)
         self._init_kwargs = dict(
             render_mode=render_mode,
             env_index=env_index,
@@ -140,6 +146,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             noise_std=noise_std,
             indicator=indicator,
             copycat=copycat,
+            entangle=entangle,
             **task_kwargs,
         )
         self.render_mode = render_mode
@@ -281,18 +288,34 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     # -- extras ------------------------------------------------------------
     @property
     def true_cause_mask(self) -> np.ndarray:
-        """Per observation dim: True for the task's own state, False for injected dims."""
-        return np.asarray(self._core.true_cause_mask(), dtype=bool)
+        """Per observation dim: True for the task's own state, False for injected dims.
+
+        Raises ValueError in entangled mode, where no single dim is the true
+        state (see :attr:`entangle_matrix`).
+        """
+        return mask_or_raise(self._core)
+
+    @property
+    def entangle_matrix(self) -> np.ndarray | None:
+        """The entangling matrix ``A`` (``n x n`` float64, read-only copy), or None when not entangled.
+
+        ``obs[:-1] = A @ x[:-1]`` (the indicator, if any, is not mixed); ``A``
+        is orthogonal, so ``A.T @ obs[:-1]`` recovers the un-entangled dims.
+        """
+        return read_only_matrix(self._core)
 
     @property
     def injection(self) -> dict[str, Any] | None:
-        """The injection of this environment (mixing matrix, noise, indicator), or None."""
+        """The injection of this environment (mixing matrix, noise, indicator, entangling), or None."""
         js = self._core.injection_json()
         if js is None:
             return None
         inj = json.loads(js)
         d, k = len(inj["source_dims"]), inj["num_spurious"]
         inj["mixing"] = np.asarray(inj["mixing"]).reshape(d, k)
+        if inj.get("entangle") is not None:
+            n = inj["entangle"]["dim"]
+            inj["entangle"]["matrix"] = np.asarray(inj["entangle"]["matrix"]).reshape(n, n)
         return inj
 
     def _dynamics_snapshot(self) -> tuple[dict[str, Any], dict[str, Any]]:

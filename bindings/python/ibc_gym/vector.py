@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-from ._spurious import check_env_index, spurious_json
+from ._spurious import check_env_index, mask_or_raise, read_only_matrix, spurious_json
 from .envs import (
     _generator_from_state,
     _state_of,
@@ -91,6 +91,7 @@ class RustVectorEnv(VectorEnv):
         noise_std: float | None = None,
         indicator: bool | None = None,
         copycat: bool | dict[str, Any] | None = None,
+        entangle: bool | dict[str, Any] | None = None,
         **task_kwargs: Any,
     ) -> None:
         check_task_kwargs(self, task_kwargs)
@@ -116,12 +117,14 @@ class RustVectorEnv(VectorEnv):
             noise_std=noise_std,
             indicator=indicator,
             copycat=copycat,
+            entangle=entangle,
             **task_kwargs,
         )
         mode = _mode(autoreset_mode)
         rng_mode = rng_mode or self._default_rng_mode
         env_index = check_env_index(env_index)
-        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat)
+        cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat,
+                           entangle)
         self._core = _core.VectorEnv(
             self._task,
             num_envs,
@@ -228,8 +231,16 @@ class RustVectorEnv(VectorEnv):
 
     @property
     def true_cause_mask(self) -> np.ndarray:
-        """Per observation dim of one copy: True for the task's state, False for injected dims."""
-        return np.asarray(self._core.true_cause_mask(), dtype=bool)
+        """Per observation dim of one copy: True for the task's state, False for injected dims.
+
+        Raises ValueError in entangled mode (see :attr:`entangle_matrix`).
+        """
+        return mask_or_raise(self._core)
+
+    @property
+    def entangle_matrix(self) -> np.ndarray | None:
+        """The entangling matrix ``A`` of every copy (``n x n`` float64, read-only copy), or None."""
+        return read_only_matrix(self._core)
 
     def __getstate__(self) -> dict[str, Any]:
         return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
