@@ -792,3 +792,115 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
     assert!(e.contains("--updates and --episodes"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `--env-index` lists are checked before anything is loaded: every error
+/// names the list, exits as the other usage errors (`--threads 5000`), and
+/// comes before the (missing) policy file is read.
+#[test]
+fn eval_env_lists_are_usage_errors() {
+    let missing = "/nonexistent/policy.json";
+    let usage = ibc(&["eval", "--policy", missing, "--threads", "5000"]).status.code();
+    assert!(usage.is_some_and(|c| c != 0), "{usage:?}");
+    let cases = [
+        ("0,,1", "empty item"),
+        ("", "empty item"),
+        ("5..2", "reversed"),
+        ("1..x", "not an environment index"),
+        ("0,1,2..21,3", "environment 3 is listed twice"),
+        ("0..10000", "more than 10000 environments"),
+    ];
+    for (list, message) in cases {
+        let out = ibc(&["eval", "--policy", missing, "--env-index", list]);
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(out.status.code(), usage, "{list:?}: {err}");
+        assert!(err.contains(message) && !err.contains("nonexistent"), "{list:?}: {err}");
+    }
+}
+
+/// The per-environment scores of a panel are those of each environment
+/// evaluated alone, at any thread count; the panel aggregates the unseen
+/// ones.
+#[test]
+fn eval_panel_scores_match_alone_and_across_threads() {
+    let dir = scratch("panel");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let policy = s(&dir.join("bc.json"));
+    ok(&[
+        "train",
+        "--method",
+        "bc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "1",
+        "--updates",
+        "20",
+        "--quiet",
+        "--out",
+        &policy,
+    ]);
+    let eval = |list: &str, threads: &str, name: &str| {
+        let json = dir.join(name);
+        let out = ok(&[
+            "eval",
+            "--policy",
+            &policy,
+            "--episodes",
+            "4",
+            "--seed",
+            "7",
+            "--env-index",
+            list,
+            "--threads",
+            threads,
+            "--json",
+            &s(&json),
+        ]);
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (out, v)
+    };
+    let (alone_out, alone) = eval("5", "1", "alone.json");
+    let (one_out, one) = eval("0,1,2..6", "1", "one.json");
+    let (two_out, two) = eval("0,1,2..=6", "2", "two.json");
+    assert_eq!(one_out, two_out, "the thread count changes nothing");
+    assert_eq!(one["results"], two["results"]);
+    assert_eq!(one["panel"], two["panel"]);
+    let results = one["results"].as_array().unwrap();
+    let envs: Vec<u64> = results.iter().map(|r| r["env_index"].as_u64().unwrap()).collect();
+    assert_eq!(envs, vec![0, 1, 2, 3, 4, 5, 6]);
+    assert_eq!(results[5], alone["results"][0], "env 5 alone and in the panel");
+    assert!(
+        alone["panel"].is_null() && !alone_out.contains("unseen panel"),
+        "{alone_out}"
+    );
+
+    // The panel: the unseen envs 2..6 (0 and 1 are the training envs).
+    let panel = &one["panel"];
+    let means: Vec<f64> = results[2..]
+        .iter()
+        .map(|r| r["summary"]["mean"].as_f64().unwrap())
+        .collect();
+    let got: Vec<f64> = panel["envs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["mean"].as_f64().unwrap())
+        .collect();
+    assert_eq!(got, means);
+    let mean = means.iter().sum::<f64>() / 5.0;
+    assert!((panel["mean"].as_f64().unwrap() - mean).abs() < 1e-9, "{panel}");
+    let worst = means.iter().copied().fold(f64::INFINITY, f64::min);
+    assert_eq!(panel["worst"]["mean"].as_f64().unwrap(), worst);
+    let refs = &panel["references"];
+    assert_eq!(refs["expert"].as_f64().unwrap(), 500.0, "the shipped CartPole expert");
+    assert!(
+        refs["source"].as_str().unwrap().contains("experts/cartpole.json"),
+        "{refs}"
+    );
+    assert!(panel["share_at_threshold"].is_number(), "{panel}");
+    assert!(
+        one_out.contains("unseen panel (5 envs)") && one_out.contains("references"),
+        "{one_out}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
