@@ -2,7 +2,7 @@
 # The main job on the default embedded settings. Today it reproduces the
 # results so far: bit-exact parity with gymnasium, LunarLander's heuristic
 # scores beside Box2D's, the shipped experts' scores, the offline learners'
-# CartPole table of README ("Offline learners"), the quick `ibc reproduce`
+# CartPole table of RESULTS.md ("Offline learners"), the quick `ibc reproduce`
 # sweep and the throughput tables of BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
