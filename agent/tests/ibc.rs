@@ -2,7 +2,7 @@
 //! its policy file. Every threshold says where its number came from.
 
 use ibc_agent::data::Demonstrations;
-use ibc_agent::dataset::Dataset;
+use ibc_agent::dataset::{Dataset, DemoMode};
 use ibc_agent::envs::{EnvSpec, Task};
 use ibc_agent::experts::shipped;
 use ibc_agent::methods::bc::BcConfig;
@@ -18,7 +18,7 @@ const DEMO_SEED: u64 = 1000;
 fn cartpole_demos(trajectories: usize) -> Demonstrations {
     let family = EnvSpec::new(Task::CartPole);
     let mut expert = shipped::load(Task::CartPole).unwrap().policy();
-    let datasets = demonstrations(&family, &[0, 1], trajectories, DEMO_SEED, &mut expert).unwrap();
+    let datasets = demonstrations(&family, &[0, 1], trajectories, DEMO_SEED, DemoMode::Shared, &mut expert).unwrap();
     let refs: Vec<&Dataset> = datasets.iter().collect();
     Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
 }

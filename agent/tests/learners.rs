@@ -7,7 +7,7 @@
 //! threshold below says where its number came from.
 
 use ibc_agent::data::Demonstrations;
-use ibc_agent::dataset::Dataset;
+use ibc_agent::dataset::{Dataset, DemoMode};
 use ibc_agent::envs::{CopycatConfig, EnvSpec, SpuriousConfig, Task};
 use ibc_agent::experts::shipped;
 use ibc_agent::methods::bc::BcConfig;
@@ -24,7 +24,15 @@ fn cartpole_demos(env_indices: &[u32], trajectories: usize) -> Demonstrations {
 
 fn demos_in(family: &EnvSpec, env_indices: &[u32], trajectories: usize) -> Demonstrations {
     let mut expert = shipped::load(family.task).unwrap().policy();
-    let datasets = demonstrations(family, env_indices, trajectories, DEMO_SEED, &mut expert).unwrap();
+    let datasets = demonstrations(
+        family,
+        env_indices,
+        trajectories,
+        DEMO_SEED,
+        DemoMode::Shared,
+        &mut expert,
+    )
+    .unwrap();
     let refs: Vec<&Dataset> = datasets.iter().collect();
     Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
 }
@@ -202,7 +210,7 @@ fn non_finite_observations_are_refused_with_their_place() {
     use ibc_agent::dataset::Episode;
     let mut expert = shipped::load(Task::CartPole).unwrap().policy();
     let family = EnvSpec::new(Task::CartPole);
-    let datasets = demonstrations(&family, &[0, 1], 2, DEMO_SEED, &mut expert).unwrap();
+    let datasets = demonstrations(&family, &[0, 1], 2, DEMO_SEED, DemoMode::Shared, &mut expert).unwrap();
     let ds = &datasets[1];
     let eps: Vec<Episode> = ds
         .episodes()

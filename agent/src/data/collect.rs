@@ -1,9 +1,13 @@
-//! Collecting demonstrations: roll a policy out on the true state once,
-//! then write the same trajectories for every requested environment of the
-//! spurious injection (only the spurious dims differ between them).
+//! Collecting demonstrations: roll a policy out on the true state, then
+//! write the trajectories for every requested environment of the spurious
+//! injection. In [`DemoMode::Shared`] (the default) the policy is rolled
+//! out once and every environment gets the same trajectories (only the
+//! spurious dims differ between them); in [`DemoMode::Distinct`] each
+//! environment gets its own episodes ([`DemoMode::first_seed`]).
 //!
-//! Episode `i` is reset with seed `base_seed + i` on the plain task with its
-//! time limit. For environment `e`, the observation of every step is the
+//! Shared: episode `i` is reset with seed `base_seed + i` on the plain task
+//! with its time limit; distinct: the environment at position `p` of the
+//! list resets its episode `i` with seed `base_seed + p * episodes + i`. For environment `e`, the observation of every step is the
 //! injection of the true state with the noise generator
 //! [`SpuriousInjection::noise_rng`] of that seed, drawn in step order —
 //! exactly what the [`ibc_envs::Spurious`] wrapper of environment `e`
@@ -12,7 +16,11 @@
 //! actions the same way ([`SpuriousInjection::record_action`]): `fill` in
 //! the first row, then each step's action as the task applied it.
 
+use std::fmt;
+use std::str::FromStr;
+
 use ibc_envs::{Action, EnvSpec, ResetOptions, Seed, SpuriousInjection, Task, make};
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::env_spec::task_name;
@@ -21,6 +29,75 @@ use super::{Actions, Dataset, DatasetError, DatasetInfo, DatasetMetadata, Episod
 /// The metadata key under which a collected dataset stores its injection
 /// (mixing matrix, noise, previous-action dims, indicator) as JSON.
 pub const INJECTION_KEY: &str = "ibc_injection";
+
+/// The metadata key under which a dataset collected in
+/// [`DemoMode::Distinct`] stores its mode and seeds as JSON:
+/// `{"mode": "distinct", "position": p, "first_seed": s, "episodes": n}`
+/// (episode `i` reset with seed `s + i`, as each episode's `seed` also
+/// says). Shared datasets do not have it (absent = shared).
+pub const DEMOS_KEY: &str = "ibc_demos";
+
+/// Which expert episodes the training environments get.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DemoMode {
+    /// One rollout for all: episode `i` of every environment is reset with
+    /// seed `base_seed + i`; the true dims, actions and rewards are the same
+    /// row for row, only the spurious dims differ.
+    #[default]
+    Shared,
+    /// Each environment its own episodes: the environment at position `p`
+    /// (0, 1, ...) of the environment list resets its episode `i` with seed
+    /// `base_seed + p * episodes + i` — position 0 is shared's seeds, and the
+    /// environments' seeds never overlap (together `base_seed ..
+    /// base_seed + k * episodes` for k environments).
+    Distinct,
+}
+
+impl DemoMode {
+    /// Both modes.
+    pub const ALL: [DemoMode; 2] = [DemoMode::Shared, DemoMode::Distinct];
+
+    /// The name on the command line and in files: `shared` or `distinct`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DemoMode::Shared => "shared",
+            DemoMode::Distinct => "distinct",
+        }
+    }
+
+    /// The reset seed of episode 0 of the environment at `position` of the
+    /// list: `base_seed` (shared), `base_seed + position * episodes`
+    /// (distinct).
+    pub fn first_seed(self, base_seed: u64, episodes: usize, position: usize) -> Result<u64, DatasetError> {
+        match self {
+            DemoMode::Shared => Ok(base_seed),
+            DemoMode::Distinct => (position as u64)
+                .checked_mul(episodes as u64)
+                .and_then(|o| o.checked_add(base_seed))
+                .ok_or_else(|| {
+                    DatasetError::InvalidDataset(format!("seed {base_seed} + {position} * {episodes} overflows"))
+                }),
+        }
+    }
+}
+
+impl fmt::Display for DemoMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for DemoMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        DemoMode::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown demonstration mode {s:?} (shared or distinct)"))
+    }
+}
 
 /// An action a policy returns: an owned [`Action`].
 #[derive(Debug, Clone, PartialEq)]
@@ -199,8 +276,11 @@ pub struct CollectConfig {
     pub env: EnvSpec,
     /// Number of episodes.
     pub episodes: usize,
-    /// Episode `i` is reset with seed `base_seed + i`.
+    /// Episode `i` is reset with seed `base_seed + i` (distinct: see
+    /// [`DemoMode::first_seed`]).
     pub base_seed: u64,
+    /// Shared or distinct episodes per environment.
+    pub demos: DemoMode,
     /// One dataset per environment index.
     pub env_indices: Vec<u32>,
     /// The dataset name (`expert`, `random`, ...).
@@ -219,6 +299,7 @@ impl CollectConfig {
             env: EnvSpec::new(task),
             episodes,
             base_seed: 0,
+            demos: DemoMode::Shared,
             env_indices: vec![0, 1],
             name: name.into(),
             version: 0,
@@ -232,9 +313,11 @@ impl CollectConfig {
     }
 }
 
-/// Rolls `policy` out once ([`rollout`]) and returns one dataset per
-/// environment index of `config`, in that order. Ids and injections are
-/// checked before any episode runs.
+/// Rolls `policy` out ([`rollout`]: once when shared, once per environment
+/// from its [`DemoMode::first_seed`] when distinct) and returns one dataset
+/// per environment index of `config`, in that order. Ids and injections are
+/// checked before any episode runs. Distinct datasets record their mode and
+/// seeds under [`DEMOS_KEY`].
 pub fn collect(
     config: &CollectConfig,
     policy: &mut dyn FnMut(&[f32]) -> PolicyAction,
@@ -243,12 +326,44 @@ pub fn collect(
         validate_dataset_id(&config.dataset_id(e))?;
         config.env.clone().with_env_index(e).injection()?;
     }
-    let raw = rollout(&config.env, policy, config.episodes, config.base_seed)?;
-    config
-        .env_indices
-        .iter()
-        .map(|&e| dataset_for_env(&config.env, e, &config.dataset_id(e), &raw, &config.info))
-        .collect()
+    match config.demos {
+        DemoMode::Shared => {
+            let raw = rollout(&config.env, policy, config.episodes, config.base_seed)?;
+            config
+                .env_indices
+                .iter()
+                .map(|&e| dataset_for_env(&config.env, e, &config.dataset_id(e), &raw, &config.info))
+                .collect()
+        }
+        DemoMode::Distinct => {
+            let firsts = (0..config.env_indices.len())
+                .map(|p| config.demos.first_seed(config.base_seed, config.episodes, p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let mut out = Vec::with_capacity(firsts.len());
+            for (p, (&e, &first)) in config.env_indices.iter().zip(&firsts).enumerate() {
+                let raw = rollout(&config.env, policy, config.episodes, first)?;
+                let mut ds = dataset_for_env(&config.env, e, &config.dataset_id(e), &raw, &config.info)?;
+                let record = serde_json::json!({
+                    "mode": config.demos,
+                    "position": p,
+                    "first_seed": first,
+                    "episodes": config.episodes,
+                });
+                ds.metadata_mut().extra.insert(DEMOS_KEY.into(), record);
+                out.push(ds);
+            }
+            Ok(out)
+        }
+    }
+}
+
+/// The demonstration mode a dataset records ([`DEMOS_KEY`]; absent:
+/// shared).
+pub fn stored_demo_mode(dataset: &Dataset) -> Result<DemoMode, serde_json::Error> {
+    match dataset.metadata().extra.get(DEMOS_KEY).and_then(|v| v.get("mode")) {
+        Some(mode) => serde_json::from_value(mode.clone()),
+        None => Ok(DemoMode::Shared),
+    }
 }
 
 /// The injection a collected dataset stores, if any.

@@ -86,7 +86,9 @@ mod tests;
 use ibc_envs::{Action, BoxSpace, Space};
 use serde_json::{Map, Value};
 
-pub use collect::{CollectConfig, PolicyAction, collect, dataset_for_env, dataset_id, rollout};
+pub use collect::{
+    CollectConfig, DEMOS_KEY, DemoMode, PolicyAction, collect, dataset_for_env, dataset_id, rollout, stored_demo_mode,
+};
 pub use demonstrations::{BatchSampler, Demonstrations, DeviceTable, LearnError, MAX_BATCH_SIZE, shuffle, stream};
 pub use env_spec::GymEnvSpec;
 pub use error::DatasetError;

@@ -11,8 +11,8 @@ use serde_json::Value;
 use super::{
     EnvRole, EnvScore, Job, JobOutcome, JobPolicy, JobRecord, ReproduceError, Timings, cache, demo_seed, hash,
 };
-use crate::data::Dataset;
 use crate::data::Demonstrations;
+use crate::data::{Dataset, DemoMode};
 use crate::experts::shipped;
 use crate::methods::{Trained, demonstrations, train_with_progress};
 use crate::policy::RandomPolicy;
@@ -89,6 +89,7 @@ fn generate(request: &DemoRequest) -> Result<Vec<Dataset>, ReproduceError> {
         indices,
         request.episodes,
         demo_seed(job.seed),
+        DemoMode::Shared,
         &mut expert,
     )
     .map_err(|e| fail(&e))

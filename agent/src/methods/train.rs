@@ -15,7 +15,7 @@ use super::bc::{self, BcConfig, IrmConfig, IrmSetting, NoIrm};
 use super::ccil::{self, CcilConfig};
 use super::ibc::{self, IbcConfig};
 use super::report::MethodReport;
-use crate::data::{CollectConfig, Dataset, Demonstrations, LearnError, PolicyAction, collect};
+use crate::data::{CollectConfig, Dataset, DemoMode, Demonstrations, LearnError, PolicyAction, collect};
 use crate::nn::DensePolicyNet;
 use crate::policy::{Method, Policy, PolicyCheckpoint, PolicyInput};
 use crate::progress::{Progress, Silent};
@@ -122,20 +122,27 @@ impl MethodConfig {
 }
 
 /// Demonstrations of `episodes` episodes of `policy` (acting on the true
-/// state) for every environment in `env_indices` of `env` (`None` in the
-/// list: the plain task, alone), episode `i` reset with `base_seed + i`:
-/// the datasets `ibc collect` writes, in memory.
+/// state) for every environment in `env_indices` of `env` (an empty list:
+/// the plain task, alone): the datasets `ibc collect` writes, in memory.
+/// [`DemoMode::Shared`]: episode `i` of every environment is reset with
+/// `base_seed + i`; [`DemoMode::Distinct`]: the environment at position `p`
+/// of `env_indices` resets its episode `i` with
+/// `base_seed + p * episodes + i` ([`DemoMode::first_seed`]). The plain
+/// task is one environment at position 0, so both modes give it the same
+/// episodes.
 pub fn demonstrations(
     env: &EnvSpec,
     env_indices: &[u32],
     episodes: usize,
     base_seed: u64,
+    mode: DemoMode,
     policy: &mut dyn Policy,
 ) -> Result<Vec<Dataset>, LearnError> {
     let mut config = CollectConfig::new(env.task, "expert", episodes);
     config.env = env.clone();
     config.env_indices = env_indices.to_vec();
     config.base_seed = base_seed;
+    config.demos = mode;
     let mut act = |s: &[f32]| match policy.act(s) {
         Action::Discrete(a) => PolicyAction::Discrete(a),
         Action::Continuous(v) => PolicyAction::Continuous(v.to_vec()),
@@ -292,7 +299,7 @@ mod tests {
     fn every_method_reports_its_stages_in_full_and_the_sink_changes_nothing() {
         let family = EnvSpec::new(Task::CartPole);
         let mut expert = crate::experts::shipped::load(Task::CartPole).unwrap().policy();
-        let datasets = demonstrations(&family, &[0, 1], 2, 1000, &mut expert).unwrap();
+        let datasets = demonstrations(&family, &[0, 1], 2, 1000, DemoMode::Shared, &mut expert).unwrap();
         let refs: Vec<&Dataset> = datasets.iter().collect();
         let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
         let env = family.with_env_index(0);

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use ibc_agent::dataset::{CollectConfig, DatasetError, PolicyAction, WriteOptions, collect, dataset_dir};
+use ibc_agent::dataset::{CollectConfig, DatasetError, DemoMode, PolicyAction, WriteOptions, collect, dataset_dir};
 use ibc_agent::envs::{Action, SpuriousConfig, Task, make};
 use ibc_agent::experts::{Expert, shipped};
 use ibc_agent::policy::{Policy, RandomPolicy};
@@ -21,13 +21,20 @@ pub struct CollectArgs {
     /// `random`, or the path of an expert file.
     #[arg(long, default_value = "expert")]
     policy: String,
-    /// Episodes to roll out; every environment's dataset holds the same
-    /// trajectories (only the spurious dims differ).
+    /// Episodes to roll out per environment; with --demos shared every
+    /// environment's dataset holds the same trajectories (only the spurious
+    /// dims differ).
     #[arg(long, value_name = "N", default_value_t = 20)]
     episodes: usize,
     /// Episode i resets with seed S + i; the random policy draws from S too.
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed: u64,
+    /// `shared`: one rollout for every environment (episode i reset with
+    /// seed S + i); `distinct`: each environment its own episodes, the one
+    /// at position p of --env-indices resetting episode i with seed
+    /// S + p * N + i (recorded in its metadata as "ibc_demos").
+    #[arg(long, value_name = "MODE", default_value = "shared", value_parser = crate::train_cmd::parse_demos)]
+    demos: DemoMode,
     /// Environment indices to write a dataset for, comma-separated (0 and 1
     /// train, 2 and up unseen).
     #[arg(long, value_name = "E,...", value_delimiter = ',', default_values_t = [0u32, 1])]
@@ -75,6 +82,7 @@ pub fn run(args: &CollectArgs) -> Result<(), CliError> {
     };
     let mut config = CollectConfig::new(args.task, args.name.as_deref().unwrap_or(kind), args.episodes);
     config.base_seed = args.seed;
+    config.demos = args.demos;
     if let Some(sp) = &args.spurious {
         config.env.spurious = sp.clone();
     }

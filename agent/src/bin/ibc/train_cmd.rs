@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use ibc_agent::data::Demonstrations;
-use ibc_agent::dataset::{Dataset, dataset_id};
+use ibc_agent::dataset::{Dataset, DemoMode, dataset_id};
 use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
 use ibc_agent::experts::shipped;
 use ibc_agent::methods::{
@@ -53,6 +53,14 @@ pub struct TrainArgs {
     /// First reset seed of the in-memory demonstrations.
     #[arg(long, value_name = "S", default_value_t = 0)]
     demo_seed: u64,
+    /// In-memory demonstrations: `shared` (every training environment gets
+    /// the same expert episodes, episode i reset with seed S + i) or
+    /// `distinct` (the environment at position p of --envs resets its
+    /// episode i with seed S + p * N + i) [default: shared]. Not with --data
+    /// (datasets carry their own) nor `distinct` with --plain (one
+    /// environment).
+    #[arg(long, value_name = "MODE", value_parser = parse_demos)]
+    demos: Option<DemoMode>,
     /// A JSON file with the method's configuration (every field optional;
     /// see the "config" of any policy file). --seed and --updates override it.
     #[arg(long, value_name = "FILE")]
@@ -74,6 +82,11 @@ pub struct TrainArgs {
     /// No progress bars (they show only on a terminal anyway).
     #[arg(long)]
     quiet: bool,
+}
+
+/// `shared` or `distinct`.
+pub(crate) fn parse_demos(s: &str) -> Result<DemoMode, String> {
+    s.parse()
 }
 
 fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
@@ -124,6 +137,19 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
     }
     if !args.plain && args.envs.is_empty() {
         return Err(CliError::Usage("--envs needs at least one environment".into()));
+    }
+    match (args.demos, &args.data, args.plain) {
+        (Some(_), Some(_), _) => {
+            return Err(CliError::Usage(
+                "--demos shapes in-memory demonstrations; datasets carry their own".into(),
+            ));
+        }
+        (Some(DemoMode::Distinct), None, true) => {
+            return Err(CliError::Usage(
+                "--demos distinct needs several training environments; --plain has one".into(),
+            ));
+        }
+        _ => {}
     }
     let config = method_config(args)?;
     let env_indices: Vec<u32> = if args.plain { Vec::new() } else { args.envs.clone() };
@@ -221,6 +247,7 @@ fn read_or_generate(args: &TrainArgs, family: &EnvSpec, env_indices: &[u32]) -> 
                 env_indices,
                 args.trajectories,
                 args.demo_seed,
+                args.demos.unwrap_or_default(),
                 &mut expert,
             )?)
         }
