@@ -904,3 +904,79 @@ fn eval_panel_scores_match_alone_and_across_threads() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn train_demos_distinct_is_recorded_and_bad_modes_are_usage_errors() {
+    let dir = scratch("demos");
+    let policy = dir.join("bc-distinct.json");
+    let base = [
+        "train",
+        "--method",
+        "bc",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "1",
+        "--updates",
+        "20",
+        "--quiet",
+    ];
+    let out = ok(&[&base[..], &["--demos", "distinct", "--out", policy.to_str().unwrap()]].concat());
+    assert!(out.contains("bc ->"), "{out}");
+    let cp = ibc_agent::policy::PolicyCheckpoint::load(&policy).unwrap();
+    assert!(cp.command.contains("--demos distinct"), "{}", cp.command);
+
+    let usage = |args: &[&str]| {
+        let out = ibc(args);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "ibc {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stderr).unwrap()
+    };
+    let e = usage(&[&base[..], &["--demos", "bogus"]].concat());
+    assert!(e.contains("bogus"), "{e}");
+    let e = usage(&[
+        "collect",
+        "--task",
+        "cartpole",
+        "--demos",
+        "bogus",
+        "--root",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(e.contains("bogus"), "{e}");
+    let e = usage(&[&base[..], &["--demos", "distinct", "--plain"]].concat());
+    assert!(e.contains("--plain"), "{e}");
+    let e = usage(&[&base[..], &["--demos", "shared", "--data", dir.to_str().unwrap()]].concat());
+    assert!(e.contains("datasets carry their own"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn collect_demos_distinct_writes_disjoint_seeds() {
+    let dir = scratch("collect-demos");
+    let root = dir.to_str().unwrap();
+    ok(&[
+        "collect",
+        "--task",
+        "cartpole",
+        "--episodes",
+        "2",
+        "--seed",
+        "10",
+        "--demos",
+        "distinct",
+        "--root",
+        root,
+    ]);
+    for (e, first) in [(0, 10), (1, 12)] {
+        let ds = ibc_agent::dataset::Dataset::read(&dir, &format!("ibc_gym/cartpole/expert-e{e}-v0")).unwrap();
+        let seeds: Vec<Option<u64>> = ds.episodes().iter().map(|ep| ep.seed()).collect();
+        assert_eq!(seeds, vec![Some(first), Some(first + 1)]);
+        assert_eq!(ds.metadata().extra["ibc_demos"]["mode"], "distinct");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

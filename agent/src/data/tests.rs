@@ -712,3 +712,103 @@ fn collection_with_copycat_and_no_spurious_dims() {
         assert_replays(&config.env.clone().with_env_index(e), ds);
     }
 }
+
+/// The shipped CartPole expert as a collection policy.
+fn cartpole_expert() -> impl FnMut(&[f32]) -> PolicyAction {
+    let mut expert = crate::experts::shipped::load(Task::CartPole).expect("expert").policy();
+    move |s| match crate::policy::Policy::act(&mut expert, s) {
+        ibc_envs::Action::Discrete(a) => PolicyAction::Discrete(a),
+        ibc_envs::Action::Continuous(v) => PolicyAction::Continuous(v.to_vec()),
+    }
+}
+
+/// Collects 3 short CartPole expert episodes for environments 0, 1 and 3.
+fn collect_expert(demos: DemoMode) -> (CollectConfig, Vec<Dataset>) {
+    let mut config = CollectConfig::new(Task::CartPole, "expert", 3);
+    config.base_seed = 500;
+    config.env_indices = vec![0, 1, 3];
+    config.env.max_episode_steps = Some(40);
+    config.demos = demos;
+    let datasets = collect(&config, &mut cartpole_expert()).expect("collect");
+    (config, datasets)
+}
+
+/// The first 4 dims (CartPole's true state) of every row of `ds`.
+fn true_rows(ds: &Dataset) -> Vec<Vec<u32>> {
+    ds.episodes()
+        .iter()
+        .flat_map(|ep| ep.observations().chunks(ep.obs_dim()).map(|r| bits32(&r[..4])))
+        .collect()
+}
+
+#[test]
+fn demo_modes_parse_and_serialize_by_name() {
+    for mode in DemoMode::ALL {
+        assert_eq!(mode.name().parse::<DemoMode>(), Ok(mode));
+        assert_eq!(serde_json::to_value(mode).expect("json"), json!(mode.name()));
+    }
+    assert!("bogus".parse::<DemoMode>().is_err());
+    assert_eq!(DemoMode::default(), DemoMode::Shared);
+    assert_eq!(CollectConfig::new(Task::CartPole, "x", 1).demos, DemoMode::Shared);
+    assert!(DemoMode::Distinct.first_seed(u64::MAX, 2, 1).is_err());
+}
+
+#[test]
+fn shared_demonstrations_are_one_plain_rollout_from_base_seed() {
+    let (config, datasets) = collect_expert(DemoMode::Shared);
+    let plain = rollout(&config.env, &mut cartpole_expert(), 3, 500).expect("rollout");
+    let expected: Vec<Vec<u32>> = plain
+        .iter()
+        .flat_map(|ep| ep.observations().chunks(4).map(bits32))
+        .collect();
+    for ds in &datasets {
+        assert_eq!(true_rows(ds), expected, "{}", ds.id());
+        let seeds: Vec<Option<u64>> = ds.episodes().iter().map(Episode::seed).collect();
+        assert_eq!(seeds, vec![Some(500), Some(501), Some(502)]);
+        assert!(
+            !ds.metadata().extra.contains_key(DEMOS_KEY),
+            "shared datasets are as before"
+        );
+        assert_eq!(stored_demo_mode(ds).expect("mode"), DemoMode::Shared);
+    }
+}
+
+#[test]
+fn distinct_demonstrations_are_each_environments_own_rollout() {
+    let (config, datasets) = collect_expert(DemoMode::Distinct);
+    for (p, (ds, &e)) in datasets.iter().zip(&config.env_indices).enumerate() {
+        // Position p resets episode i with seed 500 + 3 p + i.
+        let first = 500 + 3 * p as u64;
+        let plain = rollout(&config.env, &mut cartpole_expert(), 3, first).expect("rollout");
+        let expected: Vec<Vec<u32>> = plain
+            .iter()
+            .flat_map(|ep| ep.observations().chunks(4).map(bits32))
+            .collect();
+        assert_eq!(true_rows(ds), expected, "{}", ds.id());
+        let seeds: Vec<Option<u64>> = ds.episodes().iter().map(Episode::seed).collect();
+        assert_eq!(seeds, vec![Some(first), Some(first + 1), Some(first + 2)]);
+        assert_eq!(
+            ds.metadata().extra[DEMOS_KEY],
+            json!({"mode": "distinct", "position": p, "first_seed": first, "episodes": 3})
+        );
+        // Still exactly what env e observes from those seeds and actions.
+        assert_replays(&config.env.clone().with_env_index(e), ds);
+    }
+    assert_ne!(true_rows(&datasets[0])[..], true_rows(&datasets[1])[..]);
+    assert_ne!(
+        datasets[0].episodes()[0].observation(0).expect("row")[..4],
+        datasets[1].episodes()[0].observation(0).expect("row")[..4]
+    );
+    // Position 0 is the shared collection.
+    let (_, shared) = collect_expert(DemoMode::Shared);
+    assert_eq!(true_rows(&datasets[0]), true_rows(&shared[0]));
+    // The record survives writing and reading.
+    let root = TempRoot::new("distinct");
+    datasets[1].write(root.path(), WriteOptions::default()).expect("write");
+    let back = Dataset::read(root.path(), datasets[1].id()).expect("read");
+    assert_eq!(stored_demo_mode(&back).expect("mode"), DemoMode::Distinct);
+    assert_eq!(
+        back.metadata().extra[DEMOS_KEY],
+        datasets[1].metadata().extra[DEMOS_KEY]
+    );
+}
