@@ -89,6 +89,7 @@ fn help_explains_every_flag() {
                 "--trajectories",
                 "--envs",
                 "--data",
+                "--demos",
                 "--config",
                 "--seed",
                 "--updates",
@@ -926,6 +927,7 @@ fn train_demos_distinct_is_recorded_and_bad_modes_are_usage_errors() {
     let cp = ibc_agent::policy::PolicyCheckpoint::load(&policy).unwrap();
     assert!(cp.command.contains("--demos distinct"), "{}", cp.command);
 
+    // Unknown modes are clap usage errors (exit code 2).
     let usage = |args: &[&str]| {
         let out = ibc(args);
         assert_eq!(
@@ -948,9 +950,10 @@ fn train_demos_distinct_is_recorded_and_bad_modes_are_usage_errors() {
         dir.to_str().unwrap(),
     ]);
     assert!(e.contains("bogus"), "{e}");
-    let e = usage(&[&base[..], &["--demos", "distinct", "--plain"]].concat());
+    // Refused before any work, as the other meaningless combinations are.
+    let e = fails(&[&base[..], &["--demos", "distinct", "--plain"]].concat());
     assert!(e.contains("--plain"), "{e}");
-    let e = usage(&[&base[..], &["--demos", "shared", "--data", dir.to_str().unwrap()]].concat());
+    let e = fails(&[&base[..], &["--demos", "shared", "--data", dir.to_str().unwrap()]].concat());
     assert!(e.contains("datasets carry their own"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
