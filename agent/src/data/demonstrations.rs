@@ -2,10 +2,11 @@
 //! environment labels, its seeded minibatches, its rows on a device and the
 //! seed streams.
 //!
-//! Data: a learner gets `N` trajectories of every training environment. The
-//! environments share the raw trajectories (only the spurious dims differ;
-//! `docs/datasets.md`), so `N` trajectories per environment means the first
-//! `N` episodes of each environment's dataset. A step contributes its
+//! Data: a learner gets `N` trajectories of every training environment. By
+//! default the environments share the raw trajectories (only the spurious
+//! dims differ; with [`super::DemoMode::Distinct`] each has its own;
+//! `docs/datasets.md`); either way `N` trajectories per environment means
+//! the first `N` episodes of each environment's dataset. A step contributes its
 //! observation `x_t` and action `a_t`; the final observation of an episode
 //! has no action and is left out.
 
