@@ -7,8 +7,9 @@
 //!
 //! Shared: episode `i` is reset with seed `base_seed + i` on the plain task
 //! with its time limit; distinct: the environment at position `p` of the
-//! list resets its episode `i` with seed `base_seed + p * episodes + i`. For environment `e`, the observation of every step is the
-//! injection of the true state with the noise generator
+//! list resets its episode `i` with seed `base_seed + p * episodes + i`.
+//! For environment `e`, the observation of every step is the injection of
+//! the true state with the noise generator
 //! [`SpuriousInjection::noise_rng`] of that seed, drawn in step order —
 //! exactly what the [`ibc_envs::Spurious`] wrapper of environment `e`
 //! observes when it is reset with the same seed and stepped with the same
