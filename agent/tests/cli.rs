@@ -791,6 +791,32 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
     assert!(e.contains("--trajectories: 1001"), "{e}");
     let e = fails(&[&plan[..], &["--updates", "0"]].concat());
     assert!(e.contains("--updates and --episodes"), "{e}");
+    // The panel protocol's options, checked before planning.
+    let panel = [&plan[..], &["--protocol", "panel"]].concat();
+    for (extra, message) in [
+        (&["--panel", "0..5"][..], "panel environment 0 is a training mixing"),
+        (&["--panel", "5..2"][..], "reversed"),
+        (&["--panel", ""][..], "empty item"),
+        (&["--panel", "2,3,3"][..], "listed twice"),
+        (&["--train-envs", "1"][..], "1 training environments"),
+        (&["--train-envs", "17"][..], "17 training environments"),
+    ] {
+        let e = fails(&[&panel[..], extra].concat());
+        assert!(e.contains(message), "{extra:?}: {e}");
+    }
+    let e = fails(&[&plan[..], &["--panel", "2..5"]].concat());
+    assert!(e.contains("belongs to the panel protocol"), "{e}");
+    let e = fails(&[&plan[..], &["--protocol", "panels"]].concat());
+    assert!(e.contains("unknown protocol"), "{e}");
+    let listed = ok(&[&panel[..], &["--panel", "2..4", "--train-envs", "3"]].concat());
+    let bc = listed
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|l| l["job"]["label"] == "bc")
+        .unwrap();
+    assert_eq!(bc["job"]["env"]["unseen_envs"], serde_json::json!([2, 3, 4]));
+    assert_eq!(bc["job"]["env"]["train_envs"], serde_json::json!([0, 1, 5]));
+    assert_eq!(bc["job"]["env"]["demos"], "distinct");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -124,7 +124,7 @@ fn job_hash_is_stable() {
         );
     }
     // The plans hash every job differently.
-    let jobs = plan(&PlanOptions::new(Profile::Full));
+    let jobs = plan(&PlanOptions::new(Profile::Full)).unwrap();
     let hashes: BTreeSet<String> = jobs.iter().map(|j| j.hash().unwrap()).collect();
     assert_eq!(hashes.len(), jobs.len());
 }
@@ -173,8 +173,8 @@ fn dynamics_fingerprint_tells_worlds_apart() {
 
 #[test]
 fn plans_cover_every_method_n_and_seed() {
-    let quick = plan(&PlanOptions::new(Profile::Quick));
-    let full = plan(&PlanOptions::new(Profile::Full));
+    let quick = plan(&PlanOptions::new(Profile::Quick)).unwrap();
+    let full = plan(&PlanOptions::new(Profile::Full)).unwrap();
     let settings = Profile::Full.settings();
     for task in TASKS {
         let ns = &settings.trajectories.iter().find(|(t, _)| *t == task).unwrap().1;

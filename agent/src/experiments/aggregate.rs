@@ -7,10 +7,17 @@
 //! role's environments of the run's mean return; a point of a series
 //! (task, label, role, N or study value) is the mean and the standard
 //! deviation (ddof 0) of that score over the runs' seeds.
+//!
+//! Over a panel of unseen environments a run also has its worst
+//! environment's mean return, the share of the panel it solves
+//! (normalized score at or above [`SOLVED_SHARE_AT`]) and its return in
+//! any one panel environment ([`PanelStat`]); their points are the same
+//! mean ± std over seeds ([`panel_series`]).
 
 use ibc_envs::Task;
 
 use super::{EnvRole, Job, JobPolicy, JobRecord, TASKS};
+use crate::policy::{PanelSummary, References, SOLVED_SHARE_AT};
 
 /// One point of a series.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,16 +57,20 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 /// The points of a series, sorted by x; runs without a score in the role
 /// are left out.
 pub fn series(records: &[JobRecord], key: &SeriesKey<'_>) -> Vec<Point> {
-    points(records, key.role, |job| {
-        if job.task != key.task || job.label != key.label {
-            return None;
-        }
-        match (&job.study, key.study) {
-            (None, None) => Some(job.trajectories as f64),
-            (Some(s), Some(name)) if s.name == name => Some(s.value),
-            _ => None,
-        }
-    })
+    points(records, key.role, |job| series_x(job, key))
+}
+
+/// Where `job` falls on the x axis of the series `key` (N, or the study's
+/// value), if it is one of its runs.
+fn series_x(job: &Job, key: &SeriesKey<'_>) -> Option<f64> {
+    if job.task != key.task || job.label != key.label {
+        return None;
+    }
+    match (&job.study, key.study) {
+        (None, None) => Some(job.trajectories as f64),
+        (Some(s), Some(name)) if s.name == name => Some(s.value),
+        _ => None,
+    }
 }
 
 /// Every run of `study` on `task` as one series over the study's parameter
@@ -74,12 +85,22 @@ pub fn study_series(records: &[JobRecord], task: Task, study: &str, role: EnvRol
 /// The mean ± std over the runs at each x that `x_of` gives (runs it maps
 /// to `None` are left out, and so are runs without a score in `role`).
 fn points(records: &[JobRecord], role: EnvRole, x_of: impl Fn(&Job) -> Option<f64>) -> Vec<Point> {
+    points_by(records, |r| r.outcome.mean_of(role), x_of)
+}
+
+/// The mean ± std over the runs at each x that `x_of` gives of the score
+/// `score_of` gives (runs either maps to `None` are left out).
+fn points_by(
+    records: &[JobRecord],
+    score_of: impl Fn(&JobRecord) -> Option<f64>,
+    x_of: impl Fn(&Job) -> Option<f64>,
+) -> Vec<Point> {
     let mut by_x: Vec<(f64, Vec<f64>)> = Vec::new();
     for r in records {
         let Some(x) = x_of(&r.job) else {
             continue;
         };
-        let Some(score) = r.outcome.mean_of(role) else {
+        let Some(score) = score_of(r) else {
             continue;
         };
         match by_x.iter_mut().find(|(px, _)| *px == x) {
@@ -167,4 +188,112 @@ pub fn study_labels<'a>(records: &'a [JobRecord], task: Task, study: &str) -> Ve
         }
     }
     labels
+}
+
+/// One number of a run over its unseen environments (the panel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PanelStat {
+    /// The mean over the panel of the environments' mean returns.
+    Mean,
+    /// The lowest environment mean return.
+    Worst,
+    /// The share of panel environments at or above [`SOLVED_SHARE_AT`]
+    /// normalized score (needs the references).
+    SolvedShare,
+    /// The mean return in one environment, if it is in the panel.
+    Env(u32),
+}
+
+/// The expert and random means of `task` as normalization references, if
+/// the sweep has both (and they differ).
+pub fn references(records: &[JobRecord], task: Task) -> Option<References> {
+    let expert = reference(records, task, &JobPolicy::Expert)?;
+    let random = reference(records, task, &JobPolicy::Random)?;
+    References::new(expert, random, "the sweep's expert and random jobs")
+}
+
+/// A run's [`PanelSummary`] over its unseen environments, if it has any.
+pub fn run_panel(record: &JobRecord, refs: Option<References>) -> Option<PanelSummary> {
+    let means: Vec<(u32, f64)> = record
+        .outcome
+        .scores
+        .iter()
+        .filter(|s| s.role == EnvRole::Unseen)
+        .filter_map(|s| s.env_index.map(|e| (e, s.mean)))
+        .collect();
+    PanelSummary::from_means(&means, refs, SOLVED_SHARE_AT).ok()
+}
+
+/// A run's `stat` over its panel.
+pub fn panel_stat(record: &JobRecord, stat: PanelStat, refs: Option<&References>) -> Option<f64> {
+    let panel = run_panel(record, refs.cloned())?;
+    match stat {
+        PanelStat::Mean => Some(panel.mean),
+        PanelStat::Worst => Some(panel.worst.mean),
+        PanelStat::SolvedShare => panel.share_at_threshold,
+        PanelStat::Env(e) => panel.envs.iter().find(|p| p.env_index == e).map(|p| p.mean),
+    }
+}
+
+/// The points of a series (as [`series`]; the role is ignored) of the
+/// runs' `stat` over their panels.
+pub fn panel_series(
+    records: &[JobRecord],
+    key: &SeriesKey<'_>,
+    stat: PanelStat,
+    refs: Option<&References>,
+) -> Vec<Point> {
+    points_by(records, |r| panel_stat(r, stat, refs), |job| series_x(job, key))
+}
+
+/// Whether the learner runs of `task` were scored on a panel (more than
+/// one unseen environment, or the panel protocol's settings).
+pub fn is_panel(records: &[JobRecord], task: Task) -> bool {
+    records.iter().any(|r| {
+        r.job.task == task && matches!(r.job.policy, JobPolicy::Learner { plain: false, .. }) && r.job.env.is_panel()
+    })
+}
+
+/// Per panel environment, the mean over seeds of the main runs of `label`
+/// on `task` at N = `n` (environment index, mean), in panel order.
+pub fn per_env_means(records: &[JobRecord], task: Task, label: &str, n: usize) -> Vec<(u32, f64)> {
+    let mut by_env: Vec<(u32, Vec<f64>)> = Vec::new();
+    let runs = records
+        .iter()
+        .filter(|r| r.job.task == task && r.job.label == label && r.job.study.is_none() && r.job.trajectories == n);
+    for r in runs {
+        for s in r.outcome.scores.iter().filter(|s| s.role == EnvRole::Unseen) {
+            let Some(e) = s.env_index else { continue };
+            match by_env.iter_mut().find(|(x, _)| *x == e) {
+                Some((_, v)) => v.push(s.mean),
+                None => by_env.push((e, vec![s.mean])),
+            }
+        }
+    }
+    by_env.into_iter().map(|(e, v)| (e, mean_std(&v).0)).collect()
+}
+
+/// The N of `task`'s main runs, ascending.
+pub fn main_counts(records: &[JobRecord], task: Task) -> Vec<usize> {
+    let mut ns: Vec<usize> = records
+        .iter()
+        .filter(|r| r.job.task == task && r.job.study.is_none() && matches!(r.job.policy, JobPolicy::Learner { .. }))
+        .map(|r| r.job.trajectories)
+        .collect();
+    ns.sort_unstable();
+    ns.dedup();
+    ns
+}
+
+/// [`study_series`] of the runs' `stat` over their panels (no
+/// normalization: [`PanelStat::SolvedShare`] gives no points).
+pub fn study_panel_series(records: &[JobRecord], task: Task, study: &str, stat: PanelStat) -> Vec<Point> {
+    points_by(
+        records,
+        |r| panel_stat(r, stat, None),
+        |job| match &job.study {
+            Some(s) if job.task == task && s.name == study => Some(s.value),
+            _ => None,
+        },
+    )
 }

@@ -194,6 +194,7 @@ mod tests {
                     mean: 2.0,
                     std: 1.0,
                     returns: vec![1.0, 3.0],
+                    graph: None,
                 }],
                 train: serde_json::Value::Null,
                 timings: Timings {

@@ -16,6 +16,9 @@ pub enum ReproduceError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The plan's options are inconsistent.
+    #[error(transparent)]
+    Plan(#[from] super::plan::PlanError),
     /// A job is inconsistent (e.g. N too large for the seed layout).
     #[error("invalid job {label}: {reason}")]
     InvalidJob {

@@ -6,10 +6,17 @@
 //!   (`bc-plain`, plain task), BC in the training envs and BC in the unseen
 //!   env, return against N.
 //! - `fig4-<task>`: return in the unseen env against N for every learner
-//!   label (the oracle on the plain task), the expert and random lines.
+//!   label (the oracle on the plain task), the expert and random lines; on
+//!   a panel, the panel mean with the worst panel environment dashed in
+//!   the same color.
+//! - `strip-<task>` (panel only): one column per learner at the median N
+//!   of the task, one dot per panel environment (its mean over seeds),
+//!   with the columns' means as bars: the spread that one environment
+//!   hides.
 //! - `<study>-<task>` for every ablation study (Table 2, Fig. 5): return in
 //!   the unseen env against the study's parameter, one line whose points are
-//!   the study's variants.
+//!   the study's variants; the study over the number of training
+//!   environments has one line per method (worst environment dashed).
 //!
 //! Every line is a series of [`aggregate::series`]: the mean over seeds with a
 //! band of ± one standard deviation over seeds; the lines are labeled with
@@ -23,7 +30,8 @@ use ibc_envs::Task;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::aggregate::{self, Point, SeriesKey};
+use super::aggregate::{self, PanelStat, Point, SeriesKey};
+use super::plan::TRAIN_ENVS_STUDY;
 use super::{EnvRole, JobPolicy, JobRecord, ReproduceError};
 
 /// The font of the figures: DejaVu Sans reduced to ASCII (see
@@ -41,6 +49,20 @@ pub struct Line {
     pub label: String,
     /// The points, sorted by x.
     pub points: Vec<Point>,
+    /// A companion drawn dashed in the same color without a band (the
+    /// worst panel environment's mean over seeds); empty for none.
+    pub worst: Vec<Point>,
+}
+
+impl Line {
+    /// A line without a companion.
+    pub fn new(label: impl Into<String>, points: Vec<Point>) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            worst: Vec::new(),
+        }
+    }
 }
 
 /// How the x axis maps its values.
@@ -135,6 +157,7 @@ fn bounds(plot: &Plot) -> (f64, f64, f64, f64) {
         .lines
         .iter()
         .flat_map(|l| l.points.iter().flat_map(|p| [p.mean - p.std, p.mean + p.std]))
+        .chain(plot.lines.iter().flat_map(|l| l.worst.iter().map(|p| p.mean)))
         .chain(plot.hlines.iter().map(|h| h.1));
     let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
     if !x0.is_finite() {
@@ -236,6 +259,16 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
                     .map(|p| Circle::new((ax(p.x), p.mean), 3, color.filled())),
             )
             .map_err(err)?;
+        if !line.worst.is_empty() {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    line.worst.iter().map(|p| (ax(p.x), p.mean)),
+                    6,
+                    4,
+                    color.stroke_width(1),
+                ))
+                .map_err(err)?;
+        }
     }
     for (i, (label, y)) in plot.hlines.iter().enumerate() {
         let color = if i == 0 { BLACK } else { RGBColor(128, 128, 128) };
@@ -257,9 +290,10 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &Plot) -> Resul
 }
 
 /// The series of `plot` as JSON (`[{"label", "points": [{"x", "mean",
-/// "std", "runs"}]}]`), put into the SVG as its `<metadata>` so a figure
-/// says which numbers it shows.
-fn with_metadata(svg: &str, plot: &Plot) -> Result<String, ReproduceError> {
+/// "std", "runs"}]}]`, with `"worst"` points where a line has them), put
+/// into the SVG as its `<metadata>` so a figure says which numbers it
+/// shows.
+fn series_json(plot: &Plot) -> serde_json::Value {
     let series: Vec<serde_json::Value> = plot
         .lines
         .iter()
@@ -269,10 +303,24 @@ fn with_metadata(svg: &str, plot: &Plot) -> Result<String, ReproduceError> {
                 .iter()
                 .map(|p| serde_json::json!({"x": p.x, "mean": p.mean, "std": p.std, "runs": p.runs}))
                 .collect();
-            serde_json::json!({"label": l.label, "points": points})
+            let worst: Vec<serde_json::Value> = l
+                .worst
+                .iter()
+                .map(|p| serde_json::json!({"x": p.x, "mean": p.mean, "std": p.std, "runs": p.runs}))
+                .collect();
+            if worst.is_empty() {
+                serde_json::json!({"label": l.label, "points": points})
+            } else {
+                serde_json::json!({"label": l.label, "points": points, "worst": worst})
+            }
         })
         .collect();
-    let json = serde_json::to_string(&series).map_err(|e| ReproduceError::Output(e.to_string()))?;
+    serde_json::Value::Array(series)
+}
+
+/// `svg` with `metadata` inserted as its `<metadata id="ibc-series">`.
+fn with_metadata(svg: &str, metadata: &serde_json::Value) -> Result<String, ReproduceError> {
+    let json = serde_json::to_string(metadata).map_err(|e| ReproduceError::Output(e.to_string()))?;
     // A CDATA section holds the JSON verbatim; a "]]>" inside a label is
     // split across two sections.
     let json = json.replace("]]>", "]]]]><![CDATA[>");
@@ -305,6 +353,34 @@ fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), Reproduc
 
 /// Writes `plot` as `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
 pub fn render(dir: &Path, stem: &str, plot: &Plot) -> Result<Figure, ReproduceError> {
+    let files = write_both(
+        dir,
+        stem,
+        &series_json(plot),
+        |root| draw(root, plot),
+        |root| draw(root, plot),
+    )?;
+    Ok(Figure {
+        stem: stem.to_string(),
+        title: plot.title.clone(),
+        files,
+        lines: plot.lines.clone(),
+    })
+}
+
+/// The drawing area of one backend.
+type Area<'a, DB> = DrawingArea<DB, Shift>;
+
+/// Draws a figure with `svg` and `png` (the same drawing on each backend)
+/// into `<dir>/<stem>.svg`, with `metadata` as its `<metadata>`, and
+/// `<dir>/<stem>.png`; returns the two paths.
+fn write_both(
+    dir: &Path,
+    stem: &str,
+    metadata: &serde_json::Value,
+    svg_draw: impl FnOnce(&Area<'_, SVGBackend<'_>>) -> Result<(), String>,
+    png_draw: impl FnOnce(&Area<'_, BitMapBackend<'_>>) -> Result<(), String>,
+) -> Result<Vec<PathBuf>, ReproduceError> {
     register_font()?;
     std::fs::create_dir_all(dir).map_err(|source| ReproduceError::Io {
         path: dir.to_path_buf(),
@@ -314,9 +390,9 @@ pub fn render(dir: &Path, stem: &str, plot: &Plot) -> Result<Figure, ReproduceEr
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-        draw(&root, plot).map_err(|e| fail("svg", e))?;
+        svg_draw(&root).map_err(|e| fail("svg", e))?;
     }
-    let svg = with_metadata(&svg, plot)?;
+    let svg = with_metadata(&svg, metadata)?;
     let svg_path = dir.join(format!("{stem}.svg"));
     crate::jsonfile::save_text(&svg_path, &svg).map_err(|source| ReproduceError::Io {
         path: svg_path.clone(),
@@ -325,23 +401,18 @@ pub fn render(dir: &Path, stem: &str, plot: &Plot) -> Result<Figure, ReproduceEr
     let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        draw(&root, plot).map_err(|e| fail("png", e))?;
+        png_draw(&root).map_err(|e| fail("png", e))?;
     }
     let png_path = dir.join(format!("{stem}.png"));
     write_png(&png_path, &rgb, SIZE)?;
-    Ok(Figure {
-        stem: stem.to_string(),
-        title: plot.title.clone(),
-        files: vec![svg_path, png_path],
-        lines: plot.lines.clone(),
-    })
+    Ok(vec![svg_path, png_path])
 }
 
 /// The main runs (x = N) of `label` on `task`, scored in `role`.
 fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, name: String) -> Line {
-    Line {
-        label: name,
-        points: aggregate::series(
+    Line::new(
+        name,
+        aggregate::series(
             records,
             &SeriesKey {
                 task,
@@ -350,6 +421,21 @@ fn line(records: &[JobRecord], task: Task, label: &str, role: EnvRole, name: Str
                 study: None,
             },
         ),
+    )
+}
+
+/// [`line`] of the unseen role with the worst panel environment as its
+/// dashed companion.
+fn panel_line(records: &[JobRecord], task: Task, label: &str, name: String) -> Line {
+    let key = SeriesKey {
+        task,
+        label,
+        role: EnvRole::Unseen,
+        study: None,
+    };
+    Line {
+        worst: aggregate::panel_series(records, &key, PanelStat::Worst, None),
+        ..line(records, task, label, EnvRole::Unseen, name)
     }
 }
 
@@ -409,24 +495,22 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
             fig3,
             "no bc or bc-plain runs",
         );
+        let panel = aggregate::is_panel(records, task);
         let fig4: Vec<Line> = aggregate::main_labels(records, task)
             .iter()
-            .map(|label| {
-                let (role, shown) = if label == ORACLE {
-                    (EnvRole::Plain, format!("{label} (plain task)"))
-                } else {
-                    (EnvRole::Unseen, label.clone())
-                };
-                line(records, task, label, role, shown)
+            .map(|label| match (label == ORACLE, panel) {
+                (true, _) => line(records, task, label, EnvRole::Plain, format!("{label} (plain task)")),
+                (false, true) => panel_line(records, task, label, label.clone()),
+                (false, false) => line(records, task, label, EnvRole::Unseen, label.clone()),
             })
             .filter(|l| !l.points.is_empty())
             .collect();
-        add(
-            format!("fig4-{name}"),
-            "return in the unseen environment".into(),
-            fig4,
-            "no learner runs",
-        );
+        let fig4_title = if panel {
+            "mean return over the panel (dashed: worst env)"
+        } else {
+            "return in the unseen environment"
+        };
+        add(format!("fig4-{name}"), fig4_title.into(), fig4, "no learner runs");
         let studies = aggregate::studies(records, task);
         if studies.is_empty() {
             notes.push(format!(
@@ -434,12 +518,17 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
             ));
         }
         for (study, parameter) in studies {
-            // One line over the parameter (the variants are its points; their
-            // labels are in summary.md's table).
-            let lines = vec![Line {
-                label: "IBC, unseen env".into(),
-                points: aggregate::study_series(records, task, &study, EnvRole::Unseen),
-            }];
+            let lines = if study == TRAIN_ENVS_STUDY {
+                // One line per method (the labels' prefix), over K.
+                train_envs_lines(records, task)
+            } else {
+                // One line over the parameter (the variants are its points;
+                // their labels are in summary.md's table).
+                vec![Line::new(
+                    "IBC, unseen env",
+                    aggregate::study_series(records, task, &study, EnvRole::Unseen),
+                )]
+            };
             plots.push((
                 format!("{study}-{name}"),
                 Plot {
@@ -455,13 +544,211 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
     (plots, notes)
 }
 
-/// Draws every figure of [`plots`] into `dir`.
+/// The lines of the study over the number of training environments: one
+/// per method (the part of the variants' labels before `/`), each over K,
+/// with the worst panel environment dashed.
+fn train_envs_lines(records: &[JobRecord], task: Task) -> Vec<Line> {
+    let mut methods: Vec<&str> = Vec::new();
+    for label in aggregate::study_labels(records, task, TRAIN_ENVS_STUDY) {
+        let method = label.split('/').next().unwrap_or(label);
+        if !methods.contains(&method) {
+            methods.push(method);
+        }
+    }
+    methods
+        .into_iter()
+        .map(|method| {
+            let prefix = format!("{method}/");
+            let of_method: Vec<JobRecord> = records
+                .iter()
+                .filter(|r| r.job.label.starts_with(&prefix))
+                .cloned()
+                .collect();
+            let points = aggregate::study_series(&of_method, task, TRAIN_ENVS_STUDY, EnvRole::Unseen);
+            let worst = aggregate::study_panel_series(&of_method, task, TRAIN_ENVS_STUDY, PanelStat::Worst);
+            Line {
+                worst,
+                ..Line::new(method, points)
+            }
+        })
+        .collect()
+}
+
+/// The strip plots of `records`: per task scored on a panel, one column
+/// per learner label (the oracle aside) at the median N of the task's
+/// main runs, one dot per panel environment (its mean over seeds).
+pub fn strip_plots(records: &[JobRecord]) -> Vec<(String, StripPlot)> {
+    let mut out = Vec::new();
+    for task in aggregate::tasks_of(records) {
+        if !aggregate::is_panel(records, task) {
+            continue;
+        }
+        let ns = aggregate::main_counts(records, task);
+        let Some(&n) = ns.get(ns.len() / 2) else {
+            continue;
+        };
+        let columns: Vec<(String, Vec<(u32, f64)>)> = aggregate::main_labels(records, task)
+            .into_iter()
+            .filter(|l| l != ORACLE)
+            .map(|l| {
+                let dots = aggregate::per_env_means(records, task, &l, n);
+                (l, dots)
+            })
+            .filter(|(_, dots)| !dots.is_empty())
+            .collect();
+        if columns.is_empty() {
+            continue;
+        }
+        out.push((
+            format!("strip-{}", crate::tasks::info(task).name),
+            StripPlot {
+                title: format!("{}: each panel environment at N = {n} (mean over seeds)", task.id()),
+                columns,
+                hlines: reference_lines(records, task),
+            },
+        ));
+    }
+    out
+}
+
+/// A strip plot: one column per method, one dot per panel environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StripPlot {
+    /// Caption.
+    pub title: String,
+    /// Per column, its name and its dots (environment index, return).
+    pub columns: Vec<(String, Vec<(u32, f64)>)>,
+    /// Horizontal reference lines (label, y).
+    pub hlines: Vec<(String, f64)>,
+}
+
+/// Where a dot of environment `e` goes across its column: a fixed spread
+/// in (-0.25, 0.25) by the golden ratio, so dots at equal returns do not
+/// hide each other and every figure places them alike.
+fn jitter(e: u32) -> f64 {
+    ((f64::from(e) * 0.618_033_988_75).fract() - 0.5) * 0.5
+}
+
+fn draw_strip<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &StripPlot) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let ys = plot
+        .columns
+        .iter()
+        .flat_map(|(_, dots)| dots.iter().map(|d| d.1))
+        .chain(plot.hlines.iter().map(|h| h.1));
+    let (mut y0, mut y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+    if !y0.is_finite() {
+        (y0, y1) = (0.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.05).max(1.0);
+    let n = plot.columns.len();
+    let mut chart = ChartBuilder::on(root)
+        .caption(&plot.title, (FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(-0.5..(n as f64 - 0.5), (y0 - pad)..(y1 + pad))
+        .map_err(err)?;
+    let names: Vec<String> = plot.columns.iter().map(|c| c.0.clone()).collect();
+    let name_at = |v: &f64| {
+        let r = v.round();
+        if (v - r).abs() < 1e-6 && r >= 0.0 {
+            names.get(r as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    chart
+        .configure_mesh()
+        .x_labels(n.max(1))
+        .x_label_formatter(&name_at)
+        .disable_x_mesh()
+        .y_desc("return")
+        .label_style((FAMILY, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for (i, (label, y)) in plot.hlines.iter().enumerate() {
+        let color = if i == 0 { BLACK } else { RGBColor(128, 128, 128) };
+        chart
+            .draw_series(LineSeries::new(
+                [(-0.5, *y), (n as f64 - 0.5, *y)],
+                color.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(1)));
+    }
+    for (c, (_, dots)) in plot.columns.iter().enumerate() {
+        let color = COLORS[c % COLORS.len()];
+        let x = c as f64;
+        chart
+            .draw_series(
+                dots.iter()
+                    .map(|&(e, y)| Circle::new((x + jitter(e), y), 4, color.mix(0.8).filled())),
+            )
+            .map_err(err)?;
+        let mean = dots.iter().map(|d| d.1).sum::<f64>() / dots.len().max(1) as f64;
+        chart
+            .draw_series(LineSeries::new(
+                [(x - 0.35, mean), (x + 0.35, mean)],
+                BLACK.stroke_width(2),
+            ))
+            .map_err(err)?;
+    }
+    if !plot.hlines.is_empty() {
+        chart
+            .configure_series_labels()
+            .label_font((FAMILY, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(err)
+}
+
+/// Writes a strip plot as `<dir>/<stem>.svg` (its dots as JSON metadata:
+/// `[{"label", "dots": [{"env_index", "mean"}]}]`) and `<dir>/<stem>.png`.
+pub fn render_strip(dir: &Path, stem: &str, plot: &StripPlot) -> Result<Figure, ReproduceError> {
+    let columns: Vec<serde_json::Value> = plot
+        .columns
+        .iter()
+        .map(|(label, dots)| {
+            let dots: Vec<serde_json::Value> = dots
+                .iter()
+                .map(|&(e, y)| serde_json::json!({"env_index": e, "mean": y}))
+                .collect();
+            serde_json::json!({"label": label, "dots": dots})
+        })
+        .collect();
+    let files = write_both(
+        dir,
+        stem,
+        &serde_json::Value::Array(columns),
+        |root| draw_strip(root, plot),
+        |root| draw_strip(root, plot),
+    )?;
+    Ok(Figure {
+        stem: stem.to_string(),
+        title: plot.title.clone(),
+        files,
+        lines: Vec::new(),
+    })
+}
+
+/// Draws every figure of [`plots`] and [`strip_plots`] into `dir`.
 pub fn draw_all(dir: &Path, records: &[JobRecord]) -> Result<(Vec<Figure>, Vec<String>), ReproduceError> {
     let (plots, notes) = plots(records);
-    let figures = plots
+    let mut figures = plots
         .iter()
         .map(|(stem, plot)| render(dir, stem, plot))
         .collect::<Result<Vec<_>, _>>()?;
+    for (stem, strip) in strip_plots(records) {
+        figures.push(render_strip(dir, &stem, &strip)?);
+    }
     Ok((figures, notes))
 }
 
@@ -470,10 +757,9 @@ mod tests {
     use super::*;
 
     fn flat(y: f64, xs: &[f64]) -> Line {
-        Line {
-            label: format!("at {y}"),
-            points: xs
-                .iter()
+        Line::new(
+            format!("at {y}"),
+            xs.iter()
                 .map(|&x| Point {
                     x,
                     mean: y,
@@ -481,7 +767,7 @@ mod tests {
                     runs: 2,
                 })
                 .collect(),
-        }
+        )
     }
 
     #[test]

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::ReproduceError;
 use super::hash;
+use crate::data::DemoMode;
 
 /// Where a job trains and is evaluated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,8 +25,24 @@ pub struct EnvSettings {
     /// Unseen environments (evaluation only).
     pub unseen_envs: Vec<u32>,
     /// The environment a learner that interacts (CCIL's graph selection)
-    /// may use.
+    /// may use, when it selects once for every environment (the paper's
+    /// protocol).
     pub selection_env: Option<u32>,
+    /// Which expert episodes the training environments get: the same
+    /// rollout in all (the paper's protocol; absent from the JSON) or each
+    /// its own ([`super::distinct_demo_seed`]).
+    #[serde(default, skip_serializing_if = "is_shared")]
+    pub demos: DemoMode,
+    /// A learner that interacts (CCIL) selects in every environment it is
+    /// scored in, with that environment's own episodes, instead of once in
+    /// `selection_env` (the panel protocol; absent from the JSON when
+    /// false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub select_in_eval_env: bool,
+}
+
+fn is_shared(mode: &DemoMode) -> bool {
+    *mode == DemoMode::Shared
 }
 
 impl EnvSettings {
@@ -38,7 +55,30 @@ impl EnvSettings {
             train_envs: vec![0, 1],
             unseen_envs: vec![3],
             selection_env: Some(3),
+            demos: DemoMode::Shared,
+            select_in_eval_env: false,
         }
+    }
+
+    /// The panel protocol's settings for `task` (`docs/reproduce.md`): the
+    /// default injection, training environments `train_envs`, the unseen
+    /// environments `panel`, distinct demonstrations, and an interacting
+    /// learner's selection in each environment it is scored in.
+    pub fn panel(task: Task, train_envs: Vec<u32>, panel: Vec<u32>) -> Self {
+        Self {
+            family: EnvSpec::new(task),
+            train_envs,
+            unseen_envs: panel,
+            selection_env: None,
+            demos: DemoMode::Distinct,
+            select_in_eval_env: true,
+        }
+    }
+
+    /// Whether these are panel settings: several unseen environments or
+    /// per-environment selection.
+    pub fn is_panel(&self) -> bool {
+        self.unseen_envs.len() > 1 || self.select_in_eval_env
     }
 }
 

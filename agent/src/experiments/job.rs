@@ -27,6 +27,25 @@ pub fn demo_seed(seed: u64) -> u64 {
     DEMO_SEED_BASE + seed * DEMO_SEED_STRIDE
 }
 
+/// First reset seed of the distinct demonstrations ([`distinct_demo_seed`]),
+/// above every shared demonstration seed (below 1,000,000) and every
+/// selection seed (1,000,000 plus a few thousand).
+pub const DISTINCT_DEMO_SEED_BASE: u64 = 10_000_000;
+/// The most training environments of a job.
+pub const MAX_TRAIN_ENVS: usize = 16;
+
+/// The first reset seed of the distinct demonstrations of the training
+/// environment at `position` (0, 1, ...) of job seed `seed`:
+/// `10,000,000 + (16 * seed + position) * 1,000`. Each environment of each
+/// seed has its own block of [`DEMO_SEED_STRIDE`] seeds, so the
+/// demonstrations of N are the first N of those of any larger N (a job's
+/// data does not depend on the other jobs of its plan), and no two
+/// environments or seeds share an episode. With [`MAX_SEED`] and
+/// [`MAX_TRAIN_ENVS`] they stay below 25,000,000.
+pub fn distinct_demo_seed(seed: u64, position: usize) -> u64 {
+    DISTINCT_DEMO_SEED_BASE + (seed * MAX_TRAIN_ENVS as u64 + position as u64) * DEMO_SEED_STRIDE
+}
+
 /// What acts in a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -96,9 +115,26 @@ pub struct Job {
 }
 
 impl Job {
-    /// A learner job: `config` with every seed of it set to `seed`.
+    /// A learner job in the paper's environments
+    /// ([`EnvSettings::paper`]): `config` with every seed of it set to
+    /// `seed`.
     pub fn learner(
         task: Task,
+        label: &str,
+        config: MethodConfig,
+        plain: bool,
+        trajectories: usize,
+        seed: u64,
+        eval_episodes: usize,
+    ) -> Self {
+        let env = EnvSettings::paper(task);
+        Self::learner_in(env, label, config, plain, trajectories, seed, eval_episodes)
+    }
+
+    /// A learner job in the environments `env` (its task is `env`'s):
+    /// `config` with every seed of it set to `seed`.
+    pub fn learner_in(
+        env: EnvSettings,
         label: &str,
         mut config: MethodConfig,
         plain: bool,
@@ -107,7 +143,7 @@ impl Job {
         eval_episodes: usize,
     ) -> Self {
         config.set_seed(seed);
-        let env = EnvSettings::paper(task);
+        let task = env.family.task;
         Self {
             task,
             label: label.to_string(),
@@ -226,6 +262,29 @@ impl Job {
                 return Err(bad("no training environment".into()));
             }
         }
-        Ok(())
+        check_envs(&self.env).map_err(bad)
     }
+}
+
+/// What the environment lists of a job must satisfy: at most
+/// [`MAX_TRAIN_ENVS`] training environments, none listed twice, and no
+/// unseen environment that is also a training one.
+pub(crate) fn check_envs(env: &EnvSettings) -> Result<(), String> {
+    if env.train_envs.len() > MAX_TRAIN_ENVS {
+        return Err(format!(
+            "{} training environments, at most {MAX_TRAIN_ENVS}",
+            env.train_envs.len()
+        ));
+    }
+    for (what, list) in [("training", &env.train_envs), ("unseen", &env.unseen_envs)] {
+        for (i, e) in list.iter().enumerate() {
+            if list[..i].contains(e) {
+                return Err(format!("{what} environment {e} is listed twice"));
+            }
+        }
+    }
+    if let Some(e) = env.unseen_envs.iter().find(|e| env.train_envs.contains(e)) {
+        return Err(format!("environment {e} is both a training and an unseen environment"));
+    }
+    Ok(())
 }

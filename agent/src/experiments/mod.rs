@@ -11,9 +11,15 @@
 //!   them. Its
 //!   [`Job::hash`] is [`hash::content_hash`] of its JSON (FNV-1a 64 of the
 //!   canonical text, 16 hex digits).
-//! - A [`Profile`] is a plan: [`Profile::Quick`] (CI-sized, what README
-//!   runs) or [`Profile::Full`] (the paper's protocol, `docs/reproduce.md`); [`plan`] lists its
-//!   jobs.
+//! - A [`Profile`] is a plan's size: [`Profile::Quick`] (CI-sized, what
+//!   README runs) or [`Profile::Full`] (`docs/reproduce.md`); a
+//!   [`Protocol`] is what it measures: [`Protocol::Paper`] (training
+//!   environments 0 and 1, the unseen environment 3, shared
+//!   demonstrations, the paper's ablations) or [`Protocol::Panel`] (a panel
+//!   of unseen environments, 2 to 21 by default, every run scored in each,
+//!   distinct demonstrations, CCIL's selection in each environment it is
+//!   scored in, and the study over the number of training environments).
+//!   [`plan`] lists a plan's jobs.
 //! - [`run_sweep`] runs the jobs that have no valid cache file
 //!   `<out>/jobs/<hash>.json` ([`cache`]), in parallel on rayon, and
 //!   returns every job's record; [`report::write_outputs`] writes
@@ -26,8 +32,9 @@
 //! (`BcConfig::seed = s`: initialization, minibatches, masks) and its
 //! demonstrations, episodes `i = 0..N` of the shipped expert on the true
 //! state reset with seed [`demo_seed`]`(s) + i` (the same raw trajectories
-//! in every training environment, and on the plain task for the oracle).
-//! The demonstrations of every N for one (task, seed) are the first N of
+//! in every training environment, and on the plain task for the oracle),
+//! or, with distinct demonstrations, the training environment at position
+//! p resets with [`distinct_demo_seed`]`(s, p) + i`. The demonstrations of every N for one (task, seed) are the first N of
 //! one rollout of the largest N, generated once in memory and shared by the
 //! jobs that need them. Evaluation episode `i` resets with seed
 //! [`EVAL_SEED`](crate::policy::EVAL_SEED)` + i` for every job, so methods are compared on the same
@@ -48,7 +55,13 @@ mod run;
 
 pub use error::ReproduceError;
 pub use fingerprint::{EnvSettings, FINGERPRINT_STEPS, dynamics_fingerprint, expert_fingerprint};
-pub use job::{DEMO_SEED_BASE, DEMO_SEED_STRIDE, Job, JobPolicy, MAX_SEED, Study, demo_seed};
+pub use job::{
+    DEMO_SEED_BASE, DEMO_SEED_STRIDE, DISTINCT_DEMO_SEED_BASE, Job, JobPolicy, MAX_SEED, MAX_TRAIN_ENVS, Study,
+    demo_seed, distinct_demo_seed,
+};
 pub use outcome::{EnvRole, EnvScore, JobOutcome, JobRecord, Timings};
-pub use plan::{PlanOptions, Profile, ProfileSettings, TASKS, ablation_jobs, main_series, method_config, plan};
+pub use plan::{
+    DEFAULT_PANEL, PlanError, PlanOptions, Profile, ProfileSettings, Protocol, TASKS, TRAIN_ENVS_STUDY, ablation_jobs,
+    extra_train_envs, main_series, method_config, plan, train_envs_study,
+};
 pub use run::{CachedPart, SweepOptions, SweepReport, cached_part, run_sweep, run_sweep_with_progress};

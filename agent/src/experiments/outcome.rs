@@ -19,6 +19,10 @@ pub struct EnvScore {
     pub std: f64,
     /// Every episode's return, episode `i` reset with seed `EVAL_SEED + i`.
     pub returns: Vec<f64>,
+    /// CCIL in the panel protocol: the graph it selected in this
+    /// environment and acted with (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub graph: Option<Vec<bool>>,
 }
 
 /// The part an environment plays in a job.

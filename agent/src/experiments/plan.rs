@@ -2,11 +2,15 @@
 //! configuration of every method in them, the main series and the
 //! ablations, and [`plan`], which lists a profile's jobs.
 
+use std::fmt;
+use std::str::FromStr;
+
 use ibc_envs::Task;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use super::fingerprint::EnvSettings;
-use super::job::{Job, JobPolicy, Study};
+use super::job::{Job, JobPolicy, MAX_TRAIN_ENVS, Study};
 use crate::methods::ibc::IbcConfig;
 use crate::methods::ibc::nfivae::PriorKind;
 use crate::methods::ibc::parents::ParentRule;
@@ -22,6 +26,81 @@ pub enum Profile {
     /// The paper's protocol (`docs/reproduce.md`): every N of its x-axes,
     /// 10 seeds, the methods' default configurations (10k updates), 100 evaluation episodes.
     Full,
+}
+
+/// What a plan measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// The paper's: training environments 0 and 1, shared demonstrations,
+    /// every run scored in the one unseen environment 3, CCIL's graph
+    /// selected there, and the paper's ablations (Table 2, Fig. 5).
+    #[default]
+    Paper,
+    /// A panel of unseen environments ([`DEFAULT_PANEL`] unless told),
+    /// every run scored in each of them with the same evaluation seeds (so
+    /// methods compare paired, environment by environment); distinct
+    /// demonstrations per training environment; CCIL's graph selected in
+    /// each environment it is scored in; and the study over the number of
+    /// training environments ([`train_envs_study`]).
+    Panel,
+}
+
+impl Protocol {
+    /// Both protocols.
+    pub const ALL: [Protocol; 2] = [Protocol::Paper, Protocol::Panel];
+
+    /// The name on the command line: `paper` or `panel`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Paper => "paper",
+            Protocol::Panel => "panel",
+        }
+    }
+}
+
+impl fmt::Display for Protocol {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Protocol {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Protocol::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("unknown protocol {s:?} (paper or panel)"))
+    }
+}
+
+/// The panel protocol's default unseen environments: the 20 environments
+/// 2 to 21.
+pub const DEFAULT_PANEL: std::ops::RangeInclusive<u32> = 2..=21;
+
+/// Why a plan's options are refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum PlanError {
+    /// A panel with no environment.
+    #[error("the panel has no environment")]
+    EmptyPanel,
+    /// A panel environment that is one of the paper's training mixings.
+    #[error("panel environment {0} is a training mixing (environments 0 and 1); panel environments start at 2")]
+    PanelEnvBelowTwo(u32),
+    /// A panel environment listed twice.
+    #[error("panel environment {0} is listed twice")]
+    DuplicatePanelEnv(u32),
+    /// Fewer than two or more than [`MAX_TRAIN_ENVS`] training
+    /// environments.
+    #[error(
+        "{0} training environments: the panel protocol trains on 2 to {MAX_TRAIN_ENVS} (the paper's two, then more)"
+    )]
+    TrainEnvs(usize),
+    /// Panel options given to the paper's protocol.
+    #[error("{0} belongs to the panel protocol; the paper's protocol has its fixed environments 0, 1 and 3")]
+    NotPanel(&'static str),
 }
 
 /// The numbers a [`Profile`] fixes.
@@ -43,6 +122,13 @@ pub struct ProfileSettings {
     pub ablation_latent_dims: Vec<usize>,
     /// Fig. 5 (right): count-rule thresholds T tried.
     pub ablation_thresholds: Vec<usize>,
+    /// Panel protocol: evaluation episodes per panel environment (and per
+    /// training environment), chosen so that the full plan stays within
+    /// its CPU budget (`docs/reproduce.md`).
+    pub panel_episodes: usize,
+    /// Panel protocol: the numbers of training environments of the study
+    /// over them ([`train_envs_study`]).
+    pub train_env_counts: Vec<usize>,
 }
 
 /// The tasks of the paper.
@@ -65,6 +151,8 @@ impl Profile {
                 ablation_trajectories: 5,
                 ablation_latent_dims: vec![4, 8],
                 ablation_thresholds: vec![1, 2, 3],
+                panel_episodes: 10,
+                train_env_counts: vec![2, 5],
             },
             Profile::Full => ProfileSettings {
                 trajectories: vec![
@@ -79,6 +167,8 @@ impl Profile {
                 ablation_trajectories: 5,
                 ablation_latent_dims: vec![4, 5, 6, 7, 8, 10, 12],
                 ablation_thresholds: vec![1, 2, 3, 4, 5],
+                panel_episodes: 30,
+                train_env_counts: vec![2, 3, 5, 10],
             },
         }
     }
@@ -212,19 +302,98 @@ pub fn ablation_jobs(task: Task, ns: &[usize], settings: &ProfileSettings) -> Ve
     jobs
 }
 
+/// The training environments of a panel plan with `k` of them: the
+/// paper's 0 and 1, then the `k - 2` smallest indices from 2 up that are
+/// not in `panel` (their mixings are drawn like the unseen ones'). Refuses
+/// `k` outside 2..=[`MAX_TRAIN_ENVS`].
+pub fn extra_train_envs(panel: &[u32], k: usize) -> Result<Vec<u32>, PlanError> {
+    if !(2..=MAX_TRAIN_ENVS).contains(&k) {
+        return Err(PlanError::TrainEnvs(k));
+    }
+    let mut envs = vec![0, 1];
+    envs.extend((2..=u32::MAX).filter(|e| !panel.contains(e)).take(k - 2));
+    Ok(envs)
+}
+
+/// Checks a panel: not empty, every environment from 2 up, none twice.
+fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
+    if panel.is_empty() {
+        return Err(PlanError::EmptyPanel);
+    }
+    for (i, &e) in panel.iter().enumerate() {
+        if e < 2 {
+            return Err(PlanError::PanelEnvBelowTwo(e));
+        }
+        if panel[..i].contains(&e) {
+            return Err(PlanError::DuplicatePanelEnv(e));
+        }
+    }
+    Ok(())
+}
+
+/// The study over the number of training environments (panel protocol):
+/// BC and IBC (those of `methods`) on CartPole and Acrobot at
+/// `settings.ablation_trajectories` trajectories per environment, trained
+/// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
+/// and scored on `panel`, for every seed. Study `train-envs`, labels
+/// `<method>/train-envs-K`; the point at the plan's own K is the main
+/// series' run (same [`Job::run_hash`]). Other tasks have none.
+pub fn train_envs_study(
+    task: Task,
+    methods: &[Method],
+    panel: &[u32],
+    settings: &ProfileSettings,
+) -> Result<Vec<Job>, PlanError> {
+    if !matches!(task, Task::CartPole | Task::Acrobot) {
+        return Ok(Vec::new());
+    }
+    let mut jobs = Vec::new();
+    for method in [Method::Bc, Method::Ibc].into_iter().filter(|m| methods.contains(m)) {
+        let config = method_config(method, settings.updates);
+        for &k in &settings.train_env_counts {
+            let env = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
+            for &seed in &settings.seeds {
+                let mut job = Job::learner_in(
+                    env.clone(),
+                    &format!("{}/train-envs-{k}", method.name()),
+                    config.clone(),
+                    false,
+                    settings.ablation_trajectories,
+                    seed,
+                    settings.panel_episodes,
+                );
+                job.study = Some(Study {
+                    name: TRAIN_ENVS_STUDY.into(),
+                    parameter: "training environments (K)".into(),
+                    value: k as f64,
+                });
+                jobs.push(job);
+            }
+        }
+    }
+    Ok(jobs)
+}
+
+/// The name of the study over the number of training environments.
+pub const TRAIN_ENVS_STUDY: &str = "train-envs";
+
 /// Which part of the plan to build.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanOptions {
     /// The profile.
     pub profile: Profile,
+    /// The protocol.
+    pub protocol: Protocol,
     /// Tasks (default [`TASKS`]).
     pub tasks: Vec<Task>,
     /// Methods besides the oracle (default [`Method::ALL`]).
     pub methods: Vec<Method>,
     /// Include the oracle line (BC on the plain task).
     pub oracle: bool,
-    /// Include the ablation studies ([`ablation_jobs`]; only when
-    /// `methods` has IBC).
+    /// Include the studies: the paper's ablations ([`ablation_jobs`]; only
+    /// when `methods` has IBC) in the paper's protocol, the study over the
+    /// number of training environments ([`train_envs_study`]) in the
+    /// panel's.
     pub ablations: bool,
     /// Replaces the profile's seeds.
     pub seeds: Option<Vec<u64>>,
@@ -232,15 +401,23 @@ pub struct PlanOptions {
     pub trajectories: Option<Vec<usize>>,
     /// Replaces the profile's Adam updates.
     pub updates: Option<usize>,
-    /// Replaces the profile's evaluation episodes (learners and references).
+    /// Replaces the profile's evaluation episodes (learners and
+    /// references; in the panel protocol, per panel environment).
     pub eval_episodes: Option<usize>,
+    /// Panel protocol: the unseen environments (default
+    /// [`DEFAULT_PANEL`]).
+    pub panel: Option<Vec<u32>>,
+    /// Panel protocol: the number of training environments of the main
+    /// series (default 2, the paper's).
+    pub train_envs: Option<usize>,
 }
 
 impl PlanOptions {
-    /// Everything of `profile`.
+    /// Everything of `profile` in the paper's protocol.
     pub fn new(profile: Profile) -> Self {
         Self {
             profile,
+            protocol: Protocol::Paper,
             tasks: TASKS.to_vec(),
             methods: Method::ALL.to_vec(),
             oracle: true,
@@ -249,29 +426,74 @@ impl PlanOptions {
             trajectories: None,
             updates: None,
             eval_episodes: None,
+            panel: None,
+            train_envs: None,
+        }
+    }
+
+    /// Everything of `profile` in `protocol`.
+    pub fn with_protocol(profile: Profile, protocol: Protocol) -> Self {
+        Self {
+            protocol,
+            ..Self::new(profile)
+        }
+    }
+
+    /// The profile's settings with the options' replacements.
+    fn settings(&self) -> ProfileSettings {
+        let mut settings = self.profile.settings();
+        if let Some(seeds) = &self.seeds {
+            settings.seeds = seeds.clone();
+        }
+        if let Some(ns) = &self.trajectories {
+            for (_, task_ns) in &mut settings.trajectories {
+                *task_ns = ns.clone();
+            }
+        }
+        if self.updates.is_some() {
+            settings.updates = self.updates;
+        }
+        if let Some(k) = self.eval_episodes {
+            settings.eval_episodes = k;
+            settings.reference_episodes = k;
+            settings.panel_episodes = k;
+        }
+        settings
+    }
+
+    /// The panel and the training environments of the main series, after
+    /// the checks ([`PlanError`]); `None` in the paper's protocol (which
+    /// refuses panel options).
+    fn panel_envs(&self) -> Result<Option<(Vec<u32>, Vec<u32>)>, PlanError> {
+        match self.protocol {
+            Protocol::Paper => {
+                if self.panel.is_some() {
+                    return Err(PlanError::NotPanel("a panel"));
+                }
+                if self.train_envs.is_some() {
+                    return Err(PlanError::NotPanel("a number of training environments"));
+                }
+                Ok(None)
+            }
+            Protocol::Panel => {
+                let panel = self.panel.clone().unwrap_or_else(|| DEFAULT_PANEL.collect());
+                check_panel(&panel)?;
+                let train = extra_train_envs(&panel, self.train_envs.unwrap_or(2))?;
+                Ok(Some((panel, train)))
+            }
         }
     }
 }
 
 /// The jobs of a plan: per task, the expert and random references, then
-/// every main series for every N and seed, then the ablations.
-pub fn plan(options: &PlanOptions) -> Vec<Job> {
-    let mut settings = options.profile.settings();
-    if let Some(seeds) = &options.seeds {
-        settings.seeds = seeds.clone();
-    }
-    if let Some(ns) = &options.trajectories {
-        for (_, task_ns) in &mut settings.trajectories {
-            *task_ns = ns.clone();
-        }
-    }
-    if options.updates.is_some() {
-        settings.updates = options.updates;
-    }
-    if let Some(k) = options.eval_episodes {
-        settings.eval_episodes = k;
-        settings.reference_episodes = k;
-    }
+/// every main series for every N and seed, then the studies. In the panel
+/// protocol the learners train on the panel's training environments and
+/// are scored on the panel ([`EnvSettings::panel`]); the references and the
+/// oracle, which act on the plain task, are the paper protocol's jobs.
+/// Refuses inconsistent panel options ([`PlanError`]).
+pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
+    let settings = options.settings();
+    let panel = options.panel_envs()?;
     let mut jobs = Vec::new();
     for &task in &options.tasks {
         let ns: &[usize] = settings
@@ -287,26 +509,38 @@ pub fn plan(options: &PlanOptions) -> Vec<Job> {
             if plain && !options.oracle {
                 continue;
             }
+            let (env, episodes) = match (&panel, plain) {
+                (Some((unseen, train)), false) => (
+                    EnvSettings::panel(task, train.clone(), unseen.clone()),
+                    settings.panel_episodes,
+                ),
+                _ => (EnvSettings::paper(task), settings.eval_episodes),
+            };
             for &n in ns {
                 for &seed in &settings.seeds {
-                    jobs.push(Job::learner(
-                        task,
+                    jobs.push(Job::learner_in(
+                        env.clone(),
                         &label,
                         config.clone(),
                         plain,
                         n,
                         seed,
-                        settings.eval_episodes,
+                        episodes,
                     ));
                 }
             }
         }
-        // The ablations are IBC's: only when IBC is among the methods.
-        if options.ablations && options.methods.contains(&Method::Ibc) {
-            jobs.extend(ablation_jobs(task, ns, &settings));
+        if !options.ablations {
+            continue;
+        }
+        match &panel {
+            // The ablations are IBC's: only when IBC is among the methods.
+            None if options.methods.contains(&Method::Ibc) => jobs.extend(ablation_jobs(task, ns, &settings)),
+            None => {}
+            Some((unseen, _)) => jobs.extend(train_envs_study(task, &options.methods, unseen, &settings)?),
         }
     }
-    jobs
+    Ok(jobs)
 }
 
 #[cfg(test)]

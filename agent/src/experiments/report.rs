@@ -14,9 +14,13 @@ use std::path::{Path, PathBuf};
 
 use ibc_envs::Task;
 
-use super::aggregate::{Point, SeriesKey, main_labels, reference, series, studies, study_labels, tasks_of};
+use super::aggregate::{
+    PanelStat, Point, SeriesKey, is_panel, main_labels, panel_series, reference, references, series, studies,
+    study_labels, tasks_of,
+};
 use super::{EnvRole, JobPolicy, JobRecord, ReproduceError, figures};
 use crate::atomic::write_atomic;
+use crate::policy::{References, SOLVED_SHARE_AT};
 
 /// The paper's expert and random scores (its Table 1, listed in
 /// `docs/reproduce.md`), for comparison in summary.md: `(task, expert, random)`.
@@ -143,6 +147,60 @@ fn main_table(md: &mut String, records: &[JobRecord], task: Task, refs: Option<(
     md.push('\n');
 }
 
+fn fmt_share(p: Option<Point>) -> String {
+    p.map(|p| format!("{:.2} ± {:.2}", p.mean, p.std)).unwrap_or_default()
+}
+
+/// The environment of the paper's protocol, shown beside the panel
+/// columns when the panel has it.
+const PAPER_UNSEEN_ENV: u32 = 3;
+
+/// The main series of `task` scored on a panel: one row per label and N,
+/// with the panel mean, the worst environment, the share solved and the
+/// paper's environment 3 (when in the panel), each mean ± std over seeds.
+fn panel_table(md: &mut String, records: &[JobRecord], task: Task, refs: Option<&References>) {
+    let _ = writeln!(
+        md,
+        "| method | N | runs | plain task | training envs | panel mean | worst env | share >= {SOLVED_SHARE_AT} | env {PAPER_UNSEEN_ENV} | normalized (panel mean) |"
+    );
+    md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    for label in main_labels(records, task) {
+        let key = |role| SeriesKey {
+            task,
+            label: &label,
+            role,
+            study: None,
+        };
+        let plain = series(records, &key(EnvRole::Plain));
+        let training = series(records, &key(EnvRole::Training));
+        let stat = |stat| panel_series(records, &key(EnvRole::Unseen), stat, refs);
+        let (mean, worst, share, env3) = (
+            stat(PanelStat::Mean),
+            stat(PanelStat::Worst),
+            stat(PanelStat::SolvedShare),
+            stat(PanelStat::Env(PAPER_UNSEEN_ENV)),
+        );
+        let xs: BTreeSet<u64> = plain.iter().chain(&training).chain(&mean).map(|p| p.x as u64).collect();
+        for x in xs {
+            let x = x as f64;
+            let (p, t, m) = (cell(&plain, x), cell(&training, x), cell(&mean, x));
+            let runs = p.or(t).or(m).map(|p| p.runs).unwrap_or(0);
+            let norm = fmt_norm(m.or(p), refs.map(|r| (r.expert, r.random)));
+            let _ = writeln!(
+                md,
+                "| {label} | {x} | {runs} | {} | {} | {} | {} | {} | {} | {norm} |",
+                fmt_point(p),
+                fmt_point(t),
+                fmt_point(m),
+                fmt_point(cell(&worst, x)),
+                fmt_share(cell(&share, x)),
+                fmt_point(cell(&env3, x)),
+            );
+        }
+    }
+    md.push('\n');
+}
+
 /// The ablation study `name` of `task` (its parameter `parameter`): one
 /// row per variant and value.
 fn study_table(
@@ -153,8 +211,18 @@ fn study_table(
     refs: Option<(f64, f64)>,
 ) {
     let _ = writeln!(md, "### {name} ({})\n", task.id());
-    let _ = writeln!(md, "| variant | {parameter} | runs | unseen env | normalized |");
-    md.push_str("|---|---:|---:|---:|---:|\n");
+    let panel = is_panel(records, task);
+    if panel {
+        let _ = writeln!(
+            md,
+            "| variant | {parameter} | runs | panel mean | worst env | normalized |"
+        );
+        md.push_str("|---|---:|---:|---:|---:|---:|\n");
+    } else {
+        let _ = writeln!(md, "| variant | {parameter} | runs | unseen env | normalized |");
+        md.push_str("|---|---:|---:|---:|---:|\n");
+    }
+    let panel_refs = refs.and_then(|(e, r)| References::new(e, r, "the sweep"));
     for label in study_labels(records, task, name) {
         let key = SeriesKey {
             task,
@@ -162,15 +230,15 @@ fn study_table(
             role: EnvRole::Unseen,
             study: Some(name),
         };
+        let worst = panel_series(records, &key, PanelStat::Worst, panel_refs.as_ref());
         for p in series(records, &key) {
-            let _ = writeln!(
-                md,
-                "| {label} | {} | {} | {} | {} |",
-                p.x,
-                p.runs,
-                fmt_point(Some(p)),
-                fmt_norm(Some(p), refs)
-            );
+            let (x, runs, point, norm) = (p.x, p.runs, fmt_point(Some(p)), fmt_norm(Some(p), refs));
+            if panel {
+                let w = fmt_point(cell(&worst, x));
+                let _ = writeln!(md, "| {label} | {x} | {runs} | {point} | {w} | {norm} |");
+            } else {
+                let _ = writeln!(md, "| {label} | {x} | {runs} | {point} | {norm} |");
+            }
         }
     }
     md.push('\n');
@@ -221,7 +289,17 @@ pub fn summary_markdown(
             fmt(random),
             fmt(paper.map(|p| p.2))
         );
-        main_table(&mut md, records, task, refs);
+        if is_panel(records, task) {
+            let _ = writeln!(
+                md,
+                "Scored on a panel of unseen environments: a run's panel mean is the mean over the panel of its \
+                 environments' mean returns, its worst env the lowest of them, its share the fraction of the \
+                 panel at or above {SOLVED_SHARE_AT} normalized score; each cell is the mean ± std over seeds.\n"
+            );
+            panel_table(&mut md, records, task, references(records, task).as_ref());
+        } else {
+            main_table(&mut md, records, task, refs);
+        }
         for (name, parameter) in studies(records, task) {
             study_table(&mut md, records, task, (&name, &parameter), refs);
         }

@@ -9,14 +9,18 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use super::{
-    EnvRole, EnvScore, Job, JobOutcome, JobPolicy, JobRecord, ReproduceError, Timings, cache, demo_seed, hash,
+    EnvRole, EnvScore, Job, JobOutcome, JobPolicy, JobRecord, ReproduceError, Timings, cache, demo_seed,
+    distinct_demo_seed, hash,
 };
 use crate::data::Demonstrations;
+use crate::data::LearnError;
 use crate::data::{Dataset, DemoMode};
 use crate::experts::shipped;
-use crate::methods::{Trained, demonstrations, train_with_progress};
+use crate::methods::ccil::{self, CcilConfig, GraphSelection};
+use crate::methods::{MethodConfig, Trained, demonstrations, train_with_progress};
 use crate::policy::RandomPolicy;
 use crate::policy::{EVAL_SEED, EvalSummary, evaluate, evaluate_parallel};
+use crate::policy::{LearnedPolicy, PolicyCheckpoint, PolicyInput};
 use crate::progress::{Progress, Silent};
 
 /// How to run a sweep.
@@ -52,7 +56,7 @@ pub struct SweepReport {
 
 /// The key of one set of shared demonstrations: everything they depend on.
 fn demo_key(job: &Job, plain: bool) -> Result<String, ReproduceError> {
-    let env = serde_json::to_value((&job.env.family, &job.env.train_envs))
+    let env = serde_json::to_value((&job.env.family, &job.env.train_envs, job.env.demos))
         .map_err(|e| ReproduceError::Output(e.to_string()))?;
     Ok(format!(
         "{:?}/{}/{}/{}",
@@ -83,16 +87,35 @@ fn generate(request: &DemoRequest) -> Result<Vec<Dataset>, ReproduceError> {
     let job = &request.job;
     let fail = |e: &dyn std::fmt::Display| failed(job, "demonstrations", e);
     let mut expert = shipped::load(job.task).map_err(|e| fail(&e))?.policy();
-    let indices: &[u32] = if request.plain { &[] } else { &job.env.train_envs };
-    demonstrations(
-        &job.env.family,
-        indices,
-        request.episodes,
-        demo_seed(job.seed),
-        DemoMode::Shared,
-        &mut expert,
-    )
-    .map_err(|e| fail(&e))
+    if request.plain || job.env.demos == DemoMode::Shared {
+        let indices: &[u32] = if request.plain { &[] } else { &job.env.train_envs };
+        return demonstrations(
+            &job.env.family,
+            indices,
+            request.episodes,
+            demo_seed(job.seed),
+            DemoMode::Shared,
+            &mut expert,
+        )
+        .map_err(|e| fail(&e));
+    }
+    // Distinct: each environment its own block of seeds, so that N's
+    // episodes are a prefix of any larger N's.
+    let mut datasets = Vec::with_capacity(job.env.train_envs.len());
+    for (position, &e) in job.env.train_envs.iter().enumerate() {
+        let seed = distinct_demo_seed(job.seed, position);
+        let one = demonstrations(
+            &job.env.family,
+            &[e],
+            request.episodes,
+            seed,
+            DemoMode::Shared,
+            &mut expert,
+        )
+        .map_err(|e| fail(&e))?;
+        datasets.extend(one);
+    }
+    Ok(datasets)
 }
 
 fn score(env_index: Option<u32>, role: EnvRole, summary: &EvalSummary) -> EnvScore {
@@ -102,6 +125,7 @@ fn score(env_index: Option<u32>, role: EnvRole, summary: &EvalSummary) -> EnvSco
         mean: summary.mean,
         std: summary.std,
         returns: summary.returns(),
+        graph: None,
     }
 }
 
@@ -151,11 +175,6 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
             } else {
                 job.env.train_envs.first().copied()
             };
-            let selection = if *plain { None } else { job.env.selection_env };
-            let Trained { checkpoint, report } =
-                train_with_progress(&demos, config, Some(&env), selection, command, &Silent).map_err(|e| fail(&e))?;
-            let train_seconds = start.elapsed().as_secs_f64();
-            let start = Instant::now();
             let targets: Vec<(Option<u32>, EnvRole)> = if *plain {
                 vec![(None, EnvRole::Plain)]
             } else {
@@ -163,12 +182,32 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
                 let unseen = job.env.unseen_envs.iter().map(|&e| (Some(e), EnvRole::Unseen));
                 training.chain(unseen).collect()
             };
-            let policy = checkpoint.policy();
+            // Selecting in every scored environment: the first one's
+            // selection is the training run's own.
+            let per_env = !*plain && job.env.select_in_eval_env;
+            let selection = match (*plain, per_env) {
+                (true, _) => None,
+                (false, true) => targets.first().and_then(|t| t.0),
+                (false, false) => job.env.selection_env,
+            };
+            let Trained { checkpoint, report } =
+                train_with_progress(&demos, config, Some(&env), selection, command, &Silent).map_err(|e| fail(&e))?;
+            let train_seconds = start.elapsed().as_secs_f64();
+            let start = Instant::now();
             let mut scores = Vec::with_capacity(targets.len());
             for (e, role) in targets {
                 let spec = checkpoint.env_spec(e).unwrap_or_else(|| env.clone());
+                let (policy, graph) = match config {
+                    MethodConfig::Ccil(c) if per_env => {
+                        selected_in(&checkpoint, c, &spec, selection == e).map_err(|e| fail(&e))?
+                    }
+                    _ => (checkpoint.policy(), None),
+                };
                 let summary = evaluate_parallel(&spec, &policy, episodes, EVAL_SEED).map_err(|e| fail(&e))?;
-                scores.push(score(e, role, &summary));
+                scores.push(EnvScore {
+                    graph,
+                    ..score(e, role, &summary)
+                });
             }
             Ok(JobOutcome {
                 scores,
@@ -181,6 +220,30 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
             })
         }
     }
+}
+
+/// CCIL's policy for environment `spec` when it selects in every
+/// environment it is scored in: the training run's graph when `spec` is
+/// where that run selected (`trained_here`), else a new selection in
+/// `spec` with the same budget, seeds and network; with the graph.
+fn selected_in(
+    checkpoint: &PolicyCheckpoint,
+    config: &CcilConfig,
+    spec: &EnvSpec,
+    trained_here: bool,
+) -> Result<(LearnedPolicy, Option<Vec<bool>>), LearnError> {
+    let GraphSelection::PolicyExecution(pe) = &config.selection else {
+        return Ok((checkpoint.policy(), None));
+    };
+    let graph = match (&checkpoint.input, trained_here) {
+        (PolicyInput::Graph { mask }, true) => mask.clone(),
+        _ => ccil::select_graph(&checkpoint.net, checkpoint.obs_dim, pe, spec, config.bc.seed, &Silent)?.graph,
+    };
+    let input = PolicyInput::Graph { mask: graph.clone() };
+    Ok((
+        LearnedPolicy::new(checkpoint.net.clone(), input, checkpoint.obs_dim),
+        Some(graph),
+    ))
 }
 
 /// Every job validated with its hash, in plan order, each hash once.
@@ -494,12 +557,74 @@ mod tests {
     use crate::policy::Method;
     use ibc_envs::Task;
 
+    /// Distinct demonstrations: each training environment its own
+    /// episodes (different true-state rows), environment p's being the
+    /// shared rollout of seed `distinct_demo_seed(s, p)`; shared ones: the
+    /// same true-state rows in every environment.
+    #[test]
+    fn distinct_demonstrations_differ_per_environment_and_shared_ones_do_not() {
+        use crate::experiments::EnvSettings;
+        let true_rows = |datasets: &[Dataset], env: u32| -> Vec<f32> {
+            let refs: Vec<&Dataset> = datasets.iter().collect();
+            let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+            let d = demos.dim();
+            let rows = demos.rows_of_env(env);
+            assert!(!rows.is_empty());
+            rows.iter()
+                .flat_map(|&r| demos.observations()[r as usize * d..r as usize * d + 4].to_vec())
+                .collect()
+        };
+        let shared = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 2, 1, 1);
+        let request = |job: &Job| DemoRequest {
+            job: job.clone(),
+            plain: false,
+            episodes: 2,
+        };
+        let s = generate(&request(&shared)).unwrap();
+        assert_eq!(true_rows(&s, 0), true_rows(&s, 1));
+        let mut distinct = shared.clone();
+        distinct.env = EnvSettings::panel(Task::CartPole, vec![0, 1, 22], vec![2, 3]);
+        let d = generate(&request(&distinct)).unwrap();
+        assert_eq!(d.len(), 3);
+        assert_ne!(true_rows(&d, 0), true_rows(&d, 1));
+        assert_ne!(true_rows(&d, 1), true_rows(&d, 22));
+        assert_ne!(true_rows(&d, 0), true_rows(&s, 0));
+        // Environment 1's episodes are the shared rollout of its own seed.
+        let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+        let alone = demonstrations(
+            &distinct.env.family,
+            &[1],
+            2,
+            distinct_demo_seed(1, 1),
+            DemoMode::Shared,
+            &mut expert,
+        )
+        .unwrap();
+        assert_eq!(alone[0].episodes(), d[1].episodes());
+        // The shared mode is the paper's rollout of demo_seed(s): unchanged.
+        let paper = demonstrations(
+            &shared.env.family,
+            &[0, 1],
+            2,
+            demo_seed(1),
+            DemoMode::Shared,
+            &mut expert,
+        )
+        .unwrap();
+        assert_eq!(paper.len(), s.len());
+        for (a, b) in paper.iter().zip(&s) {
+            assert_eq!(a.episodes(), b.episodes());
+        }
+    }
+
     /// A job's demonstrations are the first N of a rollout of any larger
     /// N, so its result does not depend on which other jobs share them.
     #[test]
     fn demonstrations_of_n_are_a_prefix_of_any_larger_rollout() {
         let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 2, 1, 1);
-        for plain in [false, true] {
+        let mut distinct = job.clone();
+        distinct.env = crate::experiments::EnvSettings::panel(Task::CartPole, vec![0, 1], vec![2]);
+        for (job, plain) in [(&job, false), (&job, true), (&distinct, false)] {
             let demos = |episodes| {
                 let datasets = generate(&DemoRequest {
                     job: job.clone(),

@@ -186,16 +186,23 @@ impl PanelSummary {
         references: Option<References>,
         threshold: f64,
     ) -> Result<Self, PanelError> {
+        let means: Vec<(u32, f64)> = envs.iter().map(|&(e, s)| (e, s.mean)).collect();
+        Self::from_means(&means, references, threshold)
+    }
+
+    /// [`PanelSummary::new`] from each environment's mean return
+    /// (environment index, mean), as a sweep's job records hold them.
+    pub fn from_means(envs: &[(u32, f64)], references: Option<References>, threshold: f64) -> Result<Self, PanelError> {
         let indices: Vec<u32> = envs.iter().map(|&(e, _)| e).collect();
         if let Some(e) = first_duplicate(&indices) {
             return Err(PanelError::Duplicate(e));
         }
         let envs: Vec<PanelEnv> = envs
             .iter()
-            .map(|&(env_index, s)| PanelEnv {
+            .map(|&(env_index, mean)| PanelEnv {
                 env_index,
-                mean: s.mean,
-                normalized: references.as_ref().map(|r| r.normalize(s.mean)),
+                mean,
+                normalized: references.as_ref().map(|r| r.normalize(mean)),
             })
             .collect();
         let worst = worst(&envs).ok_or(PanelError::Empty)?;

@@ -46,9 +46,9 @@ pub struct EvalArgs {
 /// The environments of `--env-index`, as [`ibc_agent::policy::parse_env_list`]
 /// reads them.
 #[derive(Debug, Clone)]
-pub struct EnvList(Vec<u32>);
+pub struct EnvList(pub(crate) Vec<u32>);
 
-fn parse_env_list(s: &str) -> Result<EnvList, String> {
+pub(crate) fn parse_env_list(s: &str) -> Result<EnvList, String> {
     ibc_agent::policy::parse_env_list(s)
         .map(EnvList)
         .map_err(|e| e.to_string())

@@ -7,12 +7,13 @@ use clap::Args;
 use ibc_agent::envs::Task;
 use ibc_agent::experiments::report::{Outputs, write_outputs, write_partial_outputs};
 use ibc_agent::experiments::{
-    DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, SweepOptions, SweepReport, TASKS, cached_part, plan,
-    run_sweep_with_progress,
+    DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, Protocol, SweepOptions, SweepReport, TASKS, cached_part,
+    plan, run_sweep_with_progress,
 };
 use ibc_agent::policy::Method;
 
 use crate::bars::CountBar;
+use crate::eval_cmd::{EnvList, parse_env_list};
 use crate::{CliError, command_line, parse_task, read_json_file};
 
 /// Arguments of `ibc reproduce`.
@@ -26,6 +27,23 @@ pub struct ReproduceArgs {
     /// methods' default configurations, 100 evaluation episodes.
     #[arg(long)]
     full: bool,
+    /// What the plan measures: `paper` (training environments 0 and 1,
+    /// the unseen environment 3, shared demonstrations, the paper's
+    /// ablations) or `panel` (every run scored on a panel of unseen
+    /// environments, distinct demonstrations, CCIL's selection in each
+    /// scored environment, the study over the number of training
+    /// environments).
+    #[arg(long, value_name = "P", default_value = "paper")]
+    protocol: Protocol,
+    /// Panel protocol: the unseen environments, indices and inclusive
+    /// ranges, comma-separated, each 2 or above [default: 2..21].
+    #[arg(long, value_name = "LIST", value_parser = parse_env_list)]
+    panel: Option<EnvList>,
+    /// Panel protocol: training environments of the main series, 2 to 16:
+    /// the paper's 0 and 1, then the smallest indices from 2 up outside
+    /// the panel [default: 2].
+    #[arg(long, value_name = "K")]
+    train_envs: Option<usize>,
     /// Tasks, comma-separated [default: cartpole,acrobot,lunarlander].
     #[arg(long, value_name = "T,...", value_delimiter = ',', value_parser = parse_task)]
     tasks: Vec<Task>,
@@ -96,7 +114,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
     if let Some(path) = &args.job {
         return run_one_job(path, &sweep, args.quiet);
     }
-    let jobs = plan(&options);
+    let jobs = plan(&options).map_err(|e| CliError::Usage(e.to_string()))?;
     if args.plan {
         return print_plan(&jobs);
     }
@@ -104,9 +122,10 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
         return write_cached(&jobs, &args.out);
     }
     eprintln!(
-        "{} jobs ({:?} profile) into {}",
+        "{} jobs ({:?} profile, {} protocol) into {}",
         jobs.len(),
         options.profile,
+        options.protocol,
         args.out.display()
     );
     let report = sweep_with_bar(&jobs, &sweep, args.quiet)?;
@@ -129,7 +148,10 @@ pub fn run(args: &ReproduceArgs) -> Result<(), CliError> {
 /// The plan the arguments ask for, after the checks every job makes
 /// (checked once before planning, so --plan lists only jobs that can run).
 fn plan_options(args: &ReproduceArgs) -> Result<PlanOptions, CliError> {
-    let mut options = PlanOptions::new(if args.full { Profile::Full } else { Profile::Quick });
+    let profile = if args.full { Profile::Full } else { Profile::Quick };
+    let mut options = PlanOptions::with_protocol(profile, args.protocol);
+    options.panel = args.panel.as_ref().map(|EnvList(list)| list.clone());
+    options.train_envs = args.train_envs;
     if !args.tasks.is_empty() {
         options.tasks = args.tasks.clone();
     }

@@ -1,0 +1,388 @@
+//! The panel protocol of `ibc reproduce`: its plan (panel, training
+//! environments, distinct demonstrations, the study over the number of
+//! training environments) and its checks, the paper protocol's plan left as
+//! it was, a CI-sized panel sweep (every run scored in every panel
+//! environment, CCIL selecting in each, the same per-environment scores
+//! whatever the thread count), and the summary and figures it writes.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use ibc_agent::data::DemoMode;
+use ibc_agent::envs::Task;
+use ibc_agent::experiments::aggregate::{self, PanelStat};
+use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
+use ibc_agent::experiments::report::write_outputs;
+use ibc_agent::experiments::{
+    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, Job, JobOutcome, JobPolicy, JobRecord, MAX_TRAIN_ENVS, PlanError,
+    PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs,
+    method_config, plan, run_sweep,
+};
+use ibc_agent::policy::{Method, SOLVED_SHARE_AT};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ibc-panel-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The paper protocol's plans, digested without the two fingerprints
+/// (`expert`, `dynamics`: the shipped expert files and the simulated
+/// worlds, which change legitimately with a retrained expert or a physics
+/// change): every job's canonical JSON in plan order, FNV-1a 64.
+fn paper_plan_digest(profile: Profile) -> String {
+    let jobs = plan(&PlanOptions::new(profile)).unwrap();
+    let mut text = String::new();
+    for job in &jobs {
+        let mut value = job.to_value().unwrap();
+        let object = value.as_object_mut().unwrap();
+        object.remove("expert");
+        object.remove("dynamics");
+        text.push_str(&canonical_json(&value));
+        text.push('\n');
+    }
+    format!("{:016x} {}", fnv1a64(text.as_bytes()), jobs.len())
+}
+
+#[test]
+fn the_paper_protocol_plan_is_unchanged() {
+    // Recorded from the plans as they were before the panel protocol
+    // existed (main at 8900961, whose `ibc reproduce --plan` output the
+    // panel protocol's build reproduces byte for byte): the paper's jobs,
+    // their order and every field but the two fingerprints.
+    assert_eq!(paper_plan_digest(Profile::Full), "7d002590132f21a1 1346");
+    assert_eq!(paper_plan_digest(Profile::Quick), "f3adf6e71da07b4f 110");
+    // The paper's jobs carry none of the panel protocol's fields.
+    for job in plan(&PlanOptions::new(Profile::Quick)).unwrap() {
+        let text = job.to_value().unwrap().to_string();
+        assert!(
+            !text.contains("demos") && !text.contains("select_in_eval_env"),
+            "{text}"
+        );
+    }
+}
+
+#[test]
+fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
+    let paper = plan(&PlanOptions::new(Profile::Quick)).unwrap();
+    let panel = plan(&PlanOptions::with_protocol(Profile::Quick, Protocol::Panel)).unwrap();
+    let settings = Profile::Quick.settings();
+    let default_panel: Vec<u32> = DEFAULT_PANEL.collect();
+    assert_eq!(default_panel.len(), 20);
+    for job in &panel {
+        match (&job.policy, &job.study) {
+            // References and the oracle act on the plain task: the paper's jobs.
+            (JobPolicy::Expert | JobPolicy::Random, _) | (JobPolicy::Learner { plain: true, .. }, _) => {
+                assert!(paper.contains(job), "{}", job.describe());
+            }
+            (JobPolicy::Learner { .. }, None) => {
+                assert_eq!(job.env, EnvSettings::panel(job.task, vec![0, 1], default_panel.clone()));
+                assert_eq!(job.env.demos, DemoMode::Distinct);
+                assert!(job.env.select_in_eval_env && job.env.selection_env.is_none());
+                assert_eq!(job.eval_episodes, settings.panel_episodes);
+                assert!(job.validate().is_ok());
+            }
+            (JobPolicy::Learner { .. }, Some(study)) => {
+                assert_eq!(study.name, TRAIN_ENVS_STUDY);
+                assert!(matches!(job.task, Task::CartPole | Task::Acrobot));
+                let k = study.value as usize;
+                assert_eq!(job.env.train_envs, extra_train_envs(&default_panel, k).unwrap());
+                assert_eq!(job.env.train_envs.len(), k);
+                assert!(job.env.train_envs.iter().all(|e| !default_panel.contains(e)));
+                assert_eq!(
+                    job.label,
+                    format!("{}/train-envs-{k}", job.label.split('/').next().unwrap())
+                );
+            }
+        }
+    }
+    // The main series: every method, N and seed of the profile.
+    for (task, ns) in &settings.trajectories {
+        for label in ["bc", "bc-irm", "ccil", "ibc"] {
+            let runs = panel
+                .iter()
+                .filter(|j| j.task == *task && j.label == label && j.study.is_none())
+                .count();
+            assert_eq!(runs, ns.len() * settings.seeds.len(), "{task:?} {label}");
+        }
+    }
+    // The study: BC and IBC, every count, every seed, CartPole and Acrobot.
+    let study = panel.iter().filter(|j| j.study.is_some()).count();
+    assert_eq!(study, 2 * 2 * settings.train_env_counts.len() * settings.seeds.len());
+    // Every job once.
+    let hashes: BTreeSet<String> = panel.iter().map(|j| j.hash().unwrap()).collect();
+    assert_eq!(hashes.len(), panel.len());
+    // The study's point at the main series' K is the main run (one run hash).
+    let main = panel
+        .iter()
+        .find(|j| j.task == Task::CartPole && j.label == "bc" && j.trajectories == 5 && j.seed == 0)
+        .unwrap();
+    let k2 = panel
+        .iter()
+        .find(|j| j.label == "bc/train-envs-2" && j.task == Task::CartPole && j.seed == 0);
+    assert_eq!(k2.unwrap().run_hash().unwrap(), main.run_hash().unwrap());
+}
+
+#[test]
+fn extra_training_environments_stay_out_of_the_panel() {
+    let panel: Vec<u32> = DEFAULT_PANEL.collect();
+    assert_eq!(extra_train_envs(&panel, 2).unwrap(), [0, 1]);
+    assert_eq!(extra_train_envs(&panel, 5).unwrap(), [0, 1, 22, 23, 24]);
+    assert_eq!(extra_train_envs(&[2, 4], 4).unwrap(), [0, 1, 3, 5]);
+    for k in [0, 1, MAX_TRAIN_ENVS + 1] {
+        assert_eq!(extra_train_envs(&panel, k), Err(PlanError::TrainEnvs(k)));
+    }
+}
+
+#[test]
+fn bad_panel_options_are_refused_before_any_work() {
+    let with = |f: &dyn Fn(&mut PlanOptions)| {
+        let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+        f(&mut options);
+        plan(&options)
+    };
+    assert_eq!(with(&|o| o.panel = Some(vec![])), Err(PlanError::EmptyPanel));
+    assert_eq!(
+        with(&|o| o.panel = Some(vec![2, 1, 3])),
+        Err(PlanError::PanelEnvBelowTwo(1))
+    );
+    assert_eq!(
+        with(&|o| o.panel = Some(vec![2, 3, 2])),
+        Err(PlanError::DuplicatePanelEnv(2))
+    );
+    assert_eq!(with(&|o| o.train_envs = Some(1)), Err(PlanError::TrainEnvs(1)));
+    assert_eq!(with(&|o| o.train_envs = Some(0)), Err(PlanError::TrainEnvs(0)));
+    assert!(with(&|o| o.train_envs = Some(3)).is_ok());
+    let mut paper = PlanOptions::new(Profile::Quick);
+    paper.panel = Some(vec![2, 3]);
+    assert!(matches!(plan(&paper), Err(PlanError::NotPanel(_))));
+    paper.panel = None;
+    paper.train_envs = Some(3);
+    assert!(matches!(plan(&paper), Err(PlanError::NotPanel(_))));
+    // A hand-made job whose training and unseen environments overlap.
+    let mut job = plan(&PlanOptions::with_protocol(Profile::Quick, Protocol::Panel))
+        .unwrap()
+        .into_iter()
+        .find(|j| j.label == "bc")
+        .unwrap();
+    job.env.unseen_envs.push(1);
+    let err = job.validate().unwrap_err().to_string();
+    assert!(err.contains("both a training and an unseen environment"), "{err}");
+}
+
+#[test]
+fn distinct_demonstration_seeds_never_overlap() {
+    // Each (seed, position) has its own block of 1,000 seeds above the
+    // shared demonstrations (100,000 + 1,000 s < 1,000,000) and the
+    // selection seeds (1,000,000 and up).
+    let mut starts = BTreeSet::new();
+    for seed in [0, 1, 2, 899] {
+        for position in 0..MAX_TRAIN_ENVS {
+            let s = distinct_demo_seed(seed, position);
+            assert!(s >= 10_000_000 && s + 1_000 <= 25_000_000);
+            assert!(starts.insert(s));
+        }
+    }
+    let sorted: Vec<u64> = starts.into_iter().collect();
+    assert!(sorted.windows(2).all(|w| w[1] - w[0] >= 1_000));
+}
+
+fn score(env_index: u32, role: EnvRole, mean: f64) -> EnvScore {
+    EnvScore {
+        env_index: Some(env_index),
+        role,
+        mean,
+        std: 0.0,
+        returns: vec![mean],
+        graph: None,
+    }
+}
+
+fn record(job: Job, scores: Vec<EnvScore>) -> JobRecord {
+    JobRecord {
+        hash: job.hash().unwrap(),
+        job,
+        outcome: JobOutcome {
+            scores,
+            train: serde_json::Value::Null,
+            timings: Timings {
+                train_seconds: 0.0,
+                eval_seconds: 0.0,
+            },
+            same_run_as: None,
+        },
+    }
+}
+
+#[test]
+fn panel_aggregates_match_hand_computed_values() {
+    // Expert 500, random 20: normalized 0.9 is a return of 452.
+    let reference = |policy, mean: f64| {
+        let job = Job::reference(Task::CartPole, policy, 1);
+        let mut r = record(job, vec![]);
+        r.outcome.scores = vec![EnvScore {
+            env_index: None,
+            ..score(0, EnvRole::Plain, mean)
+        }];
+        r
+    };
+    let panel = vec![2, 3, 4, 5];
+    let run = |seed, means: [f64; 4]| {
+        let env = EnvSettings::panel(Task::CartPole, vec![0, 1], panel.clone());
+        let job = Job::learner_in(env, "bc", method_config(Method::Bc, Some(1)), false, 5, seed, 1);
+        let mut scores = vec![score(0, EnvRole::Training, 500.0), score(1, EnvRole::Training, 500.0)];
+        scores.extend(panel.iter().zip(means).map(|(&e, m)| score(e, EnvRole::Unseen, m)));
+        record(job, scores)
+    };
+    let records = vec![
+        reference(JobPolicy::Expert, 500.0),
+        reference(JobPolicy::Random, 20.0),
+        run(0, [500.0, 100.0, 452.0, 300.0]),
+        run(1, [451.0, 200.0, 500.0, 500.0]),
+    ];
+    let refs = aggregate::references(&records, Task::CartPole).unwrap();
+    let one = |r: &JobRecord, stat| aggregate::panel_stat(r, stat, Some(&refs)).unwrap();
+    // Seed 0: mean 338, worst 100 (env 3), 2 of 4 at >= 452.
+    assert_eq!(one(&records[2], PanelStat::Mean), 338.0);
+    assert_eq!(one(&records[2], PanelStat::Worst), 100.0);
+    assert_eq!(one(&records[2], PanelStat::SolvedShare), 0.5);
+    assert_eq!(one(&records[2], PanelStat::Env(3)), 100.0);
+    assert_eq!(aggregate::panel_stat(&records[2], PanelStat::Env(9), Some(&refs)), None);
+    // Seed 1: 451 is just below 0.9 (0.8979...): 2 of 4.
+    assert_eq!(one(&records[3], PanelStat::SolvedShare), 0.5);
+    assert_eq!(one(&records[3], PanelStat::Mean), 412.75);
+    assert!(SOLVED_SHARE_AT == 0.9);
+    // Over seeds: mean ± std (ddof 0).
+    let key = aggregate::SeriesKey {
+        task: Task::CartPole,
+        label: "bc",
+        role: EnvRole::Unseen,
+        study: None,
+    };
+    let worst = aggregate::panel_series(&records, &key, PanelStat::Worst, Some(&refs));
+    assert_eq!(
+        (worst[0].x, worst[0].mean, worst[0].std, worst[0].runs),
+        (5.0, 150.0, 50.0, 2)
+    );
+    let mean = aggregate::series(&records, &key);
+    assert_eq!(mean[0].mean, (338.0 + 412.75) / 2.0);
+    assert_eq!(
+        aggregate::per_env_means(&records, Task::CartPole, "bc", 5),
+        [(2, 475.5), (3, 150.0), (4, 476.0), (5, 400.0)]
+    );
+    assert!(aggregate::is_panel(&records, Task::CartPole));
+}
+
+/// A CI-sized panel sweep: BC and CCIL on CartPole, N = 2, a panel of
+/// three environments; the same scores with 1 and 2 threads and the same
+/// per-environment scores as the paper protocol's job scored in one of
+/// them alone; CCIL's graph selected in every scored environment.
+#[test]
+fn a_panel_sweep_scores_each_environment_as_alone_and_writes_its_summary() {
+    let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+    options.tasks = vec![Task::CartPole];
+    options.methods = vec![Method::Bc, Method::Ccil];
+    options.oracle = false;
+    options.ablations = false;
+    options.seeds = Some(vec![0]);
+    options.trajectories = Some(vec![2]);
+    options.updates = Some(200);
+    options.eval_episodes = Some(3);
+    options.panel = Some(vec![3, 4, 7]);
+    let jobs = plan(&options).unwrap();
+    assert_eq!(jobs.len(), 4);
+    let run = |threads, name| {
+        let out = temp_dir(name);
+        let sweep = SweepOptions {
+            out: out.clone(),
+            threads: Some(threads),
+            command: "tests/panel.rs".into(),
+        };
+        (run_sweep(&jobs, &sweep).unwrap(), out)
+    };
+    let (one, out) = run(1, "t1");
+    let (two, out2) = run(2, "t2");
+    let returns = |r: &JobRecord| -> Vec<(Option<u32>, Vec<f64>)> {
+        r.outcome
+            .scores
+            .iter()
+            .map(|s| (s.env_index, s.returns.clone()))
+            .collect()
+    };
+    for (a, b) in one.records.iter().zip(&two.records) {
+        assert_eq!(returns(a), returns(b), "{}", a.job.describe());
+    }
+    for r in one
+        .records
+        .iter()
+        .filter(|r| r.job.label != "expert" && r.job.label != "random")
+    {
+        let roles: Vec<(Option<u32>, EnvRole)> = r.outcome.scores.iter().map(|s| (s.env_index, s.role)).collect();
+        assert_eq!(
+            roles,
+            [
+                (Some(0), EnvRole::Training),
+                (Some(1), EnvRole::Training),
+                (Some(3), EnvRole::Unseen),
+                (Some(4), EnvRole::Unseen),
+                (Some(7), EnvRole::Unseen)
+            ]
+        );
+        let ccil = r.job.label == "ccil";
+        assert!(r.outcome.scores.iter().all(|s| s.graph.is_some() == ccil));
+        if ccil {
+            // The training run selected in the first scored environment.
+            let trained: Vec<bool> = serde_json::from_value(r.outcome.train["selection_graph"].clone()).unwrap();
+            assert_eq!(r.outcome.scores[0].graph.as_ref(), Some(&trained));
+        }
+    }
+    // BC scored in the panel's env 3 = the same policy scored in env 3
+    // alone: a job with the same training environments and demonstrations
+    // whose only unseen environment is 3.
+    let bc = one.records.iter().find(|r| r.job.label == "bc").unwrap();
+    let mut alone = bc.job.clone();
+    alone.env.unseen_envs = vec![3];
+    alone.dynamics = reproduce_dynamics(&alone.env);
+    let (single, out3) = {
+        let out = temp_dir("alone");
+        let sweep = SweepOptions {
+            out: out.clone(),
+            threads: Some(2),
+            command: "tests/panel.rs".into(),
+        };
+        (run_sweep(std::slice::from_ref(&alone), &sweep).unwrap(), out)
+    };
+    let in_panel = bc.outcome.scores.iter().find(|s| s.env_index == Some(3)).unwrap();
+    let by_itself = single.records[0]
+        .outcome
+        .scores
+        .iter()
+        .find(|s| s.env_index == Some(3))
+        .unwrap();
+    assert_eq!(in_panel.returns, by_itself.returns);
+
+    // The results folder: the panel columns and a strip plot.
+    let outputs = write_outputs(&out, &one.records).unwrap();
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("| panel mean | worst env | share >= 0.9 | env 3 |"),
+        "{summary}"
+    );
+    assert!(outputs.figures.iter().any(|f| f.stem == "strip-cartpole"));
+    let strip = std::fs::read_to_string(out.join("figures/strip-cartpole.svg")).unwrap();
+    for e in [3, 4, 7] {
+        assert!(
+            strip.contains(&format!("\"env_index\":{e}")),
+            "env {e} missing from the strip plot"
+        );
+    }
+    let fig4 = std::fs::read_to_string(out.join("figures/fig4-cartpole.svg")).unwrap();
+    assert!(fig4.contains("\"worst\""));
+    for dir in [out, out2, out3] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+fn reproduce_dynamics(env: &EnvSettings) -> Option<String> {
+    ibc_agent::experiments::dynamics_fingerprint(env).ok()
+}
