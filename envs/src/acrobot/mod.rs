@@ -15,6 +15,10 @@
 //! - **Episode end**: terminated when `-cos(th1) - cos(th1 + th2) > 1`;
 //!   truncated after 500 steps by the time limit.
 //! - **Arguments**: none (book dynamics, no torque noise, as gymnasium).
+//! - **Physical attributes**: [`AcrobotPhysics`], gymnasium's `dt`,
+//!   `LINK_LENGTH_1`, ..., `torque_noise_max` and `book_or_nips`, which a
+//!   caller may change between steps as assigning them on gymnasium's env
+//!   does (the observation space keeps its bounds).
 //!
 //! One RK4 step of 0.2 s over gymnasium's `_dsdt` in its literal form
 //! (e.g. `cos(th1 - pi/2)`), then angles wrapped to [-pi, pi] and velocities
@@ -33,7 +37,7 @@ use crate::render::RgbImage;
 
 use crate::seeding::Pcg64;
 use crate::spaces::{BoxSpace, Discrete, Space};
-use render::render_acrobot;
+use render::render_acrobot_scene;
 
 use std::f64::consts::PI;
 
@@ -94,11 +98,76 @@ impl AcrobotState {
     }
 }
 
+/// The physical attributes gymnasium's `AcrobotEnv` reads at every step
+/// (class attributes there, which an instance may override), under its
+/// names in snake case.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AcrobotPhysics {
+    /// Integration time step (s), `dt`.
+    pub dt: f64,
+    /// `LINK_LENGTH_1` (m).
+    pub link_length_1: f64,
+    /// `LINK_LENGTH_2` (m); only drawn, as in gymnasium.
+    pub link_length_2: f64,
+    /// `LINK_MASS_1` (kg).
+    pub link_mass_1: f64,
+    /// `LINK_MASS_2` (kg).
+    pub link_mass_2: f64,
+    /// `LINK_COM_POS_1` (m).
+    pub link_com_pos_1: f64,
+    /// `LINK_COM_POS_2` (m).
+    pub link_com_pos_2: f64,
+    /// `LINK_MOI`, the moment of inertia of both links.
+    pub link_moi: f64,
+    /// `MAX_VEL_1`, the bound of joint 1's angular velocity.
+    pub max_vel_1: f64,
+    /// `MAX_VEL_2`, the bound of joint 2's angular velocity.
+    pub max_vel_2: f64,
+    /// `AVAIL_TORQUE`, the torques of the three actions.
+    pub avail_torque: [f64; 3],
+    /// `torque_noise_max`: when positive, every step adds
+    /// `uniform(-torque_noise_max, torque_noise_max)` from the env's
+    /// generator to the torque.
+    pub torque_noise_max: f64,
+    /// `book_or_nips == "nips"`: the paper's dynamics (no `dtheta1**2` term
+    /// in `ddtheta2`); otherwise the book's.
+    pub nips: bool,
+}
+
+impl Default for AcrobotPhysics {
+    fn default() -> Self {
+        Self::GYMNASIUM
+    }
+}
+
+impl AcrobotPhysics {
+    /// gymnasium's values (the constants of this module).
+    pub const GYMNASIUM: Self = Self {
+        dt: DT,
+        link_length_1: LINK_LENGTH_1,
+        link_length_2: LINK_LENGTH_2,
+        link_mass_1: LINK_MASS_1,
+        link_mass_2: LINK_MASS_2,
+        link_com_pos_1: LINK_COM_POS_1,
+        link_com_pos_2: LINK_COM_POS_2,
+        link_moi: LINK_MOI,
+        max_vel_1: MAX_VEL_1,
+        max_vel_2: MAX_VEL_2,
+        avail_torque: AVAIL_TORQUE,
+        torque_noise_max: TORQUE_NOISE_MAX,
+        nips: false,
+    };
+}
+
 /// Acrobot's state and dynamics.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Acrobot {
     config: AcrobotConfig,
     state: Option<AcrobotState>,
+    /// Absent from snapshots taken before the attributes could change.
+    #[serde(default)]
+    physics: AcrobotPhysics,
 }
 
 unsafe extern "C" {
@@ -140,27 +209,62 @@ fn libm_square(x: f64) -> f64 {
     unsafe { libm_pow(x, std::hint::black_box(2.0)) }
 }
 
+/// The attributes `_dsdt` reads, with the squares of the lengths
+/// (`lc1**2`, ...: Python's `pow` on floats) taken once per step.
+#[derive(Clone, Copy)]
+struct DsdtParams {
+    m1: f64,
+    m2: f64,
+    l1: f64,
+    lc1: f64,
+    lc2: f64,
+    i: f64,
+    lc1_sq: f64,
+    l1_sq: f64,
+    lc2_sq: f64,
+    nips: bool,
+}
+
+impl DsdtParams {
+    #[inline(always)]
+    fn new(p: &AcrobotPhysics) -> Self {
+        Self {
+            m1: p.link_mass_1,
+            m2: p.link_mass_2,
+            l1: p.link_length_1,
+            lc1: p.link_com_pos_1,
+            lc2: p.link_com_pos_2,
+            i: p.link_moi,
+            lc1_sq: np_square(p.link_com_pos_1),
+            l1_sq: np_square(p.link_length_1),
+            lc2_sq: np_square(p.link_com_pos_2),
+            nips: p.nips,
+        }
+    }
+}
+
 #[inline(always)]
-fn dsdt(s: &[f64; 5]) -> [f64; 5] {
-    let m1 = LINK_MASS_1;
-    let m2 = LINK_MASS_2;
-    let l1 = LINK_LENGTH_1;
-    let lc1 = LINK_COM_POS_1;
-    let lc2 = LINK_COM_POS_2;
-    let i1 = LINK_MOI;
-    let i2 = LINK_MOI;
+fn dsdt(s: &[f64; 5], p: &DsdtParams) -> [f64; 5] {
+    let DsdtParams {
+        m1, m2, l1, lc1, lc2, ..
+    } = *p;
+    let (i1, i2) = (p.i, p.i);
     let a = s[4];
     let (theta1, theta2, dtheta1, dtheta2) = (s[0], s[1], s[2], s[3]);
     let cos_t2 = theta2.cos();
     let sin_t2 = theta2.sin();
-    let d1 = m1 * (lc1 * lc1) + m2 * ((l1 * l1) + (lc2 * lc2) + 2.0 * l1 * lc2 * cos_t2) + i1 + i2;
-    let d2 = m2 * ((lc2 * lc2) + l1 * lc2 * cos_t2) + i2;
+    let d1 = m1 * p.lc1_sq + m2 * (p.l1_sq + p.lc2_sq + 2.0 * l1 * lc2 * cos_t2) + i1 + i2;
+    let d2 = m2 * (p.lc2_sq + l1 * lc2 * cos_t2) + i2;
     let phi2 = m2 * lc2 * G * (theta1 + theta2 - PI / 2.0).cos();
     let phi1 = -m2 * l1 * lc2 * np_square(dtheta2) * sin_t2 - 2.0 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin_t2
         + (m1 * lc1 + m2 * l1) * G * (theta1 - PI / 2.0).cos()
         + phi2;
-    let ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * np_square(dtheta1) * sin_t2 - phi2)
-        / (m2 * (lc2 * lc2) + i2 - np_square(d2) / d1);
+    let ddtheta2 = if p.nips {
+        (a + d2 / d1 * phi1 - phi2) / (m2 * p.lc2_sq + i2 - np_square(d2) / d1)
+    } else {
+        (a + d2 / d1 * phi1 - m2 * l1 * lc2 * np_square(dtheta1) * sin_t2 - phi2)
+            / (m2 * p.lc2_sq + i2 - np_square(d2) / d1)
+    };
     let ddtheta1 = -(d2 * ddtheta2 + phi1) / d1;
     [dtheta1, dtheta2, ddtheta1, ddtheta2, 0.0]
 }
@@ -206,7 +310,22 @@ fn bound(x: f64, m: f64, big_m: f64) -> f64 {
 impl Acrobot {
     /// An Acrobot; it has no state until reset.
     pub fn new(config: AcrobotConfig) -> Self {
-        Self { config, state: None }
+        Self {
+            config,
+            state: None,
+            physics: AcrobotPhysics::default(),
+        }
+    }
+
+    /// The physical attributes the next steps use.
+    pub fn physics_params(&self) -> &AcrobotPhysics {
+        &self.physics
+    }
+
+    /// Changes the physical attributes, from the next step on (as assigning
+    /// them on gymnasium's env does).
+    pub fn set_physics_params(&mut self, physics: AcrobotPhysics) {
+        self.physics = physics;
     }
 
     /// The arguments.
@@ -224,16 +343,25 @@ impl Acrobot {
         self.state = Some(state);
     }
 
-    /// One step of gymnasium's integrator: RK4 over `[0, dt]`, wrap, bound.
+    /// One step of gymnasium's integrator with its default attributes: RK4
+    /// over `[0, dt]`, wrap, bound.
     #[inline(always)]
     pub fn physics(s: [f64; 4], torque: f64) -> [f64; 4] {
+        Self::physics_with(&AcrobotPhysics::GYMNASIUM, s, torque)
+    }
+
+    /// [`Acrobot::physics`] with the attributes `p` (the torque already
+    /// chosen, noise included).
+    #[inline(always)]
+    pub fn physics_with(p: &AcrobotPhysics, s: [f64; 4], torque: f64) -> [f64; 4] {
+        let dp = DsdtParams::new(p);
         let y0 = [s[0], s[1], s[2], s[3], torque];
-        let dt = DT - 0.0;
+        let dt = p.dt - 0.0;
         let dt2 = dt / 2.0;
-        let k1 = dsdt(&y0);
-        let k2 = dsdt(&axpy(&y0, dt2, &k1));
-        let k3 = dsdt(&axpy(&y0, dt2, &k2));
-        let k4 = dsdt(&axpy(&y0, dt, &k3));
+        let k1 = dsdt(&y0, &dp);
+        let k2 = dsdt(&axpy(&y0, dt2, &k1), &dp);
+        let k3 = dsdt(&axpy(&y0, dt2, &k2), &dp);
+        let k4 = dsdt(&axpy(&y0, dt, &k3), &dp);
         let c = dt / 6.0;
         let mut ns = [0.0; 4];
         for i in 0..4 {
@@ -241,8 +369,8 @@ impl Acrobot {
         }
         ns[0] = wrap(ns[0], -PI, PI);
         ns[1] = wrap(ns[1], -PI, PI);
-        ns[2] = bound(ns[2], -MAX_VEL_1, MAX_VEL_1);
-        ns[3] = bound(ns[3], -MAX_VEL_2, MAX_VEL_2);
+        ns[2] = bound(ns[2], -p.max_vel_1, p.max_vel_1);
+        ns[3] = bound(ns[3], -p.max_vel_2, p.max_vel_2);
         ns
     }
 
@@ -279,10 +407,15 @@ impl Dynamics for Acrobot {
         Ok(())
     }
     #[inline]
-    fn step(&mut self, action: Action<'_>, _rng: &mut Pcg64) -> Result<Transition, EnvError> {
+    fn step(&mut self, action: Action<'_>, rng: &mut Pcg64) -> Result<Transition, EnvError> {
         let a = discrete_action(action, 3)?;
         let s = self.state.ok_or(EnvError::ResetNeeded)?.as_f64();
-        let ns = Self::physics(s, AVAIL_TORQUE[a as usize]);
+        let p = &self.physics;
+        let mut torque = p.avail_torque[a as usize];
+        if p.torque_noise_max > 0.0 {
+            torque += rng.uniform(-p.torque_noise_max, p.torque_noise_max);
+        }
+        let ns = Self::physics_with(p, s, torque);
         self.state = Some(AcrobotState::Stepped(ns));
         let terminated = Self::is_terminal(&ns);
         Ok(Transition {
@@ -318,7 +451,8 @@ impl Dynamics for Acrobot {
     }
     fn render(&self) -> Result<RgbImage, EnvError> {
         let s = self.state.ok_or(EnvError::ResetNeeded)?;
-        Ok(render_acrobot(&s.as_f64()))
+        let p = &self.physics;
+        Ok(render_acrobot_scene(&s.as_f64(), p.link_length_1, p.link_length_2))
     }
     fn max_episode_steps(&self) -> u32 {
         MAX_EPISODE_STEPS
@@ -434,6 +568,30 @@ mod tests {
         for _ in 0..5 {
             env.step(Action::Discrete(1)).unwrap();
         }
+    }
+
+    #[test]
+    fn changed_physics_changes_the_step() {
+        let s = [0.3, -0.2, 0.5, -1.0];
+        let default = AcrobotPhysics::default();
+        assert_eq!(Acrobot::physics_with(&default, s, 1.0), Acrobot::physics(s, 1.0));
+        let nips = AcrobotPhysics { nips: true, ..default };
+        assert_ne!(Acrobot::physics_with(&nips, s, 1.0), Acrobot::physics(s, 1.0));
+        // Torque noise draws from the env's generator: two seeds, two steps.
+        let noisy = AcrobotPhysics {
+            torque_noise_max: 0.5,
+            ..default
+        };
+        let step = |seed| {
+            let mut a = Acrobot::default();
+            a.set_physics_params(noisy);
+            let mut rng = Pcg64::from_seed(seed);
+            a.set_state(AcrobotState::Stepped(s));
+            a.step(Action::Discrete(1), &mut rng).unwrap();
+            a.state().unwrap().as_f64()
+        };
+        assert_ne!(step(1), step(2));
+        assert_eq!(step(1), step(1));
     }
 
     #[test]

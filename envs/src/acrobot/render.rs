@@ -22,13 +22,21 @@ pub const TARGET_COLOR: [u8; 3] = [0, 0, 0];
 /// disc at the pivot and at the elbow, and a black target line one link
 /// length above the pivot, all on white, at `500 / 4.4` px per metre.
 pub fn render_acrobot(state: &[f64; 4]) -> RgbImage {
+    render_acrobot_scene(state, LINK_LENGTH_1, LINK_LENGTH_2)
+}
+
+/// [`render_acrobot`] with gymnasium's `LINK_LENGTH_1` and `LINK_LENGTH_2`
+/// attributes as they stand, as its `render` reads them (the scale is
+/// `500 / (2 (l1 + l2 + 0.2))` px per metre; the target line keeps its
+/// ±2.2 m ends and its height of one metre).
+pub fn render_acrobot_scene(state: &[f64; 4], link_length_1: f64, link_length_2: f64) -> RgbImage {
     let dim = SCREEN_DIM;
     let Ok(mut canvas) = Canvas::new(dim, dim, BACKGROUND_COLOR) else {
         return RgbImage::new(dim, dim, BACKGROUND_COLOR);
     };
     let (theta1, theta2) = (state[0], state[1]);
 
-    let bound = LINK_LENGTH_1 + LINK_LENGTH_2 + 0.2;
+    let bound = link_length_1 + link_length_2 + 0.2;
     let scale = f64::from(dim) / (bound * 2.0);
     let offset = f64::from(dim) / 2.0;
 
@@ -41,15 +49,15 @@ pub fn render_acrobot(state: &[f64; 4]) -> RgbImage {
     // Joint positions with x and y swapped, exactly as gymnasium builds them;
     // together with the final flip this makes the links hang down at 0.
     let elbow = (
-        LINK_LENGTH_1 * theta1.sin() * scale,
-        -LINK_LENGTH_1 * theta1.cos() * scale,
+        link_length_1 * theta1.sin() * scale,
+        -link_length_1 * theta1.cos() * scale,
     );
     let joints = [(0.0, 0.0), elbow];
     let angles = [
         theta1 - std::f64::consts::FRAC_PI_2,
         theta1 + theta2 - std::f64::consts::FRAC_PI_2,
     ];
-    let lengths = [LINK_LENGTH_1 * scale, LINK_LENGTH_2 * scale];
+    let lengths = [link_length_1 * scale, link_length_2 * scale];
 
     for ((&(jx, jy), &angle), &len) in joints.iter().zip(&angles).zip(&lengths) {
         let (x, y) = (jx + offset, jy + offset);

@@ -16,6 +16,11 @@
 //! - **Episode end**: terminated when |x| > 2.4 or |theta| > 12 degrees;
 //!   truncated after 500 steps by the time limit (a wrapper concern).
 //! - **Arguments**: [`CartPoleConfig::sutton_barto_reward`].
+//! - **Physical attributes**: [`CartPolePhysics`], gymnasium's `gravity`,
+//!   `masscart`, ..., `x_threshold`, which a caller may change between steps
+//!   as assigning `env.unwrapped.gravity` does in gymnasium (the observation
+//!   space keeps its bounds; `total_mass` and `polemass_length` are
+//!   attributes of their own, not recomputed).
 //!
 //! The dynamics are evaluated in f64 in exactly gymnasium's order (explicit
 //! Euler with the old velocities, no fused multiply-add), so trajectories
@@ -34,7 +39,7 @@ use crate::render::RgbImage;
 
 use crate::seeding::Pcg64;
 use crate::spaces::{BoxSpace, Discrete, Space};
-use render::render_cartpole;
+use render::render_cartpole_scene;
 
 /// Gravity (m/s^2).
 pub const GRAVITY: f64 = 9.8;
@@ -74,12 +79,105 @@ pub struct CartPoleConfig {
     pub sutton_barto_reward: bool,
 }
 
+/// The physical attributes gymnasium's `CartPoleEnv` reads at every step,
+/// under its names. gymnasium computes `total_mass` and `polemass_length`
+/// once in `__init__`, so assigning `masspole` leaves them as they were: here
+/// too each field stands alone.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CartPolePhysics {
+    /// Gravity (m/s^2), `gravity`.
+    pub gravity: f64,
+    /// Mass of the cart (kg), `masscart`.
+    pub masscart: f64,
+    /// Mass of the pole (kg), `masspole`.
+    pub masspole: f64,
+    /// `total_mass` (kg).
+    pub total_mass: f64,
+    /// Half the pole's length (m), `length`.
+    pub length: f64,
+    /// `polemass_length` (kg m).
+    pub polemass_length: f64,
+    /// Magnitude of the push (N), `force_mag`.
+    pub force_mag: f64,
+    /// Seconds between state updates, `tau`.
+    pub tau: f64,
+    /// `kinematics_integrator == "euler"`: explicit Euler; otherwise
+    /// gymnasium's semi-implicit Euler.
+    pub euler: bool,
+    /// Pole angle beyond which the episode terminates (rad),
+    /// `theta_threshold_radians`.
+    pub theta_threshold_radians: f64,
+    /// Cart position beyond which the episode terminates (m), `x_threshold`.
+    pub x_threshold: f64,
+}
+
+impl Default for CartPolePhysics {
+    fn default() -> Self {
+        Self::GYMNASIUM
+    }
+}
+
+impl CartPolePhysics {
+    /// gymnasium's values (the constants of this module).
+    pub const GYMNASIUM: Self = Self {
+        gravity: GRAVITY,
+        masscart: MASS_CART,
+        masspole: MASS_POLE,
+        total_mass: TOTAL_MASS,
+        length: HALF_LENGTH,
+        polemass_length: POLEMASS_LENGTH,
+        force_mag: FORCE_MAG,
+        tau: TAU,
+        euler: true,
+        theta_threshold_radians: THETA_THRESHOLD,
+        x_threshold: X_THRESHOLD,
+    };
+
+    /// One step of the physics with these attributes, gymnasium's exact
+    /// arithmetic (`CartPoleEnv.step`).
+    #[inline(always)]
+    pub fn step(&self, s: [f64; 4], push_right: bool) -> [f64; 4] {
+        let [x, x_dot, theta, theta_dot] = s;
+        let force = if push_right { self.force_mag } else { -self.force_mag };
+        let costheta = theta.cos();
+        let sintheta = theta.sin();
+        let temp = (force + self.polemass_length * (theta_dot * theta_dot) * sintheta) / self.total_mass;
+        let thetaacc = (self.gravity * sintheta - costheta * temp)
+            / (self.length * (4.0 / 3.0 - self.masspole * (costheta * costheta) / self.total_mass));
+        let xacc = temp - self.polemass_length * thetaacc * costheta / self.total_mass;
+        let tau = self.tau;
+        if self.euler {
+            [
+                x + tau * x_dot,
+                x_dot + tau * xacc,
+                theta + tau * theta_dot,
+                theta_dot + tau * thetaacc,
+            ]
+        } else {
+            let x_dot = x_dot + tau * xacc;
+            let theta_dot = theta_dot + tau * thetaacc;
+            [x + tau * x_dot, x_dot, theta + tau * theta_dot, theta_dot]
+        }
+    }
+
+    /// gymnasium's termination test with these thresholds.
+    #[inline(always)]
+    pub fn is_terminal(&self, s: &[f64; 4]) -> bool {
+        let (xt, tt) = (self.x_threshold, self.theta_threshold_radians);
+        s[0] < -xt || s[0] > xt || s[2] < -tt || s[2] > tt
+    }
+}
+
 /// CartPole's state and dynamics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CartPole {
     config: CartPoleConfig,
     state: Option<[f64; 4]>,
     steps_beyond_terminated: Option<u32>,
+    /// Absent from snapshots taken before the attributes could change.
+    #[serde(default)]
+    physics: CartPolePhysics,
 }
 
 impl CartPole {
@@ -89,7 +187,19 @@ impl CartPole {
             config,
             state: None,
             steps_beyond_terminated: None,
+            physics: CartPolePhysics::default(),
         }
+    }
+
+    /// The physical attributes the next steps use.
+    pub fn physics_params(&self) -> &CartPolePhysics {
+        &self.physics
+    }
+
+    /// Changes the physical attributes, from the next step on (as assigning
+    /// them on gymnasium's env does).
+    pub fn set_physics_params(&mut self, physics: CartPolePhysics) {
+        self.physics = physics;
     }
 
     /// The arguments.
@@ -109,26 +219,14 @@ impl CartPole {
         self.steps_beyond_terminated = None;
     }
 
-    /// One Euler step of the physics, gymnasium's exact arithmetic.
+    /// One Euler step of the physics with gymnasium's default attributes,
+    /// its exact arithmetic.
     #[inline(always)]
     pub fn physics(s: [f64; 4], push_right: bool) -> [f64; 4] {
-        let [x, x_dot, theta, theta_dot] = s;
-        let force = if push_right { FORCE_MAG } else { -FORCE_MAG };
-        let costheta = theta.cos();
-        let sintheta = theta.sin();
-        let temp = (force + POLEMASS_LENGTH * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS;
-        let thetaacc = (GRAVITY * sintheta - costheta * temp)
-            / (HALF_LENGTH * (4.0 / 3.0 - MASS_POLE * (costheta * costheta) / TOTAL_MASS));
-        let xacc = temp - POLEMASS_LENGTH * thetaacc * costheta / TOTAL_MASS;
-        [
-            x + TAU * x_dot,
-            x_dot + TAU * xacc,
-            theta + TAU * theta_dot,
-            theta_dot + TAU * thetaacc,
-        ]
+        CartPolePhysics::GYMNASIUM.step(s, push_right)
     }
 
-    /// gymnasium's termination test on a state.
+    /// gymnasium's termination test on a state, with the default thresholds.
     #[inline(always)]
     pub fn is_terminal(s: &[f64; 4]) -> bool {
         s[0] < -X_THRESHOLD || s[0] > X_THRESHOLD || s[2] < -THETA_THRESHOLD || s[2] > THETA_THRESHOLD
@@ -197,9 +295,9 @@ impl Dynamics for CartPole {
         let Some(s) = self.state else {
             return Transition::default();
         };
-        let next = Self::physics(s, push_right);
+        let next = self.physics.step(s, push_right);
         self.state = Some(next);
-        let terminated = Self::is_terminal(&next);
+        let terminated = self.physics.is_terminal(&next);
         let sb = self.config.sutton_barto_reward;
         let mut info = Info::default();
         let reward = if !terminated {
@@ -238,7 +336,7 @@ impl Dynamics for CartPole {
     }
     fn render(&self) -> Result<RgbImage, EnvError> {
         let s = self.state.ok_or(EnvError::ResetNeeded)?;
-        Ok(render_cartpole(&s))
+        Ok(render_cartpole_scene(&s, self.physics.x_threshold, self.physics.length))
     }
     fn max_episode_steps(&self) -> u32 {
         MAX_EPISODE_STEPS
@@ -324,6 +422,57 @@ mod tests {
         ));
         assert_eq!(env.dynamics().state(), before);
         assert!(env.step(Action::Discrete(1)).is_ok());
+    }
+
+    #[test]
+    fn default_physics_is_the_constant_physics() {
+        let p = CartPolePhysics::default();
+        let mut rng = Pcg64::from_seed(5);
+        for _ in 0..1000 {
+            let s = [(); 4].map(|_| rng.uniform(-3.0, 3.0));
+            let push = rng.integers(0, 2) == 1;
+            assert_eq!(p.step(s, push), CartPole::physics(s, push));
+            assert_eq!(p.is_terminal(&s), CartPole::is_terminal(&s));
+        }
+    }
+
+    #[test]
+    fn semi_implicit_euler_uses_the_new_velocities() {
+        let p = CartPolePhysics {
+            euler: false,
+            ..CartPolePhysics::default()
+        };
+        let s = [0.1, 0.2, 0.03, -0.4];
+        let e = CartPolePhysics::default().step(s, true);
+        let si = p.step(s, true);
+        assert_eq!((si[1], si[3]), (e[1], e[3]));
+        assert_eq!(si[0], s[0] + p.tau * si[1]);
+        assert_eq!(si[2], s[2] + p.tau * si[3]);
+    }
+
+    #[test]
+    fn changed_physics_changes_the_step_and_survives_a_snapshot() {
+        let mut env = TaskEnv::new(CartPole::default());
+        env.reset(Some(2), &ResetOptions::default()).unwrap();
+        let mut other = env.clone();
+        other.dynamics_mut().set_physics_params(CartPolePhysics {
+            gravity: 20.0,
+            ..CartPolePhysics::default()
+        });
+        let snap = other.snapshot();
+        let mut restored = TaskEnv::new(CartPole::default());
+        restored.restore(&snap).unwrap();
+        assert_eq!(restored.dynamics().physics_params().gravity, 20.0);
+        let a = env.step(Action::Discrete(1)).unwrap().obs.to_vec();
+        let b = other.step(Action::Discrete(1)).unwrap().obs.to_vec();
+        let c = restored.step(Action::Discrete(1)).unwrap().obs.to_vec();
+        assert_ne!(a, b);
+        assert_eq!(b, c);
+        // A snapshot from before the attributes existed has the defaults.
+        let mut old = env.snapshot();
+        old["dynamics"].as_object_mut().unwrap().remove("physics");
+        restored.restore(&old).unwrap();
+        assert_eq!(*restored.dynamics().physics_params(), CartPolePhysics::default());
     }
 
     #[test]

@@ -36,16 +36,24 @@ pub const AXLE_COLOR: [u8; 3] = [129, 132, 203];
 /// (129, 132, 203) axle disc, and a black track line through the cart's
 /// centre, all on white.
 pub fn render_cartpole(state: &[f64; 4]) -> RgbImage {
+    render_cartpole_scene(state, X_THRESHOLD, HALF_LENGTH)
+}
+
+/// [`render_cartpole`] with gymnasium's `x_threshold` and `length`
+/// attributes as they stand (the visible world is `2 * x_threshold` wide,
+/// the pole `2 * length` long), as its `render` reads them.
+pub fn render_cartpole_scene(state: &[f64; 4], x_threshold: f64, length: f64) -> RgbImage {
     let (width, height) = (SCREEN_WIDTH, SCREEN_HEIGHT);
+    let scale = f64::from(width) / (x_threshold * 2.0);
     let Ok(mut canvas) = Canvas::new(width, height, BACKGROUND_COLOR) else {
         return RgbImage::new(width, height, BACKGROUND_COLOR);
     };
     let x = state[0];
     let theta = state[2];
 
-    let pole_len = SCALE * (2.0 * HALF_LENGTH);
+    let pole_len = scale * (2.0 * length);
     let axle_offset = CART_HEIGHT / 4.0;
-    let cart_x = x * SCALE + f64::from(width) / 2.0;
+    let cart_x = x * scale + f64::from(width) / 2.0;
     let cart_y = CART_Y;
 
     let (l, r) = (-CART_WIDTH / 2.0, CART_WIDTH / 2.0);
