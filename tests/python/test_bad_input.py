@@ -184,12 +184,17 @@ def test_cartpole_vector_bool_actions_accepted_like_gymnasium():
         assert np.array_equal(ra[k], rb[k])
 
 
-def test_vector_after_close(task):
+def test_vector_keeps_working_after_close(task):
+    """As gymnasium's CartPoleVectorEnv and SyncVectorEnv: close() releases, the env still steps."""
     v = gym.make_vec(ibc(task), num_envs=3)
-    v.reset(seed=0)
-    v.close()
-    _raises_exactly(gym.error.ClosedEnvironmentError, v.step, np.zeros(3, dtype=np.int64))
-    _raises_exactly(gym.error.ClosedEnvironmentError, v.reset, seed=0)
+    ref = gym.make_vec(task, num_envs=3)
+    for e in (v, ref):
+        e.reset(seed=0)
+        e.close()
+    a = np.zeros(3, dtype=np.int64)
+    assert np.array_equal(v.step(a)[0], ref.step(a)[0])
+    assert np.array_equal(v.reset(seed=1)[0], ref.reset(seed=1)[0])
+    assert np.array_equal(v.step(a)[0], ref.step(a)[0])
     v.close()
 
 
@@ -233,14 +238,17 @@ def test_step_before_reset(task):
 
 
 @pytest.mark.parametrize("wrapped", [True, False], ids=["make", "unwrapped"])
-def test_after_close(task, wrapped):
-    env = gym.make(ibc(task))
-    env = env if wrapped else env.unwrapped
-    env.reset(seed=0)
-    env.step(0)
-    env.close()
-    _raises_exactly(gym.error.ClosedEnvironmentError, env.step, 0)
-    _raises_exactly(gym.error.ClosedEnvironmentError, env.reset, seed=0)
+def test_env_keeps_working_after_close(task, wrapped):
+    """As gymnasium's classic-control envs: close() releases the window, the env goes on bit for bit."""
+    env, ref = gym.make(ibc(task)), gym.make(task)
+    env, ref = (env, ref) if wrapped else (env.unwrapped, ref.unwrapped)
+    for e in (env, ref):
+        e.reset(seed=0)
+        e.step(0)
+        e.close()
+    assert np.array_equal(env.step(1)[0], ref.step(1)[0])
+    assert np.array_equal(env.reset(seed=4)[0], ref.reset(seed=4)[0])
+    assert np.array_equal(env.step(0)[0], ref.step(0)[0])
     env.close()
     env.close()
 
@@ -373,7 +381,7 @@ for task in ("CartPole-v1", "Acrobot-v1"):
             attempt(f"{task}{ei} cfg{j}", lambda: gym.make(tid, env_index=ei if ei is not None else 1, **kw).reset(seed=0))
     for j, kw in enumerate([dict(num_envs=0), dict(num_envs=-1), dict(num_envs=2.5), dict(num_envs=2, max_episode_steps=2**40),
                             dict(num_envs=2, num_threads=-1), dict(num_envs=2, num_threads=2.5),
-                            dict(num_envs=2, autoreset_mode="bogus"), dict(num_envs=2, render_mode="human")]):
+                            dict(num_envs=2, autoreset_mode="bogus"), dict(num_envs=2, render_mode="bogus")]):
         attempt(f"{task} vec{j}", lambda: gym.make_vec(tid, **kw).reset(seed=0))
     v = gym.make_vec(tid, num_envs=3)
     attempt(f"{task} vec-before-reset", lambda: v.step(np.zeros(3, dtype=np.int64)))
@@ -553,13 +561,35 @@ GYM_CONSTANTS = {
 
 
 @pytest.mark.parametrize("task_id", sorted(GYM_CONSTANTS))
-def test_gymnasium_attributes_are_there_and_read_only(task_id):
+def test_bad_attribute_values_raise_and_change_nothing(task_id):
+    env = gym.make(ibc(task_id)).unwrapped
+    ref = gym.make(task_id).unwrapped
+    env.reset(seed=0)
+    ref.reset(seed=0)
+    numeric = [n for n in GYM_CONSTANTS[task_id] if n not in ("kinematics_integrator", "book_or_nips", "AVAIL_TORQUE")]
+    for name in numeric:
+        before = getattr(env, name)
+        _raises_exactly(TypeError, setattr, env, name, "1.0")
+        _raises_exactly(TypeError, setattr, env, name, None)
+        _raises_exactly(ValueError, setattr, env, name, float("nan"))
+        _raises_exactly(ValueError, setattr, env, name, float("inf"))
+        assert getattr(env, name) == before, name
+    if task_id == "Acrobot-v1":
+        _raises_exactly(ValueError, setattr, env, "AVAIL_TORQUE", [1.0, 2.0])
+        _raises_exactly(TypeError, setattr, env, "AVAIL_TORQUE", 1.0)
+        _raises_exactly(TypeError, setattr, env, "AVAIL_TORQUE", [1.0, "a", 0.0])
+        assert env.AVAIL_TORQUE == (-1.0, 0.0, 1.0)
+    # Nothing changed: still step for step with gymnasium.
+    for k in range(5):
+        assert np.array_equal(env.step(k % 2)[0], ref.step(k % 2)[0])
+
+
+@pytest.mark.parametrize("task_id", sorted(GYM_CONSTANTS))
+def test_gymnasium_attributes_are_there(task_id):
     ours, theirs = gym.make(ibc(task_id)).unwrapped, gym.make(task_id).unwrapped
     for name in GYM_CONSTANTS[task_id]:
         mine, ref = getattr(ours, name), getattr(theirs, name)
         assert (list(mine) == list(ref)) if name == "AVAIL_TORQUE" else mine == ref, name
-        exc = _raises_exactly(AttributeError, setattr, ours, name, 1)
-        assert "would change nothing" in str(exc)
     if task_id == "CartPole-v1":
         assert ours.sutton_barto_reward is theirs._sutton_barto_reward is False
         ours.reset(seed=0)
@@ -572,8 +602,13 @@ def test_lunar_lander_arguments_are_readable():
                    turbulence_power=0.5).unwrapped
     assert (env.gravity, env.enable_wind, env.wind_power, env.turbulence_power) == (-9.0, True, 5.0, 0.5)
     assert env.continuous is False
-    for name in ("gravity", "enable_wind", "wind_power", "turbulence_power", "continuous"):
-        _raises_exactly(AttributeError, setattr, env, name, 1)
+    # continuous fixes the action space: read-only.
+    _raises_exactly(AttributeError, setattr, env, "continuous", True)
+    # gymnasium's constructor check, at the assignment.
+    _raises_exactly(AssertionError, setattr, env, "gravity", -13.0)
+    _raises_exactly(AssertionError, setattr, env, "gravity", 0.5)
+    _raises_exactly(ValueError, setattr, env, "wind_power", float("nan"))
+    assert env.gravity == -9.0 and env.wind_power == 5.0
 
 
 @pytest.mark.parametrize("task_id", ["CartPole-v1", "Acrobot-v1"])

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import ibc_gym
 from helpers import BASE_DIM, FRAME_SHAPE, check_env_warnings, ibc
 
 
@@ -109,6 +110,19 @@ def test_render_before_reset_returns_none(task):
         assert gym.make(env_id, render_mode="rgb_array").unwrapped.render() is None, env_id
 
 
+def test_human_render_starts_the_display_only(task):
+    """As gymnasium: pygame.display.init(), not pygame.init() (which starts the audio mixer too)."""
+    pygame = pytest.importorskip("pygame")
+    for env_id in (ibc(task), task):
+        pygame.quit()
+        env = gym.make(env_id, render_mode="human")
+        env.reset(seed=0)
+        assert pygame.display.get_init(), env_id
+        assert pygame.mixer.get_init() is None, env_id
+        env.close()
+        assert not pygame.display.get_init(), env_id
+
+
 def test_human_render_headless(task):
     env = gym.make(ibc(task), render_mode="human")
     env.reset(seed=0)
@@ -119,11 +133,50 @@ def test_human_render_headless(task):
     env.close()
 
 
-def test_invalid_render_mode_rejected(task):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with pytest.raises(ValueError):
-            gym.make(ibc(task), render_mode="not-a-mode").unwrapped.reset(seed=0)
+def test_unknown_render_mode_warns_as_gymnasium(task):
+    """gymnasium.make warns about a render_mode outside metadata; the env takes it and renders nothing."""
+    for env_id in (ibc(task), task):
+        with pytest.warns(UserWarning, match="not-a-mode") as record:
+            env = gym.make(env_id, render_mode="not-a-mode")
+        assert len(record) == 1, [str(w.message) for w in record]
+        env.reset(seed=0)
+        assert env.unwrapped.render_mode == "not-a-mode"
+        assert env.unwrapped.render() is None
+        env.close()
+
+
+def test_render_mode_rgb_array_list_on_the_class(task):
+    """gymnasium's env class accepts rgb_array_list (gymnasium.make wraps it in RenderCollection)."""
+    cls = {"CartPole-v1": ibc_gym.CartPoleEnv, "Acrobot-v1": ibc_gym.AcrobotEnv}[task]
+    env = cls(render_mode="rgb_array_list")
+    env.reset(seed=0)
+    assert env.render() is None
+    env = gym.make(ibc(task), render_mode="rgb_array_list")
+    env.reset(seed=0)
+    env.step(0)
+    frames = env.render()
+    assert isinstance(frames, list) and len(frames) == 2 and frames[0].shape == FRAME_SHAPE[task]
+
+
+@pytest.mark.parametrize("mode", ["rgb_array_list", "human"])
+def test_make_vec_takes_every_render_mode(task, mode):
+    """As gymnasium's CartPoleVectorEnv: any render_mode, render() gives every copy's frame."""
+    v = gym.make_vec(ibc(task), num_envs=2, render_mode=mode)
+    assert v.render_mode == mode
+    v.reset(seed=0)
+    frames = v.render()
+    assert len(frames) == 2 and all(f.shape == FRAME_SHAPE[task] for f in frames)
+    v.close()
+
+
+def test_vector_render_returns_what_gymnasium_returns(task):
+    """A list for CartPole (gymnasium's CartPoleVectorEnv), a tuple for Acrobot (SyncVectorEnv)."""
+    ours = gym.make_vec(ibc(task), num_envs=2, render_mode="rgb_array")
+    ref = gym.make_vec(task, num_envs=2, render_mode="rgb_array")
+    for v in (ours, ref):
+        v.reset(seed=0)
+    a, b = ours.render(), ref.render()
+    assert type(a) is type(b), (type(a), type(b))
 
 
 def test_vector_rgb_array(task):

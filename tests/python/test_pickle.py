@@ -145,13 +145,33 @@ def test_copy_keeps_configuration(how):
 
 
 @pytest.mark.parametrize("how", list(COPIERS))
-def test_copy_of_closed_env_stays_closed(how):
+def test_copy_of_closed_env_goes_on(how):
+    """A closed env keeps working (as gymnasium's), and so does its copy, step for step."""
     env = gym.make(ibc("Acrobot-v1")).unwrapped
     env.reset(seed=0)
     env.close()
     clone = COPIERS[how](env)
-    with pytest.raises(gym.error.ClosedEnvironmentError):
-        clone.step(0)
+    assert np.array_equal(clone.step(0)[0], env.step(0)[0])
+
+
+@pytest.mark.parametrize("how", list(COPIERS))
+def test_copy_keeps_assigned_attributes(how):
+    env = gym.make(ibc("CartPole-v1")).unwrapped
+    env.reset(seed=0)
+    env.gravity = 12
+    env.kinematics_integrator = "semi-implicit"
+    clone = COPIERS[how](env)
+    assert clone.gravity == 12 and isinstance(clone.gravity, int)
+    assert clone.kinematics_integrator == "semi-implicit"
+    for _ in range(5):
+        assert np.array_equal(clone.step(1)[0], env.step(1)[0])
+    v = gym.make_vec(ibc("CartPole-v1"), num_envs=3)
+    v.reset(seed=0)
+    v.set_attr("force_mag", [5.0, 10.0, 20.0])
+    vc = COPIERS[how](v)
+    assert vc.get_attr("force_mag") == (5.0, 10.0, 20.0)
+    a = np.ones(3, dtype=np.int64)
+    assert np.array_equal(vc.step(a)[0], v.step(a)[0])
 
 
 @pytest.mark.parametrize("task", ["CartPole-v1", "Acrobot-v1"])

@@ -11,6 +11,7 @@ previous action between them.
 from __future__ import annotations
 
 import json
+import numbers
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -18,6 +19,7 @@ import numpy as np
 from gymnasium import error, spaces
 
 from . import _core
+from ._attributes import dynamics_of, settable
 from ._spurious import check_env_index, mask_or_raise, read_only_matrix, spurious_json
 
 def _generator_from_state(state: tuple[int, int, bool, int], gen: np.random.Generator | None) -> np.random.Generator:
@@ -132,8 +134,9 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         **task_kwargs: Any,
     ) -> None:
         check_task_kwargs(self, task_kwargs)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        # Any render_mode is accepted, as gymnasium's envs accept it
+        # (gymnasium.make warns about one outside metadata["render_modes"]);
+        # render() draws for "rgb_array" and "human" only.
         env_index = check_env_index(env_index)
         cfg = spurious_json(env_index, num_spurious, source_dims, train_mixing, noise_std, indicator, copycat,
                            entangle)
@@ -161,15 +164,14 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         self._ibc_gen: np.random.Generator | None = None
         self._ibc_gen_state: tuple[int, int, bool, int] | None = None
         self._ibc_seeded = False
-        self._closed = False
+        #: The settable attributes assigned so far, as assigned.
+        self._attrs: dict[str, Any] = {}
         self._window = None
         self._clock = None
 
     # -- gymnasium API -------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         seed = check_seed(seed)
-        if self._closed:
-            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
         if seed is not None:
             # As gymnasium's Env.reset: seed first (even if the options then
             # turn out invalid). A generator handed out before no longer
@@ -211,6 +213,8 @@ class RustEnv(gym.Env[np.ndarray, Any]):
                 f'e.g. gym.make("{self.spec.id if self.spec else "ibc_gym/" + self._task}", render_mode="rgb_array")'
             )
             return None
+        if self.render_mode not in ("rgb_array", "human"):
+            return None  # as gymnasium's envs, which draw for these two modes only
         try:
             frame = self._core.render()
         except AssertionError:
@@ -228,7 +232,8 @@ class RustEnv(gym.Env[np.ndarray, Any]):
             ) from e
         h, w = frame.shape[:2]
         if self._window is None:
-            pygame.init()
+            # The display only, as gymnasium (pygame.init() would start the
+            # audio mixer too).
             pygame.display.init()
             self._window = pygame.display.set_mode((w, h))
             self._clock = pygame.time.Clock()
@@ -240,14 +245,17 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         return None
 
     def close(self) -> None:
+        """Closes the window of ``render_mode="human"``, if open.
+
+        The env stays usable, as gymnasium's classic-control and Box2D envs
+        (a later ``render`` opens a new window).
+        """
         if self._window is not None:
             import pygame
 
             pygame.display.quit()
             pygame.quit()
             self._window = None
-        self._closed = True
-        self._core.close()
 
     # -- the generator lives in Rust; np_random mirrors it ---------------
     def _push_python_generator(self) -> None:
@@ -321,10 +329,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     def _dynamics_snapshot(self) -> tuple[dict[str, Any], dict[str, Any]]:
         """The core's snapshot and, inside it, the dynamics' part."""
         root = json.loads(self._core.snapshot())
-        snap = root
-        while "dynamics" not in snap:
-            snap = snap["inner"]
-        return root, snap["dynamics"]
+        return root, dynamics_of(root)
 
     @property
     def state(self) -> np.ndarray | None:
@@ -362,7 +367,7 @@ class RustEnv(gym.Env[np.ndarray, Any]):
     def __getstate__(self) -> dict[str, Any]:
         self._push_python_generator()
         return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
-                "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
+                "np_random_seed": self._np_random_seed, "spec": self.spec, "attrs": self._attrs}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])
@@ -370,32 +375,12 @@ class RustEnv(gym.Env[np.ndarray, Any]):
         self._ibc_seeded = state["seeded"]
         self._np_random_seed = state["np_random_seed"]
         self.spec = state["spec"]
-        self._closed = state["closed"]
+        self._attrs = dict(state.get("attrs", {}))
 
     def __repr__(self) -> str:
         if self.spec is None:
             return f"<{type(self).__name__} instance>"
         return f"<{type(self).__name__}<{self.spec.id}>>"
-
-
-def _fixed(name: str, value: Any) -> property:
-    """A read-only attribute with gymnasium's name and value."""
-
-    def get(self: Any) -> Any:
-        return value
-
-    def set_(self: Any, _: Any) -> None:
-        raise AttributeError(
-            f"{name} is fixed in ibc_gym's Rust dynamics: assigning it would change nothing "
-            "(gymnasium's Python env would use the new value)"
-        )
-
-    return property(get, set_, doc=f"gymnasium's ``{name}`` ({value!r}), read-only.")
-
-
-def _constant(task: str, name: str) -> property:
-    """gymnasium's attribute ``name`` of ``task``: a constant of the Rust dynamics, read-only."""
-    return _fixed(name, _core.TASK_CONSTANTS[task][name])
 
 
 def _argument(name: str, cast: Any) -> property:
@@ -418,17 +403,20 @@ class CartPoleEnv(RustEnv):
     _task_kwargs = ("sutton_barto_reward",)
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
-    gravity = _constant(_task, "gravity")
-    masscart = _constant(_task, "masscart")
-    masspole = _constant(_task, "masspole")
-    total_mass = _constant(_task, "total_mass")
-    length = _constant(_task, "length")
-    polemass_length = _constant(_task, "polemass_length")
-    force_mag = _constant(_task, "force_mag")
-    tau = _constant(_task, "tau")
-    kinematics_integrator = _constant(_task, "kinematics_integrator")
-    theta_threshold_radians = _constant(_task, "theta_threshold_radians")
-    x_threshold = _constant(_task, "x_threshold")
+    # gymnasium's attributes, settable: the next step uses them (as in
+    # gymnasium, total_mass and polemass_length are not recomputed when
+    # masspole or length change; the observation space keeps its bounds).
+    gravity = settable(_task, "gravity")
+    masscart = settable(_task, "masscart")
+    masspole = settable(_task, "masspole")
+    total_mass = settable(_task, "total_mass")
+    length = settable(_task, "length")
+    polemass_length = settable(_task, "polemass_length")
+    force_mag = settable(_task, "force_mag")
+    tau = settable(_task, "tau")
+    kinematics_integrator = settable(_task, "kinematics_integrator")
+    theta_threshold_radians = settable(_task, "theta_threshold_radians")
+    x_threshold = settable(_task, "x_threshold")
 
     sutton_barto_reward = _argument("sutton_barto_reward", bool)
 
@@ -462,19 +450,24 @@ class AcrobotEnv(RustEnv):
     _task = "Acrobot-v1"
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 15}
 
-    dt = _constant(_task, "dt")
-    LINK_LENGTH_1 = _constant(_task, "LINK_LENGTH_1")
-    LINK_LENGTH_2 = _constant(_task, "LINK_LENGTH_2")
-    LINK_MASS_1 = _constant(_task, "LINK_MASS_1")
-    LINK_MASS_2 = _constant(_task, "LINK_MASS_2")
-    LINK_COM_POS_1 = _constant(_task, "LINK_COM_POS_1")
-    LINK_COM_POS_2 = _constant(_task, "LINK_COM_POS_2")
-    LINK_MOI = _constant(_task, "LINK_MOI")
-    MAX_VEL_1 = _constant(_task, "MAX_VEL_1")
-    MAX_VEL_2 = _constant(_task, "MAX_VEL_2")
-    AVAIL_TORQUE = _constant(_task, "AVAIL_TORQUE")
-    torque_noise_max = _constant(_task, "torque_noise_max")
-    book_or_nips = _constant(_task, "book_or_nips")
+    # gymnasium's attributes, settable: the next step uses them (the
+    # observation space keeps its bounds). AVAIL_TORQUE reads as a tuple
+    # (assign a new sequence of 3 torques); torque_noise_max > 0 draws the
+    # noise from the env's generator, book_or_nips="nips" the paper's
+    # dynamics.
+    dt = settable(_task, "dt")
+    LINK_LENGTH_1 = settable(_task, "LINK_LENGTH_1")
+    LINK_LENGTH_2 = settable(_task, "LINK_LENGTH_2")
+    LINK_MASS_1 = settable(_task, "LINK_MASS_1")
+    LINK_MASS_2 = settable(_task, "LINK_MASS_2")
+    LINK_COM_POS_1 = settable(_task, "LINK_COM_POS_1")
+    LINK_COM_POS_2 = settable(_task, "LINK_COM_POS_2")
+    LINK_MOI = settable(_task, "LINK_MOI")
+    MAX_VEL_1 = settable(_task, "MAX_VEL_1")
+    MAX_VEL_2 = settable(_task, "MAX_VEL_2")
+    AVAIL_TORQUE = settable(_task, "AVAIL_TORQUE")
+    torque_noise_max = settable(_task, "torque_noise_max")
+    book_or_nips = settable(_task, "book_or_nips")
 
     def __init__(self, render_mode: str | None = None, env_index: int | None = None, **injection: Any) -> None:
         """``injection``: the spurious-injection kwargs of :class:`RustEnv`."""
@@ -509,6 +502,23 @@ def with_task_kwargs(init_kwargs: dict[str, Any], task_kwargs: dict[str, Any]) -
     out = {k: v for k, v in init_kwargs.items() if k != "lunar_lander"}
     out.update(task_kwargs)
     return out
+
+
+def _wind_offset(name: str) -> property:
+    """LunarLander's ``wind_idx`` or ``torque_idx``, read from and written to the episode's state."""
+
+    def get(self: Any) -> int:
+        return int(self._episode(name)[1][name])
+
+    def set_(self: Any, value: Any) -> None:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise TypeError(f"{name} must be an int, got {value!r} ({type(value)})")
+        root, episode = self._episode(name)
+        episode[name] = int(value)
+        self._core.restore(json.dumps(root))
+
+    return property(get, set_, doc=f"gymnasium's ``{name}``: the wind's phase, drawn at reset with "
+                                   "``integers(-9999, 9999)`` and advanced by every step in the air.")
 
 
 class LunarLanderEnv(RustEnv):
@@ -550,10 +560,23 @@ class LunarLanderEnv(RustEnv):
         self._init_kwargs = with_task_kwargs(self._init_kwargs, own)
 
     continuous = _argument("continuous", bool)
-    gravity = _argument("gravity", float)
-    enable_wind = _argument("enable_wind", bool)
-    wind_power = _argument("wind_power", float)
-    turbulence_power = _argument("turbulence_power", float)
+    # Settable as in gymnasium: gravity from the next reset (which builds the
+    # world), the wind arguments from the next step.
+    gravity = settable(_task, "gravity", lambda self: float(self._init_kwargs["gravity"]))
+    enable_wind = settable(_task, "enable_wind", lambda self: bool(self._init_kwargs["enable_wind"]))
+    wind_power = settable(_task, "wind_power", lambda self: float(self._init_kwargs["wind_power"]))
+    turbulence_power = settable(_task, "turbulence_power", lambda self: float(self._init_kwargs["turbulence_power"]))
+
+    def _episode(self, name: str) -> tuple[dict[str, Any], dict[str, Any]]:
+        root, dyn = self._dynamics_snapshot()
+        episode = dyn["episode"]
+        if episode is None or not dyn["config"]["enable_wind"]:
+            # gymnasium draws the wind offsets at a reset with enable_wind.
+            raise AttributeError(f"{type(self).__name__} has no {name!r} (it exists after a reset with enable_wind=True)")
+        return root, episode
+
+    wind_idx = _wind_offset("wind_idx")
+    torque_idx = _wind_offset("torque_idx")
 
     def _reset_bounds(self, options: dict[str, Any] | None) -> tuple[float | None, float | None]:
         return None, None  # as gymnasium's LunarLander: options are ignored
@@ -561,10 +584,7 @@ class LunarLanderEnv(RustEnv):
     @property
     def state(self) -> np.ndarray | None:
         """The float64 observation before its cast to float32 (no raw state vector exists)."""
-        snap = json.loads(self._core.snapshot())
-        while "dynamics" not in snap:
-            snap = snap["inner"]
-        episode = snap["dynamics"]["episode"]
+        episode = self._dynamics_snapshot()[1]["episode"]
         return None if episode is None else np.asarray(episode["state"], dtype=np.float64)
 
 

@@ -11,6 +11,7 @@ envs (copy ``i`` seeded ``seed + i``). Both also support
 
 from __future__ import annotations
 
+import json
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -21,6 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
+from ._attributes import ATTRIBUTES, assign
 from ._spurious import check_env_index, mask_or_raise, read_only_matrix, spurious_json
 from .envs import (
     _generator_from_state,
@@ -65,10 +67,39 @@ def _mode(autoreset_mode: Any) -> AutoresetMode:
     return mode
 
 
+def _every_copy(name: str) -> property:
+    """The task attribute ``name`` of a vector env: assigning sets it in every
+    copy (``set_attr`` sets one value per copy); reading gives the common value."""
+
+    def get(self: Any) -> Any:
+        return self._common(name)
+
+    def set_(self: Any, value: Any) -> None:
+        self.set_attr(name, [value] * self.num_envs)
+
+    return property(get, set_, doc=f"gymnasium's ``{name}`` of every copy, settable (from the next step).")
+
+
+def _with_task_attributes(cls: type) -> type:
+    """Class decorator: the properties of all of ``cls._task``'s settable attributes."""
+    for name in ATTRIBUTES[cls._task]:
+        setattr(cls, name, _every_copy(name))
+    return cls
+
+
 class RustVectorEnv(VectorEnv):
-    """Common base of the Rust-backed vector envs (not registered itself)."""
+    """Common base of the Rust-backed vector envs (not registered itself).
+
+    The task's attributes (CartPole's ``gravity``, ...) are settable as on the
+    single envs: ``envs.gravity = 12.0`` sets every copy,
+    ``envs.set_attr("gravity", [...])`` one value per copy (as
+    ``SyncVectorEnv.set_attr``), ``envs.get_attr("gravity")`` reads them.
+    """
 
     _task: ClassVar[str]
+    #: What ``render()`` returns the frames in: a tuple (``SyncVectorEnv``),
+    #: a list for CartPole (gymnasium's ``CartPoleVectorEnv``).
+    _render_type: ClassVar[type] = tuple
     #: The task's own keyword arguments that the Rust core takes.
     _task_kwargs: ClassVar[tuple[str, ...]] = ()
     _default_rng_mode: ClassVar[str] = "per_env"
@@ -97,8 +128,8 @@ class RustVectorEnv(VectorEnv):
         check_task_kwargs(self, task_kwargs)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        # Any render_mode is accepted, as by gymnasium's CartPoleVectorEnv
+        # (render() returns every copy's frame whatever the mode).
         if max_episode_steps is None or not 1 <= int(max_episode_steps) < 2**32:
             raise ValueError(f"max_episode_steps must be an int in [1, 2**32), got {max_episode_steps!r}")
         if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 0:
@@ -155,11 +186,10 @@ class RustVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._ibc_gen: np.random.Generator | None = None
         self._ibc_seeded = False
-        self._closed = False
+        #: The settable attributes assigned so far: one value per copy.
+        self._attrs: dict[str, list[Any]] = {}
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        if self._closed:
-            raise error.ClosedEnvironmentError("Trying to use an environment after it was closed.")
         if options is not None and "reset_mask" in options:
             # Not silently ignored: the caller asked for a partial reset.
             raise NotImplementedError(
@@ -204,11 +234,62 @@ class RustVectorEnv(VectorEnv):
                 f'You can specify the render_mode at initialization, e.g. gym.make_vec("ibc_gym/{self._task}", render_mode="rgb_array")'
             )
             return None
-        return tuple(self._core.render())
+        return self._render_type(self._core.render())
 
     def close_extras(self, **kwargs: Any) -> None:
-        self._closed = True
-        self._core.close()
+        """Nothing to release: the env stays usable after ``close()``, as
+        gymnasium's ``CartPoleVectorEnv`` and ``SyncVectorEnv``."""
+
+    # -- the task's settable attributes, per copy --------------------------
+    def _attribute(self, name: str) -> Any:
+        attr = ATTRIBUTES[self._task].get(name)
+        if attr is None:
+            raise AttributeError(f"{type(self).__name__} has no settable attribute {name!r}")
+        return attr
+
+    def _values(self, name: str) -> list[Any]:
+        attr = self._attribute(name)
+        if name in self._attrs:
+            values = self._attrs[name]
+        else:
+            default = attr.default if attr.default is not None else self._init_kwargs[name]
+            values = [default] * self.num_envs
+        return [attr.read(v) if attr.read is not None else v for v in values]
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """The value of attribute ``name`` in every copy, as ``SyncVectorEnv.get_attr``.
+
+        The task's settable attributes (``gravity``, ...) read per copy; any
+        other attribute reads this env's, once per copy.
+        """
+        if name in ATTRIBUTES[self._task]:
+            return tuple(self._values(name))
+        return (getattr(self, name),) * self.num_envs
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Sets the task attribute ``name`` in every copy, as ``SyncVectorEnv.set_attr``:
+        ``values`` is a list or tuple of one value per copy, or one value for all.
+
+        Only the task's settable attributes (``gravity``, ... as on the
+        single env) can be set; the copies use them from their next step.
+        """
+        attr = self._attribute(name)
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(
+                f"Values must be a list or tuple with length equal to the number of environments. "
+                f"Got `{len(values)}` values for {self.num_envs} environments."
+            )
+        assign(self._core, attr, list(values), range(self.num_envs))
+        self._attrs[name] = list(values)
+
+    def _common(self, name: str) -> Any:
+        values = self._values(name)
+        first = values[0]
+        if any(v is not first and v != first for v in values[1:]):
+            raise ValueError(f"{name} differs between the copies (set with set_attr): read it with get_attr({name!r})")
+        return first
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -244,7 +325,7 @@ class RustVectorEnv(VectorEnv):
 
     def __getstate__(self) -> dict[str, Any]:
         return {"kwargs": self._init_kwargs, "core": self._core.snapshot(), "seeded": self._ibc_seeded,
-                "np_random_seed": self._np_random_seed, "spec": self.spec, "closed": self._closed}
+                "np_random_seed": self._np_random_seed, "spec": self.spec, "attrs": self._attrs}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # Each class's constructor takes the kwargs it recorded.
@@ -253,21 +334,59 @@ class RustVectorEnv(VectorEnv):
         self._ibc_seeded = state["seeded"]
         self._np_random_seed = state["np_random_seed"]
         self.spec = state["spec"]
-        self._closed = state["closed"]
+        self._attrs = {k: list(v) for k, v in state.get("attrs", {}).items()}
 
     def __repr__(self) -> str:
         name = self.spec.id if self.spec is not None else f"ibc_gym/{self._task}"
         return f"{type(self).__name__}({name}, num_envs={self.num_envs})"
 
 
+@_with_task_attributes
 class CartPoleVectorEnv(RustVectorEnv):
     """CartPole-v1 batch, bit for bit with gymnasium's ``CartPoleVectorEnv``."""
 
     _task = "CartPole-v1"
     _task_kwargs = ("sutton_barto_reward",)
     _default_rng_mode = "shared"
+    _render_type = list
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50,
                                           "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def _copies(self) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        root = json.loads(self._core.snapshot())
+        return root, root["copies"]
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """gymnasium's ``CartPoleVectorEnv.state``: the float64 states, shape ``(4, num_envs)`` (None before reset).
+
+        Assigning a ``(4, num_envs)`` array of finite numbers sets them (the
+        next step starts from them).
+        """
+        _, copies = self._copies()
+        states = [c["dynamics"]["state"] for c in copies]
+        if any(st is None for st in states):
+            return None
+        return np.asarray(states, dtype=np.float64).T.copy()
+
+    @state.setter
+    def state(self, value: Any) -> None:
+        arr = np.asarray(value)
+        if arr.shape != (4, self.num_envs) or arr.dtype.kind not in "fiu" or not np.isfinite(arr).all():
+            raise ValueError(f"state must be a (4, {self.num_envs}) array of finite numbers, got shape {arr.shape}")
+        root, copies = self._copies()
+        if any(c["dynamics"]["state"] is None for c in copies):
+            raise error.ResetNeeded("Cannot set the state before calling envs.reset()")
+        for c, col in zip(copies, arr.astype(np.float64).T, strict=True):
+            c["dynamics"]["state"] = col.tolist()
+        self._core.restore(json.dumps(root))
+
+    @property
+    def prev_done(self) -> np.ndarray:
+        """gymnasium's ``CartPoleVectorEnv.prev_done``: the copies whose episode ended at the last step
+        (the next step resets them)."""
+        _, copies = self._copies()
+        return np.array([bool(c["done"]) for c in copies], dtype=np.bool_)
 
     def __init__(
         self,
@@ -282,6 +401,7 @@ class CartPoleVectorEnv(RustVectorEnv):
                          sutton_barto_reward=bool(sutton_barto_reward), **kwargs)
 
 
+@_with_task_attributes
 class AcrobotVectorEnv(RustVectorEnv):
     """Acrobot-v1 batch, bit for bit with a ``SyncVectorEnv`` of Acrobot-v1."""
 
@@ -301,6 +421,7 @@ class AcrobotVectorEnv(RustVectorEnv):
         super().__init__(num_envs, max_episode_steps, render_mode, env_index, **kwargs)
 
 
+@_with_task_attributes
 class LunarLanderVectorEnv(RustVectorEnv):
     """LunarLander-v3 batch with ``SyncVectorEnv`` semantics (copy ``i`` seeded ``seed + i``).
 
