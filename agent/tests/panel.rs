@@ -46,10 +46,11 @@ fn paper_plan_digest(profile: Profile) -> String {
 
 #[test]
 fn the_paper_protocol_plan_is_unchanged() {
-    // Recorded from the plans as they were before the panel protocol
-    // existed (main at 8900961, whose `ibc reproduce --plan` output the
-    // panel protocol's build reproduces byte for byte): the paper's jobs,
-    // their order and every field but the two fingerprints.
+    // Recorded when the panel protocol was added, whose build plans the
+    // paper's jobs as before: every one of the 1,346 job hashes of its full
+    // plan is a hash of docs/reproduce-full/results.csv, written by the
+    // build before it. The digest covers the jobs, their order and every
+    // field but the two fingerprints.
     assert_eq!(paper_plan_digest(Profile::Full), "7d002590132f21a1 1346");
     assert_eq!(paper_plan_digest(Profile::Quick), "f3adf6e71da07b4f 110");
     // The paper's jobs carry none of the panel protocol's fields.
