@@ -76,12 +76,17 @@
 //! terrain line: six 2.0-4.8 cm, and five of one leg that came round the
 //! terrain's open left end, up to 0.52 m; Box2D keeps every vertex above
 //! the surface). [`LunarLander::ground_penetrations`] and
-//! [`LunarLander::joint_gaps`] measure it. A second one: a hard impact on
-//! one leg can add kinetic energy (79 J to 136 J in one step of a traced
-//! episode) and throw the lander up spinning, so in 3 of 200 random-action
-//! episodes the angle passes the observation space's ±2 pi bound (Box2D: 0
-//! of 200), mostly when a leg hits its outer joint limit hard; see
-//! BENCHMARKS.md, "Hard leg impacts can add energy".
+//! [`LunarLander::joint_gaps`] measure it.
+//!
+//! The legs' joint limits are soft and heavily damped (rapier's default,
+//! rigid ones correct an overrun within a substep by a velocity that stays,
+//! so a leg hitting its outer limit hard bounced the lander up spinning and
+//! 3 of 200 random-action episodes left the observation space), the legs
+//! start at the joint angles Box2D's reset step leaves them at, and the
+//! bodies report the multibody's end-of-step velocities (rapier's lag a
+//! substep). Known deviation: in 3 of 29,760 random-action steps the
+//! mechanical energy still grows by up to 2.3 J more than the engines and
+//! leg motors can give; [`LunarLander::mechanical_energy`] measures it.
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
@@ -284,6 +289,24 @@ impl LunarLander {
             })
         };
         Some([get(w.lander)?, get(w.legs[0])?, get(w.legs[1])?])
+    }
+
+    /// The mechanical energy (J) of the lander and its two legs, if reset:
+    /// their kinetic energy (translation of the centres of mass and
+    /// rotation) plus their potential energy in the config's gravity,
+    /// heights measured from `y = 0` (the bottom of the screen). A
+    /// diagnostic: between two steps it can grow only by the work of the
+    /// engines, the leg motors, the initial push and the wind.
+    pub fn mechanical_energy(&self) -> Option<f64> {
+        let e = self.episode.as_ref()?;
+        let w = &e.world;
+        let mut total = 0.0;
+        for h in [w.lander, w.legs[0], w.legs[1]] {
+            let b = w.bodies.get(h)?;
+            let com = b.center_of_mass();
+            total += f64::from(b.kinetic_energy()) - f64::from(b.mass()) * self.config.gravity * f64::from(com.y);
+        }
+        Some(total)
     }
 
     /// How far (m) the deepest vertex of the lander body, `legs[0]` and

@@ -57,6 +57,31 @@ const HOLD_STIFFNESS: f32 = (LEG_SPRING_TORQUE / LIMIT_TOLERANCE) as f32;
 /// Damping (N m s/rad) of the hold.
 const HOLD_DAMPING: f32 = 50.0;
 
+/// Natural frequency (Hz) of the legs' joint limits. Rapier's default
+/// (10^6 Hz, damping ratio 1) corrects a limit overrun within one substep
+/// by a velocity that stays in the bodies: a leg overrunning its limit by
+/// what it turns in a substep comes back about as fast as it came in, so a
+/// hard hit on the outer limit bounced the lander up spinning (3 of 200
+/// random-action episodes past the observation space's 2 pi, one step
+/// gaining 72 J). A soft, heavily damped limit (10 Hz, damping ratio 10:
+/// about 3 rad/s of correction per rad of overrun at the 2.5 ms substep)
+/// stops the leg without giving that energy back. Measured over 300
+/// random-action episodes (BENCHMARKS.md, "LunarLander-v3 fidelity"):
+/// 20 Hz/5 and 10 Hz/10 both end every episode inside the observation
+/// space; 10/10 also keeps every leg vertex of 10^6 random steps within
+/// 2 cm of the surface. Box2D lets the legs pass their limits by up to
+/// 1.16 rad; these pass them by at most 0.24 rad.
+const LIMIT_FREQUENCY: f32 = 10.0;
+/// Damping ratio of the legs' joint limits (see [`LIMIT_FREQUENCY`]).
+const LIMIT_DAMPING_RATIO: f32 = 10.0;
+/// Box2D's joint angle (rad) of `legs[0]` after gymnasium's reset step
+/// (`-` of it for `legs[1]`): the legs are built at joint angle 0, outside
+/// their limits, and Box2D's position iterations move them in without
+/// giving them speed (0.539-0.545 over seeds 0-49, joint speed 0). The legs
+/// start there, since a limit that pushes them in with a velocity (rapier's)
+/// would throw them, and the lander with them, in the first step.
+const RESET_JOINT_ANGLE: f64 = 0.54;
+
 /// Collision group of the ground.
 const GROUND_GROUP: u32 = 0x0001;
 /// Collision group of the lander body (Box2D category 0x0010).
@@ -258,6 +283,47 @@ impl World {
             self.step();
         }
         self.params.dt = dt;
+        self.sync_velocities();
+    }
+
+    /// Writes the multibody's end-of-step velocities to the three bodies.
+    ///
+    /// Rapier derives a multibody link's body velocity from the joint-space
+    /// velocities at the start of each substep, not after the last one, so
+    /// after a step the bodies report their velocities one substep late (the
+    /// initial push showed 7/8 of its effect at reset and the last 1/8 a
+    /// step later). The lander is the root (its joint-space velocity is its
+    /// centre of mass's); a leg turns at the lander's rate plus its joint
+    /// rate about its hinge, which sits at the lander's origin.
+    fn sync_velocities(&mut self) {
+        let Some(link) = self.multibody_joints.rigid_body_link(self.lander).copied() else {
+            return;
+        };
+        let Some(mb) = self.multibody_joints.get_multibody(link.multibody) else {
+            return;
+        };
+        let gv = mb.generalized_velocity();
+        if gv.len() != 5 {
+            return;
+        }
+        let (v_lander, w_lander, q_dots) = (Vector::new(gv[0], gv[1]), gv[2], [gv[3], gv[4]]);
+        let Some(lander) = self.bodies.get_mut(self.lander) else {
+            return;
+        };
+        lander.set_linvel(v_lander, false);
+        lander.set_angvel(w_lander, false);
+        let (c_lander, hinge) = (lander.center_of_mass(), lander.translation());
+        for (k, q_dot) in q_dots.into_iter().enumerate() {
+            if let Some(leg) = self.bodies.get_mut(self.legs[k]) {
+                let c = leg.center_of_mass();
+                let cross = |w: f32, r: Vector| Vector::new(-w * r.y, w * r.x);
+                leg.set_linvel(
+                    v_lander + cross(w_lander, c - c_lander) + cross(q_dot, c - hinge),
+                    false,
+                );
+                leg.set_angvel(w_lander + q_dot, false);
+            }
+        }
     }
 
     /// No vertex deeper than [`REDO_DEPTH`] below the terrain line and each
@@ -471,9 +537,22 @@ fn add_leg(
         .motor_max_force(LEG_SPRING_TORQUE as f32)
         .into();
     hinge.local_frame1 = Pose::rotation(leg_reference_angle(k) as f32);
+    hinge.softness = SpringCoefficients::new(LIMIT_FREQUENCY, LIMIT_DAMPING_RATIO);
     let joint = multibody_joints
         .insert(lander, leg, hinge, true)
         .ok_or_else(|| EnvError::InvalidConfig("the leg joint could not be created".into()))?;
+    // The leg starts where Box2D's first step puts it (see
+    // [`RESET_JOINT_ANGLE`]): the joint's coordinate is the multibody's
+    // last, since this leg's link was just appended.
+    if let Some((mb, _)) = multibody_joints.get_mut(joint) {
+        let mut disp = vec![0.0; mb.ndofs()];
+        if let Some(d) = disp.last_mut() {
+            *d = (-i * RESET_JOINT_ANGLE) as f32;
+        }
+        mb.apply_displacements(&disp);
+        mb.forward_kinematics(bodies, true);
+        mb.update_rigid_bodies(bodies, true);
+    }
     Ok((leg, collider, joint))
 }
 
