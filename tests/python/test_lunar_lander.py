@@ -89,7 +89,8 @@ def test_doing_nothing_crashes_like_box2d():
             lengths.append(n)
         assert 40 <= lengths[0] <= 130, f"seed {seed}: {lengths}"
         # Same fall, other physics engine: Box2D crashes 52-92 steps in for
-        # seeds 0-9, rapier2d within a few steps of it (measured: -5 to +2).
+        # seeds 0-9, rapier2d within a few steps of it (measured: +1 to +3
+        # with the soft leg limits; -5 to +2 before them).
         assert abs(lengths[0] - lengths[1]) <= 10, f"seed {seed}: {lengths}"
 
 
