@@ -246,6 +246,8 @@ def main(argv=None):
                    help="tasks to measure (default: all)")
     p.add_argument("--rust-ns-lunar-lander", type=float, default=None,
                    help="criterion ns/step of the Rust-native single LunarLander env")
+    p.add_argument("--num-envs", nargs="+", type=int, default=BATCH_SIZES,
+                   help=f"vector sizes to measure (default: {BATCH_SIZES})")
     args = p.parse_args(argv)
     repeats, min_time = (2, 0.1) if args.quick else (5, 0.3)
     rust_ns = {"CartPole-v1": args.rust_ns_cartpole, "Acrobot-v1": args.rust_ns_acrobot,
@@ -290,7 +292,7 @@ def main(argv=None):
         acts = single_actions(n_act)
         for impl in single_impls:
             run(task, impl, 1, lambda: make_single(impl, task), _time_single, acts, note="single")
-        for n in BATCH_SIZES:
+        for n in args.num_envs:
             acts_v = vec_actions(n_act, n)
             for impl in ["ibc_gym make_vec", "gymnasium make_vec", "envpool"]:
                 run(task, impl, n, lambda: make_vec(impl, task, n), _time_vec, acts_v, note="vec")
