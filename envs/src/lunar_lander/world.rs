@@ -98,9 +98,11 @@ const INITIAL_Y: f64 = H;
 /// Box2D runs gymnasium's LunarLander with 180 velocity and 60 position
 /// iterations. Rapier's TGS-soft solver converges much faster per iteration
 /// because every iteration is a substep. Measured with the heuristic
-/// controller over seeds 0-99: with 4 substeps the landed lander jitters and
-/// the rest rule fires in only 60% of episodes; 6 to 16 substeps all land
-/// and rest in about 90% of episodes. 8 (each with one PGS and one
+/// controller over seeds 0-99 (with rigid joint limits): with 4 substeps the
+/// landed lander jitters and the rest rule fires in only 60% of episodes; 6
+/// to 16 substeps all land and rest in about 90% of episodes. With the soft
+/// limits (`LIMIT_FREQUENCY`) 4 substeps of 2 PGS iterations rest in 93%,
+/// but let legs sink past the stability tests' bounds (BENCHMARKS.md). 8 (each with one PGS and one
 /// stabilisation pass) leaves a margin above 6 at a fraction of the cost of
 /// more. Prediction distance is raised to 0.03 m so contacts within
 /// [`TOUCH_DISTANCE`] are reported.
