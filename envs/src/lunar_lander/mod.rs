@@ -86,7 +86,10 @@
 //! bodies report the multibody's end-of-step velocities (rapier's lag a
 //! substep). Known deviation: in 3 of 29,760 random-action steps the
 //! mechanical energy still grows by up to 2.3 J more than the engines and
-//! leg motors can give; [`LunarLander::mechanical_energy`] measures it.
+//! leg motors can give; [`LunarLander::mechanical_energy`] measures it. And
+//! in 10^6 random-action steps 165 (in 9 of about 10,000 episodes) still
+//! have the angle past -2 pi, outside the observation space (none in 300
+//! episodes of the fidelity survey).
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
