@@ -40,7 +40,7 @@ fn lunarlander_expert_reaches_the_target() {
     // test profile). Measured for the shipped file (recipe: Double DQN,
     // gamma 0.995, seed 1, 4000 episodes) with `ibc expert eval --task
     // lunarlander`: 272.51 ± 17.66, worst 237.4, all 100 >= 200 (README,
-    // "Experts"); on the soft leg joint limits of issue 22 (this test, test
+    // "Experts") on the lander before its soft leg joint limits; on them (this test, test
     // profile): 278.52 ± 18.66, all 100 >= 200. The mean threshold is the experts' target (paper 271.71 ±
     // 17.88); the episodes are deterministic, so it fails only if the env,
     // the file or inference changes.

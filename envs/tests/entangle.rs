@@ -341,3 +341,25 @@ fn snapshots_restore_entangled_envs() {
         .collect();
     assert_eq!(got, want);
 }
+
+/// Copycat-only observations (no spurious dims) have nothing to entangle:
+/// the configuration is refused with a message that says why, while
+/// copycat beside spurious dims entangles as any other injection.
+#[test]
+fn entangle_with_copycat_only_is_refused() {
+    let copycat_only = SpuriousConfig {
+        num_spurious: 0,
+        copycat: Some(CopycatConfig::default()),
+        ..entangled(0)
+    };
+    let err = make(&spec(Task::CartPole, 1, copycat_only))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("entangle needs spurious dims"), "{err}");
+    let with_spurious = SpuriousConfig {
+        copycat: Some(CopycatConfig::default()),
+        ..entangled(0)
+    };
+    assert!(make(&spec(Task::CartPole, 1, with_spurious)).is_ok());
+}

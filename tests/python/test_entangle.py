@@ -197,6 +197,7 @@ def test_without_entangle_nothing_changes(entangle):
         (dict(env_index=1, entangle={"seed": 1.5}), TypeError, "seed must be an int"),
         (dict(env_index=1, entangle={"seed": "3"}), TypeError, "seed must be an int"),
         (dict(env_index=1, entangle={"seed": True}), TypeError, "seed must be an int"),
+        (dict(env_index=1, num_spurious=0, copycat=True, entangle=True), ValueError, "entangle needs spurious dims"),
     ],
 )
 def test_bad_input(kwargs, exc, match):

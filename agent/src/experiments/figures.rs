@@ -512,7 +512,11 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
         };
         add(format!("fig4-{name}"), fig4_title.into(), fig4, "no learner runs");
         let studies = aggregate::studies(records, task);
-        if studies.is_empty() {
+        if studies.is_empty() && panel {
+            notes.push(format!(
+                "train-envs ({name}): skipped, the sweep has no runs of the study over the number of training environments for this task (CartPole and Acrobot, with BC or IBC among the methods)"
+            ));
+        } else if studies.is_empty() {
             notes.push(format!(
                 "Table 2 / Fig. 5 ({name}): skipped, the sweep has no ablation jobs for this task (the paper's ablations are on CartPole and need IBC among the methods)"
             ));

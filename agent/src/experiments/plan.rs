@@ -377,6 +377,10 @@ pub fn train_envs_study(
 /// The name of the study over the number of training environments.
 pub const TRAIN_ENVS_STUDY: &str = "train-envs";
 
+/// A panel plan's unseen environments and its main series' training
+/// environments.
+type PanelEnvs = (Vec<u32>, Vec<u32>);
+
 /// Which part of the plan to build.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanOptions {
@@ -464,7 +468,7 @@ impl PlanOptions {
     /// The panel and the training environments of the main series, after
     /// the checks ([`PlanError`]); `None` in the paper's protocol (which
     /// refuses panel options).
-    fn panel_envs(&self) -> Result<Option<(Vec<u32>, Vec<u32>)>, PlanError> {
+    fn panel_envs(&self) -> Result<Option<PanelEnvs>, PlanError> {
         match self.protocol {
             Protocol::Paper => {
                 if self.panel.is_some() {

@@ -157,6 +157,15 @@ impl SpuriousConfig {
                 "num_spurious must be at least 1 (0 is allowed only with copycat)".into(),
             ));
         }
+        // Copycat's nuisance is a copy of the previous action: entangling it
+        // with the state would hide the copy that case is about, and leave
+        // no spurious dims whose mixing varies across environments.
+        if k == 0 && self.entangle.is_some() {
+            return Err(EnvError::InvalidConfig(
+                "entangle needs spurious dims (num_spurious >= 1): with copycat only there is no mixed nuisance to entangle"
+                    .into(),
+            ));
+        }
         if k > d {
             return Err(EnvError::InvalidConfig(format!(
                 "num_spurious ({k}) exceeds the number of source dims ({d}): unseen environments mix with orthonormal columns"
