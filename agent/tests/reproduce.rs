@@ -470,54 +470,55 @@ fn score_regressions() {
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
     // Thresholds: the numbers this test measures (seed 0, 1,000 updates, 10
     // evaluation episodes; printed above; LunarLander with the shipped
-    // gamma-0.995 expert, a step that ends unphysical re-run in finer
-    // rapier steps), each with a margin for floating-point differences between machines. The runs are
-    // deterministic, so on one machine they reproduce exactly.
+    // gamma-0.995 expert on the lander with soft leg joint limits), each
+    // with a margin for floating-point differences between machines. The
+    // runs are deterministic, so on one machine they reproduce exactly.
     //
-    // The shipped experts near the paper's (measured 500.00, -82.10, 266.71;
+    // The shipped experts near the paper's (measured 500.00, -82.10, 274.53;
     // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
-    // -210.55).
+    // -109.74; on the lander before the soft limits, whose hard limits threw
+    // it up spinning, random measured -210.55).
     assert!(get(cp, "expert", plain) >= 495.0);
     assert!(get(ac, "expert", plain) >= -100.0);
     assert!(get(ll, "expert", plain) >= 230.0);
     assert!(get(cp, "random", plain) <= 40.0);
     assert!(get(ac, "random", plain) <= -450.0);
-    assert!(get(ll, "random", plain) <= -150.0);
+    assert!(get(ll, "random", plain) <= -90.0);
     // The oracle (BC on the plain task) near the expert on CartPole
     // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
     // On LunarLander 1,000 updates on 8 trajectories are not enough: it
-    // measured -20.28, normalized (R - R_random) / (R_expert - R_random) =
-    // 0.399, so only "well above random" is asserted there.
+    // measured -26.21, normalized (R - R_random) / (R_expert - R_random) =
+    // 0.217 (0.399 on the previous lander), so only "above random" is
+    // asserted there.
     assert!(get(cp, "bc-plain", plain) >= 475.0);
     assert!(get(ac, "bc-plain", plain) >= -100.0);
     let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
-    assert!(norm(ll, get(ll, "bc-plain", plain)) >= 0.3);
+    assert!(norm(ll, get(ll, "bc-plain", plain)) >= 0.15);
     // BC degraded in the unseen environment of CartPole: 471.20 in the
     // training envs (442.40, 500.00), 10.60 in env 3.
     assert!(get(cp, "bc", training) >= 400.0);
     assert!(get(cp, "bc", unseen) <= 60.0);
     // Orderings in the unseen environment that these runs show by a wide
     // margin: CartPole CCIL 196.20 > BC 10.60 (its graph selection runs in
-    // env 3); LunarLander BC 117.03 > CCIL -314.87 (which is also far below
-    // BC in its training envs, -244.86 and -228.60 against 229.20 and
-    // 171.53, at this budget); Acrobot oracle -84.80 > BC -102.60. (Measured
-    // but not asserted: Acrobot BC+IRMv1 -92.20, CCIL -97.40, too close at
-    // 10 episodes; LunarLander BC+IRMv1 -216.96; CartPole BC+IRMv1 32.80,
-    // which also collapses in its training envs, 48.10 and 33.10, as
-    // README's CartPole table shows at 10k updates. With the two earlier
-    // LunarLander experts' demonstrations BC+IRMv1 and CCIL were once ahead
-    // of BC there and once behind: at this budget the LunarLander orderings
-    // depend on the demonstrations.)
+    // env 3); Acrobot oracle -84.80 > BC -102.60. (Measured but not
+    // asserted: Acrobot BC+IRMv1 -92.20, CCIL -97.40, too close at 10
+    // episodes; CartPole BC+IRMv1 32.80, which also collapses in its
+    // training envs, 48.10 and 33.10, as README's CartPole table shows at
+    // 10k updates; LunarLander BC -23.86, BC+IRMv1 -62.46, CCIL -82.27. On
+    // the previous lander BC was 117.03 and CCIL -314.87, and with earlier
+    // experts' demonstrations BC+IRMv1 and CCIL were once ahead of BC and
+    // once behind: at this budget the LunarLander orderings between BC,
+    // BC+IRMv1 and CCIL move with the demonstrations and the physics, so
+    // none is asserted.)
     assert!(get(cp, "ccil", unseen) >= get(cp, "bc", unseen) + 100.0);
-    assert!(get(ll, "bc", unseen) >= get(ll, "ccil", unseen) + 100.0);
     assert!(get(ac, "bc-plain", plain) >= get(ac, "bc", unseen) + 8.0);
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // -254.87 / -325.07 in training and -161.27 in env 3, far below BC's
-    // 117.03 (with the previous expert's demonstrations IBC was far above
-    // BC there, 212.10 against -57.09). The orderings asserted are those two
-    // wide gaps, whichever way they go.
+    // -56.85 / 56.22 in training and -260.99 in env 3, far below BC's
+    // -23.86 (on the previous lander -161.27 against 117.03; with an earlier
+    // expert's demonstrations IBC was far above BC there, 212.10 against
+    // -57.09). The orderings asserted are those two wide gaps.
     assert!(get(cp, "ibc", training) >= 450.0);
     assert!(get(cp, "ibc", unseen) <= 60.0);
     assert!(get(ac, "bc", unseen) >= get(ac, "ibc", unseen) + 200.0);
