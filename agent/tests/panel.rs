@@ -252,7 +252,7 @@ fn panel_aggregates_match_hand_computed_values() {
     // Seed 1: 451 is just below 0.9 (0.8979...): 2 of 4.
     assert_eq!(one(&records[3], PanelStat::SolvedShare), 0.5);
     assert_eq!(one(&records[3], PanelStat::Mean), 412.75);
-    assert!(SOLVED_SHARE_AT == 0.9);
+    const { assert!(SOLVED_SHARE_AT == 0.9) };
     // Over seeds: mean ± std (ddof 0).
     let key = aggregate::SeriesKey {
         task: Task::CartPole,
