@@ -162,6 +162,15 @@ fn shipped_files_carry_their_recipe_and_record() {
         assert!(t.checkpoints.iter().all(|c| c.mean <= sel.mean));
         let ev = t.evaluation.as_ref().expect("evaluation recorded");
         assert_eq!((ev.episodes, ev.seed), (100, EVAL_SEED));
+        if task == Task::LunarLander {
+            // Recorded by the training run on the lander before its soft leg
+            // joint limits, which changed every LunarLander trajectory: the
+            // record stays what that run measured (272.51), and the file's
+            // score on today's lander (278.52) is checked by
+            // `lunarlander_expert_reaches_the_target`.
+            assert_eq!(ev.mean, 272.5131859535168, "{task}: the training run's record");
+            continue;
+        }
         assert_eq!(
             ev.mean,
             eval(task, None, 100).mean,
