@@ -3,7 +3,8 @@
 # results so far: bit-exact parity with gymnasium, LunarLander's heuristic
 # scores beside Box2D's, the shipped experts' scores, the offline learners'
 # CartPole table of RESULTS.md ("Offline learners"), the quick `ibc reproduce`
-# sweep and the throughput tables of BENCHMARKS.md.
+# sweeps (the paper's protocol and the panel protocol) and the throughput
+# tables of BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -37,6 +38,12 @@ done
 ibc reproduce --quick --out results/reproduce --quiet
 results+=(results/reproduce/results.csv results/reproduce/results.json results/reproduce/summary.md
     results/reproduce/figures/ results/reproduce/jobs/)
+# The same methods scored on a panel of 20 unseen environments, with distinct
+# demonstrations and the study over the number of training environments
+# (RESULTS.md, "ibc reproduce --quick --protocol panel").
+ibc reproduce --quick --protocol panel --out results/panel-quick --quiet
+results+=(results/panel-quick/results.csv results/panel-quick/results.json results/panel-quick/summary.md
+    results/panel-quick/figures/ results/panel-quick/jobs/)
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown
 
