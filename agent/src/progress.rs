@@ -18,6 +18,14 @@ pub trait Progress: Sync {
     /// What the current stage is doing now (a DQN expert's moving-average
     /// return, the sweep's last job); ignored unless the sink shows it.
     fn message(&self, _message: &str) {}
+
+    /// Whether the caller asks the computation to stop (Ctrl-C in Python).
+    /// The learners ask once per update and stop with
+    /// `LearnError::Interrupted`, so a stopped run returns no policy and
+    /// writes nothing. A sink that never stops answers `false`.
+    fn interrupted(&self) -> bool {
+        false
+    }
 }
 
 /// Reports nowhere.

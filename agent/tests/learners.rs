@@ -246,3 +246,48 @@ fn non_finite_observations_are_refused_with_their_place() {
     // One trajectory does not read episode 1: no error.
     Demonstrations::from_datasets(&[&datasets[0], &bad], Some(1)).unwrap();
 }
+
+/// Stops after `after` updates of any stage, counting them.
+struct StopAfter {
+    after: u64,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl ibc_agent::progress::Progress for StopAfter {
+    fn begin(&self, _stage: &str, _total: u64) {}
+    fn advance(&self, n: u64) {
+        self.done.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+    }
+    fn interrupted(&self) -> bool {
+        self.done.load(std::sync::atomic::Ordering::Relaxed) >= self.after
+    }
+}
+
+/// A sink that asks to stop ends every learner at its next update, with
+/// no policy: BC at once, IBC in its first phase, CCIL during its
+/// selection episodes (after all of its policy's updates).
+#[test]
+fn every_learner_stops_when_its_progress_sink_asks() {
+    let demos = cartpole_demos(&[0, 1], 1);
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let mut ccil = CcilConfig::default();
+    ccil.bc.updates = 50;
+    for (config, after, expected) in [
+        (MethodConfig::default_for(Method::Bc), 7, 7),
+        (MethodConfig::default_for(Method::BcIrm), 3, 3),
+        (MethodConfig::default_for(Method::Ibc), 5, 5),
+        (MethodConfig::Ccil(ccil), 52, 52),
+    ] {
+        let sink = StopAfter {
+            after,
+            done: Default::default(),
+        };
+        let result = ibc_agent::methods::train_with_progress(&demos, &config, Some(&env), Some(3), "tests", &sink);
+        assert!(
+            matches!(result, Err(ibc_agent::methods::LearnError::Interrupted)),
+            "{}: {result:?}",
+            config.method()
+        );
+        assert_eq!(sink.done.into_inner(), expected, "{}", config.method());
+    }
+}

@@ -40,6 +40,22 @@ pub enum LearnError {
     /// A dataset could not be read.
     #[error(transparent)]
     Dataset(#[from] DatasetError),
+    /// The progress sink asked the learner to stop
+    /// ([`crate::progress::Progress::interrupted`]).
+    #[error("training was interrupted")]
+    Interrupted,
+}
+
+impl LearnError {
+    /// [`LearnError::Interrupted`] if `progress` asks to stop, to be called
+    /// once per update with `?`.
+    pub fn check_interrupted(progress: &dyn crate::progress::Progress) -> Result<(), LearnError> {
+        if progress.interrupted() {
+            Err(LearnError::Interrupted)
+        } else {
+            Ok(())
+        }
+    }
 }
 
 /// Demonstrations as one table: row `i` is an observation, the expert's

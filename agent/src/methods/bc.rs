@@ -419,6 +419,7 @@ pub fn fit(
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optimizer.step(config.learning_rate, net, grads);
         progress.advance(1);
+        LearnError::check_interrupted(progress)?;
 
         if (u + 1) % config.log_every == 0 || u + 1 == config.updates {
             let span = (u % config.log_every + 1) as f64;

@@ -273,6 +273,7 @@ pub fn select_graph(
         episodes.push(SelectionEpisode { graph, ret: ep.ret });
         w = fit_linear_q(&episodes, d, config.ridge);
         progress.advance(1);
+        LearnError::check_interrupted(progress)?;
     }
     let graph = w.iter().map(|&wj| wj > 0.0).collect();
     Ok(SelectionReport {

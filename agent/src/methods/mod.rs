@@ -4,15 +4,20 @@
 //! typed layer: a [`Method`], its configuration ([`MethodConfig`]) and its
 //! report ([`MethodReport`], whose [`MethodReport::headline`] is what the
 //! command line and the sweeps print), trained by one entry point
-//! ([`train()`]).
+//! ([`train()`]). A run as a user asks for it (the method, the task, the
+//! environments, where the demonstrations come from) is a
+//! [`TrainRequest`], which both front ends, `ibc train` and Python's
+//! `ibc_gym.agents.train`, prepare the same way.
 
 pub mod bc;
 pub mod ccil;
 pub mod ibc;
 mod report;
+mod request;
 mod train;
 
 pub use crate::data::LearnError;
 pub use crate::policy::Method;
 pub use report::{Headline, MethodReport};
-pub use train::{MethodConfig, Trained, check_width, demonstrations, train, train_with_progress};
+pub use request::{DEFAULT_SELECTION_ENV, DemoSource, PreparedRun, TrainRequest};
+pub use train::{MethodConfig, Trained, check_width, dataset_family, demonstrations, train, train_with_progress};

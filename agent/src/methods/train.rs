@@ -8,7 +8,7 @@
 //! policy on the true state exactly as `ibc collect` would write them
 //! ([`demonstrations`]).
 
-use ibc_envs::{Action, EnvSpec};
+use ibc_envs::{Action, EnvSpec, Task};
 use serde::{Deserialize, Serialize};
 
 use super::bc::{self, BcConfig, IrmConfig, IrmSetting, NoIrm};
@@ -47,6 +47,14 @@ impl MethodConfig {
             Method::Ccil => MethodConfig::Ccil(CcilConfig::default()),
             Method::Ibc => MethodConfig::Ibc(Box::default()),
         }
+    }
+
+    /// `method`'s configuration from JSON holding any of its fields, the
+    /// rest at their defaults (the `"config"` of a policy file is one):
+    /// an unknown field or a value of the wrong type is an error naming it.
+    pub fn from_json_fields(method: Method, fields: serde_json::Value) -> Result<Self, LearnError> {
+        let tagged = serde_json::json!({"method": method.name(), "config": fields});
+        serde_json::from_value(tagged).map_err(|e| LearnError::Config(format!("not a {method} configuration: {e}")))
     }
 
     /// The method.
@@ -162,6 +170,42 @@ pub fn demonstrations(
         return Ok(vec![Dataset::new(meta, raw)?]);
     }
     Ok(collect(&config, &mut act)?)
+}
+
+/// The environment family (task, arguments, injection scheme; no
+/// environment index) that made every dataset of `datasets`, from the
+/// `env_spec` each records. They must all record one, of `task`, and the
+/// same one: a learner trains on datasets of one family.
+pub fn dataset_family(datasets: &[&Dataset], task: Task) -> Result<EnvSpec, LearnError> {
+    let mut family: Option<(&str, EnvSpec)> = None;
+    for ds in datasets {
+        let Some(gym) = ds.metadata().env_spec.as_ref() else {
+            return Err(LearnError::Data(format!("{} records no env_spec", ds.id())));
+        };
+        let mut spec = gym.to_env_spec()?;
+        spec.env_index = None;
+        if spec.task != task {
+            return Err(LearnError::Data(format!(
+                "{} was collected on {}, the task is {task}",
+                ds.id(),
+                spec.task
+            )));
+        }
+        match &family {
+            None => family = Some((ds.id(), spec)),
+            Some((first, f)) if *f != spec => {
+                return Err(LearnError::Data(format!(
+                    "{first} and {} were collected with different environment arguments or injection \
+                     schemes: train on datasets of one family",
+                    ds.id()
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    family
+        .map(|(_, spec)| spec)
+        .ok_or_else(|| LearnError::Data("no datasets given".into()))
 }
 
 /// Checks that `demos` are as wide as the observations of `env` (the

@@ -3,12 +3,10 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use ibc_agent::data::Demonstrations;
 use ibc_agent::dataset::{Dataset, DemoMode, dataset_id};
-use ibc_agent::envs::{EnvSpec, SpuriousConfig, Task};
-use ibc_agent::experts::shipped;
+use ibc_agent::envs::{SpuriousConfig, Task};
 use ibc_agent::methods::{
-    LearnError, Method, MethodConfig, MethodReport, Trained, check_width, demonstrations, train_with_progress,
+    DemoSource, LearnError, Method, MethodConfig, MethodReport, PreparedRun, TrainRequest, Trained, train_with_progress,
 };
 
 use crate::bars::StageBars;
@@ -91,43 +89,7 @@ pub(crate) fn parse_demos(s: &str) -> Result<DemoMode, String> {
 
 fn read_config(method: Method, path: &Path) -> Result<MethodConfig, CliError> {
     let value = read_json_file(path)?;
-    let tagged = serde_json::json!({"method": method.name(), "config": value});
-    serde_json::from_value(tagged)
-        .map_err(|e| CliError::Usage(format!("{}: not a {method} configuration: {e}", path.display())))
-}
-
-/// The environment family (task, arguments, injection scheme) that made
-/// every dataset, which must be one and of `task`.
-fn dataset_family(datasets: &[Dataset], task: Task) -> Result<EnvSpec, CliError> {
-    let mut family: Option<(String, EnvSpec)> = None;
-    for ds in datasets {
-        let Some(gym) = ds.metadata().env_spec.as_ref() else {
-            return Err(CliError::Usage(format!("{} records no env_spec", ds.id())));
-        };
-        let mut spec = gym.to_env_spec()?;
-        spec.env_index = None;
-        if spec.task != task {
-            return Err(CliError::Usage(format!(
-                "{} was collected on {}, --task is {task}",
-                ds.id(),
-                spec.task
-            )));
-        }
-        match &family {
-            None => family = Some((ds.id().to_string(), spec)),
-            Some((first, f)) if *f != spec => {
-                return Err(CliError::Usage(format!(
-                    "{first} and {} were collected with different environment arguments or injection \
-                     schemes: train on datasets of one family",
-                    ds.id()
-                )));
-            }
-            Some(_) => {}
-        }
-    }
-    family
-        .map(|(_, spec)| spec)
-        .ok_or_else(|| CliError::Usage("no datasets given".into()))
+    MethodConfig::from_json_fields(method, value).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))
 }
 
 /// Runs `ibc train`.
@@ -151,39 +113,47 @@ pub fn run(args: &TrainArgs) -> Result<(), CliError> {
         }
         _ => {}
     }
-    let config = method_config(args)?;
-    let env_indices: Vec<u32> = if args.plain { Vec::new() } else { args.envs.clone() };
-    let mut family = EnvSpec::new(args.task);
-    if let Some(sp) = &args.spurious {
-        if args.data.is_some() || args.plain {
-            return Err(CliError::Usage(
-                "--spurious shapes in-memory demonstrations; datasets and --plain carry their own".into(),
-            ));
-        }
-        family.spurious = sp.clone();
+    if args.plain && args.data.is_some() {
+        return Err(CliError::Usage(
+            "--plain trains on in-memory demonstrations of the plain task; drop --data".into(),
+        ));
     }
-    let datasets = read_or_generate(args, &family, &env_indices)?;
-    let refs: Vec<&Dataset> = datasets.iter().collect();
-    let demos = Demonstrations::from_datasets(&refs, Some(args.trajectories))?;
-    let mut env = match (
-        &args.data,
-        datasets.first().and_then(|d| d.metadata().env_spec.as_ref()),
-    ) {
-        // Datasets say which injection made them: all must say the same.
-        (Some(_), Some(_)) => dataset_family(&datasets, args.task)?,
-        _ => family,
+    if args.spurious.is_some() && (args.data.is_some() || args.plain) {
+        return Err(CliError::Usage(
+            "--spurious shapes in-memory demonstrations; datasets and --plain carry their own".into(),
+        ));
+    }
+    let config = method_config(args)?;
+    let source = match &args.data {
+        Some(root) => DemoSource::Datasets(
+            args.envs
+                .iter()
+                .map(|&e| Dataset::read(root, &dataset_id(args.task, &args.dataset_name, e, 0)))
+                .collect::<Result<_, _>>()?,
+        ),
+        None => DemoSource::Expert {
+            demo_seed: args.demo_seed,
+            mode: args.demos.unwrap_or_default(),
+            spurious: args.spurious.clone(),
+        },
     };
-    env.env_index = env_indices.first().copied();
-    // Training checks this too; checked here, it fails before any output.
-    check_width(&demos, &env).map_err(|e| match e {
-        LearnError::Data(reason) => CliError::Usage(reason),
+    let request = TrainRequest {
+        trajectories: args.trajectories,
+        envs: args.envs.clone(),
+        plain: args.plain,
+        source,
+        selection_env: args.selection_env,
+        ..TrainRequest::new(args.task, config.clone())
+    };
+    // Refusals of the request are usage errors, before any output.
+    let PreparedRun {
+        demos,
+        env,
+        selection_env,
+    } = request.prepare().map_err(|e| match e {
+        LearnError::Data(reason) | LearnError::Config(reason) => CliError::Usage(reason),
         other => other.into(),
     })?;
-    let selection_env = if args.plain {
-        None
-    } else {
-        Some(args.selection_env.unwrap_or(3))
-    };
     eprintln!(
         "training {} on {} rows ({} trajectories x environments {:?}), {} updates",
         args.method,
@@ -223,35 +193,6 @@ fn method_config(args: &TrainArgs) -> Result<MethodConfig, CliError> {
         config.set_updates(updates);
     }
     Ok(config)
-}
-
-/// The datasets under `--data`, or demonstrations of the shipped expert
-/// generated in memory.
-fn read_or_generate(args: &TrainArgs, family: &EnvSpec, env_indices: &[u32]) -> Result<Vec<Dataset>, CliError> {
-    match &args.data {
-        Some(root) => {
-            if args.plain {
-                return Err(CliError::Usage(
-                    "--plain trains on in-memory demonstrations of the plain task; drop --data".into(),
-                ));
-            }
-            Ok(env_indices
-                .iter()
-                .map(|&e| Dataset::read(root, &dataset_id(args.task, &args.dataset_name, e, 0)))
-                .collect::<Result<_, _>>()?)
-        }
-        None => {
-            let mut expert = shipped::load(args.task)?.policy();
-            Ok(demonstrations(
-                family,
-                env_indices,
-                args.trajectories,
-                args.demo_seed,
-                args.demos.unwrap_or_default(),
-                &mut expert,
-            )?)
-        }
-    }
 }
 
 /// `policies/TASK-METHOD[-plain]-nN-sSEED.json`.

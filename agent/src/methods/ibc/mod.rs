@@ -315,6 +315,7 @@ pub fn train(
     let parents = parents::discover(&sub_means, d, &sub_actions, &config.parents)
         .map_err(|e| LearnError::Config(format!("phase 2: {e}")))?;
     progress.advance(1);
+    LearnError::check_interrupted(progress)?;
     let fallback = parents.parents.is_empty();
     let kept: Vec<usize> = if fallback {
         (0..d).collect()
@@ -415,6 +416,7 @@ pub fn fit_regression(
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optimizer.step(config.learning_rate, net, grads);
         progress.advance(1);
+        LearnError::check_interrupted(progress)?;
         if (u + 1) % log_every == 0 || u + 1 == config.updates {
             losses.push(RegressionPoint {
                 update: u + 1,

@@ -767,6 +767,7 @@ pub fn train(
         vae = vae_opt.step(config.learning_rate, vae, vae_grads);
         prior = prior_opt.step(config.learning_rate, prior, prior_grads);
         progress.advance(1);
+        LearnError::check_interrupted(progress)?;
 
         if (update + 1) % config.eval_every == 0 || update + 1 == config.updates {
             log.checkpoint(update, config, (&vae, &prior), holdout_batch.as_ref())?;
