@@ -27,6 +27,10 @@
 //!   ([`figures`]). [`cached_part`] runs nothing: it collects the jobs
 //!   already cached, and [`report::write_partial_outputs`] writes the same
 //!   folder from them, saying how much of the plan is missing.
+//! - [`benchmark`] opens one cell of a plan to a method from outside the
+//!   project: the cell's exact demonstrations, and the scoring of any
+//!   batched policy on the cell's environments, evaluation seeds and
+//!   normalization.
 //!
 //! Seeds. Job `seed` s fixes everything random in it: the learner's seed
 //! (`BcConfig::seed = s`: initialization, minibatches, masks) and its
@@ -42,6 +46,7 @@
 //! thread count nor on which other jobs run.
 
 pub mod aggregate;
+pub mod benchmark;
 pub mod cache;
 mod error;
 pub mod figures;
@@ -64,4 +69,7 @@ pub use plan::{
     DEFAULT_PANEL, PlanError, PlanOptions, Profile, ProfileSettings, Protocol, TASKS, TRAIN_ENVS_STUDY, ablation_jobs,
     extra_train_envs, main_series, method_config, plan, train_envs_study,
 };
-pub use run::{CachedPart, SweepOptions, SweepReport, cached_part, run_sweep, run_sweep_with_progress};
+pub use run::{
+    CachedPart, SweepOptions, SweepReport, cached_part, job_demonstrations, reference_evaluation, run_sweep,
+    run_sweep_with_progress,
+};

@@ -136,6 +136,46 @@ fn plain_spec(job: &Job) -> EnvSpec {
     }
 }
 
+/// The demonstrations a learner job trains on, generated as a sweep
+/// generates them: its N episodes per training environment (on the plain
+/// task for the oracle). Refuses a reference job.
+pub fn job_demonstrations(job: &Job) -> Result<Vec<Dataset>, ReproduceError> {
+    let JobPolicy::Learner { plain, .. } = &job.policy else {
+        return Err(failed(
+            job,
+            "demonstrations",
+            "a reference policy has no demonstrations",
+        ));
+    };
+    job.validate()?;
+    generate(&DemoRequest {
+        job: job.clone(),
+        plain: *plain,
+        episodes: job.trajectories,
+    })
+}
+
+/// The evaluation of a reference job (the expert or uniform random actions)
+/// on the plain task, as a sweep runs it. Refuses a learner job.
+pub fn reference_evaluation(job: &Job) -> Result<EvalSummary, ReproduceError> {
+    let fail = |e: &dyn std::fmt::Display| failed(job, "reference", e);
+    let spec = plain_spec(job);
+    match job.policy {
+        JobPolicy::Expert => {
+            let policy = shipped::load(job.task).map_err(|e| fail(&e))?.policy();
+            evaluate_parallel(&spec, &policy, job.eval_episodes, EVAL_SEED)
+        }
+        JobPolicy::Random => {
+            // One stream across the episodes, as `ibc rollout --policy random`.
+            let mut env = make(&spec).map_err(|e| fail(&e))?;
+            let mut policy = RandomPolicy::new(env.action_space().clone(), job.seed);
+            evaluate(env.as_mut(), &mut policy, job.eval_episodes, EVAL_SEED)
+        }
+        JobPolicy::Learner { .. } => return Err(fail(&"a learner job is not a reference")),
+    }
+    .map_err(|e| fail(&e))
+}
+
 /// Runs one job with its demonstrations (`None` for reference policies).
 fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> Result<JobOutcome, ReproduceError> {
     let fail = |e: &dyn std::fmt::Display| failed(job, hash, e);
@@ -143,17 +183,10 @@ fn run_job(job: &Job, hash: &str, demos: Option<&[Dataset]>, command: &str) -> R
     match &job.policy {
         JobPolicy::Expert | JobPolicy::Random => {
             let start = Instant::now();
-            let spec = plain_spec(job);
-            let summary = if job.policy == JobPolicy::Expert {
-                let policy = shipped::load(job.task).map_err(|e| fail(&e))?.policy();
-                evaluate_parallel(&spec, &policy, episodes, EVAL_SEED)
-            } else {
-                // One stream across the episodes, as `ibc rollout --policy random`.
-                let mut env = make(&spec).map_err(|e| fail(&e))?;
-                let mut policy = RandomPolicy::new(env.action_space().clone(), job.seed);
-                evaluate(env.as_mut(), &mut policy, episodes, EVAL_SEED)
-            }
-            .map_err(|e| fail(&e))?;
+            let summary = reference_evaluation(job).map_err(|e| match e {
+                ReproduceError::JobFailed { reason, .. } => fail(&reason),
+                other => other,
+            })?;
             Ok(JobOutcome {
                 scores: vec![score(None, EnvRole::Plain, &summary)],
                 train: Value::Null,

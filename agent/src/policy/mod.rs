@@ -19,6 +19,6 @@ pub use panel::{
     parse_env_list,
 };
 pub use rollout::{
-    EVAL_SEED, Episode, EvalSummary, SELECTION_SEED, evaluate, evaluate_parallel, last_seed, run_episode,
-    true_state_dim,
+    EVAL_SEED, Episode, EvalSummary, SELECTION_SEED, evaluate, evaluate_batched, evaluate_parallel, last_seed,
+    run_episode, true_state_dim,
 };

@@ -6,7 +6,7 @@
 //! [`SELECTION_SEED`] and up, so the two never share a start state unless an
 //! evaluation runs a million episodes.
 
-use ibc_envs::{Env, EnvError, EnvSpec, ResetOptions, make};
+use ibc_envs::{Action, Env, EnvError, EnvSpec, ResetOptions, make};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -163,11 +163,147 @@ where
     Ok(EvalSummary::new(seed, eps))
 }
 
+/// `episodes` episodes in environments made from `spec`, all played at
+/// once by a policy that acts on a batch (an outside method, or one that
+/// runs in another language): episode `i` resets with seed `seed + i`, and
+/// at every step `act(obs, rows, actions)` receives the observations of the
+/// `rows` episodes still running (row-major, `rows x dim`, in episode
+/// order) and writes one discrete action per row into `actions`. An
+/// episode ends as [`run_episode`]'s does and then leaves the batch, so for
+/// a policy that acts on each row alone (no state, no dependence on the
+/// other rows) the result equals [`evaluate`]'s. Needs a discrete action
+/// space; an action outside it is the environment's error.
+pub fn evaluate_batched<E, F>(spec: &EnvSpec, episodes: usize, seed: u64, mut act: F) -> Result<EvalSummary, E>
+where
+    E: From<EnvError>,
+    F: FnMut(&[f32], usize, &mut [i64]) -> Result<(), E>,
+{
+    if episodes > 0 {
+        last_seed(seed, episodes)?;
+    }
+    let mut envs = Vec::with_capacity(episodes);
+    for _ in 0..episodes {
+        envs.push(make(spec)?);
+    }
+    let Some(first) = envs.first() else {
+        return Ok(EvalSummary::new(seed, Vec::new()));
+    };
+    if !matches!(first.action_space(), ibc_envs::Space::Discrete(_)) {
+        return Err(EnvError::InvalidConfig(format!(
+            "batched evaluation needs a discrete action space, {} has {}",
+            spec.task,
+            first.action_space()
+        ))
+        .into());
+    }
+    let dim = first.observation_space().dim();
+    let mut obs = vec![0.0f32; episodes * dim];
+    for (i, (env, row)) in envs.iter_mut().zip(obs.chunks_exact_mut(dim)).enumerate() {
+        let (first, _) = env.reset(Some(seed + i as u64), &ResetOptions::default())?;
+        row.copy_from_slice(first);
+    }
+    let mut results = vec![
+        Episode {
+            ret: 0.0,
+            length: 0,
+            terminated: false,
+        };
+        episodes
+    ];
+    // The episodes still running, in episode order; row r of `obs` is
+    // episode running[r]'s observation.
+    let mut running: Vec<usize> = (0..episodes).collect();
+    let mut actions = vec![0i64; episodes];
+    while !running.is_empty() {
+        let rows = running.len();
+        act(&obs[..rows * dim], rows, &mut actions[..rows])?;
+        let mut kept = 0;
+        for r in 0..rows {
+            let i = running[r];
+            let step = envs[i].step(Action::Discrete(actions[r]))?;
+            let episode = &mut results[i];
+            episode.ret += step.reward;
+            episode.length += 1;
+            if step.terminated || step.truncated {
+                episode.terminated = step.terminated;
+                continue;
+            }
+            // Compacts in place: row `kept` <= r, so no row is overwritten
+            // before it is read.
+            obs[kept * dim..(kept + 1) * dim].copy_from_slice(step.obs);
+            running[kept] = i;
+            kept += 1;
+        }
+        running.truncate(kept);
+    }
+    Ok(EvalSummary::new(seed, results))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::policy::RandomPolicy;
     use ibc_envs::{EnvSpec, Task, make};
+
+    /// Pushes the cart toward the side the pole leans to (a function of the
+    /// observation alone, and a poor controller: episodes end at different
+    /// steps).
+    #[derive(Clone)]
+    struct Lean;
+
+    impl Policy for Lean {
+        fn act(&mut self, obs: &[f32]) -> ibc_envs::Action<'_> {
+            ibc_envs::Action::Discrete(i64::from(obs[2] > 0.0))
+        }
+    }
+
+    #[test]
+    fn batched_evaluation_equals_the_episode_by_episode_one() {
+        for env_index in [None, Some(3)] {
+            let spec = EnvSpec {
+                env_index,
+                ..EnvSpec::new(Task::CartPole)
+            };
+            let mut env = make(&spec).unwrap();
+            let one_by_one = evaluate(env.as_mut(), &mut Lean, 12, 40).unwrap();
+            let mut calls = 0;
+            let mut widest = 0;
+            let batched = evaluate_batched::<EnvError, _>(&spec, 12, 40, |obs, rows, actions| {
+                calls += 1;
+                widest = widest.max(rows);
+                let dim = obs.len() / rows;
+                for (a, row) in actions.iter_mut().zip(obs.chunks_exact(dim)) {
+                    *a = match Lean.act(row) {
+                        ibc_envs::Action::Discrete(a) => a,
+                        ibc_envs::Action::Continuous(_) => unreachable!(),
+                    };
+                }
+                Ok(())
+            })
+            .unwrap();
+            assert_eq!(batched, one_by_one);
+            // One call per step of the longest episode, all 12 at first.
+            let longest = one_by_one.episodes.iter().map(|e| e.length).max().unwrap();
+            assert_eq!((calls, widest), (longest as usize, 12));
+            assert!(one_by_one.episodes.iter().any(|e| e.length != longest));
+        }
+    }
+
+    #[test]
+    fn batched_evaluation_refuses_bad_actions_and_continuous_spaces() {
+        let spec = EnvSpec::new(Task::CartPole);
+        let err = evaluate_batched::<EnvError, _>(&spec, 3, 0, |_, _, actions| {
+            actions.fill(2);
+            Ok(())
+        })
+        .unwrap_err();
+        assert!(matches!(err, EnvError::InvalidAction { .. }), "{err}");
+        let spec = EnvSpec::new(Task::LunarLanderContinuous);
+        let err = evaluate_batched::<EnvError, _>(&spec, 1, 0, |_, _, _| Ok(())).unwrap_err();
+        assert!(err.to_string().contains("discrete"), "{err}");
+        let empty = evaluate_batched::<EnvError, _>(&spec, 0, 0, |_, _, _| Ok(())).unwrap();
+        assert!(empty.episodes.is_empty());
+    }
 
     #[test]
     fn summary_uses_population_std() {
