@@ -1,4 +1,5 @@
-//! Python bindings of `ibc-envs`: the native core of the `ibc_gym` package.
+//! Python bindings of `ibc-envs` and `ibc-agent`: the native core of the
+//! `ibc_gym` package.
 //!
 //! The Python classes in `ibc_gym.envs` and `ibc_gym.vector` are the public
 //! API (gymnasium `Env`/`VectorEnv` subclasses); this module holds the Rust
@@ -11,8 +12,11 @@
 //!   states and snapshots between Python and Rust);
 //! - `spec`: the constructors' arguments parsed into an `EnvSpec`;
 //! - `pool`: recycled result arrays;
-//! - `constants`: `_core.TASK_CONSTANTS`, the tasks' gymnasium attributes.
+//! - `constants`: `_core.TASK_CONSTANTS`, the tasks' gymnasium attributes;
+//! - `agents`: `_core.Policy` and the learners behind `ibc_gym.agents` and
+//!   `ibc_gym.benchmark` (training, evaluation, scoring an outside method).
 
+mod agents;
 mod common;
 mod constants;
 mod env;
@@ -38,6 +42,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::PyEnv>()?;
     m.add_class::<vector::PyVectorEnv>()?;
     m.add_function(wrap_pyfunction!(unseen_mixing, m)?)?;
+    m.add_class::<agents::PyPolicy>()?;
+    m.add_function(wrap_pyfunction!(agents::train, m)?)?;
+    m.add_function(wrap_pyfunction!(agents::parse_env_list, m)?)?;
+    m.add_function(wrap_pyfunction!(agents::score, m)?)?;
+    m.add_function(wrap_pyfunction!(agents::demonstrations, m)?)?;
     m.add("TASK_CONSTANTS", constants::task_constants(m.py())?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -12,6 +12,10 @@ plain task, bit for bit with gymnasium's; ``gymnasium.make(id, env_index=e)``
 is environment ``e`` with spurious dims injected (0 and 1 train, ``e >= 2``
 unseen). ``gymnasium.make("ibc_gym:ibc_gym/CartPole-v1")`` imports the
 package on the fly.
+
+The learners are in ``ibc_gym.agents`` (train BC, BC+IRMv1, CCIL and IBC,
+load policy files, act, evaluate) and ``ibc_gym.benchmark`` (score any
+method on the exact cells ``ibc reproduce`` reports).
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
 """Type stubs of the native core (the Rust objects behind ibc_gym's classes)."""
 
-from typing import Any
+import os
+from collections.abc import Callable, Sequence
+from typing import Any, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -83,3 +85,54 @@ class VectorEnv:
     def restore(self, snapshot: str) -> None: ...
 
 def unseen_mixing(task: str, env_index: int, d: int, k: int) -> list[float]: ...
+
+class Policy:
+    """A trained policy: a policy file in memory, acting greedily."""
+
+    method: str
+    task: str | None
+    obs_dim: int
+    n_actions: int
+    training_envs: list[int]
+    command: str
+    config: dict[str, Any]
+    report: dict[str, Any]
+    env_spec: Any  # gymnasium.envs.registration.EnvSpec | None
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> Policy: ...
+    @staticmethod
+    def from_json(text: str) -> Policy: ...
+    def to_json(self) -> str: ...
+    def save(self, path: str | os.PathLike[str]) -> None: ...
+    @overload
+    def act(self, obs: npt.NDArray[np.floating[Any]]) -> Any: ...
+    @overload
+    def act(self, obs: Sequence[float]) -> int: ...
+    def __call__(self, obs: Any) -> Any: ...
+    def evaluate(
+        self, env_indices: list[int | None], episodes: int, seed: int
+    ) -> list[tuple[int | None, npt.NDArray[np.float64]]]: ...
+
+def train(
+    method: str,
+    task: str,
+    *,
+    trajectories: int,
+    envs: list[int],
+    plain: bool,
+    demos: str,
+    demo_seed: int,
+    spurious: str | None,
+    config: str | None,
+    seed: int | None,
+    updates: int | None,
+    selection_env: int | None,
+    dataset_dirs: list[str] | None,
+    table: tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.int64]] | None,
+    out: str | None,
+    command: str,
+    progress: Callable[[str, int, int], Any] | None,
+) -> Policy: ...
+def parse_env_list(text: str) -> list[int]: ...
+def score(policy: Any, task: str, cell: str) -> dict[str, Any]: ...
+def demonstrations(task: str, cell: str) -> dict[str, Any]: ...
