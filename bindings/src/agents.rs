@@ -78,11 +78,11 @@ fn to_python<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bo
         .call_method1(intern!(py, "loads"), (text,))
 }
 
-/// Observations from Python as one row-major float32 block: a float32
-/// numpy array is read in place when contiguous; other floating arrays and
-/// sequences are converted. Returns the rows and whether the input was one
-/// observation (1-D) rather than a batch (2-D).
-fn observations(obs: &Bound<'_, PyAny>, dim: usize) -> PyResult<(Vec<f32>, usize, bool)> {
+/// Observations from Python as a float32 array of one observation (1-D,
+/// `single`) or a batch (2-D) of `rows` observations of width `dim`: a
+/// float32 numpy array as it is (read in place when contiguous), other
+/// floating arrays and sequences converted.
+fn observations<'py>(obs: &Bound<'py, PyAny>, dim: usize) -> PyResult<(Bound<'py, PyArrayDyn<f32>>, usize, bool)> {
     let py = obs.py();
     let array = match obs.cast::<PyArrayDyn<f32>>() {
         Ok(a) => a.clone(),
@@ -113,20 +113,20 @@ fn observations(obs: &Bound<'_, PyAny>, dim: usize) -> PyResult<(Vec<f32>, usize
             )));
         }
     };
-    let readonly = array.readonly();
-    let data: Vec<f32> = match readonly.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => readonly.as_array().iter().copied().collect(),
-    };
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err(format!(
+    Ok((array, rows, single))
+}
+
+/// A ValueError naming the first non-finite value of `data`, if any.
+fn check_finite(data: &[f32], dim: usize) -> PyResult<()> {
+    match data.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(PyValueError::new_err(format!(
             "observation {} has a non-finite value ({}) in dim {}",
             i / dim.max(1),
             data[i],
             i % dim.max(1)
-        )));
+        ))),
     }
-    Ok((data, rows, single))
 }
 
 /// An environment (None: the policy's own) with its episodes' returns.
@@ -200,23 +200,34 @@ impl PyPolicy {
     /// The action of one observation (an int), or of each row of a batch
     /// (an int64 array).
     fn act<'py>(&mut self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
-        let (data, rows, single) = observations(obs, self.checkpoint.obs_dim)?;
+        let dim = self.checkpoint.obs_dim;
+        let (array, rows, single) = observations(obs, dim)?;
+        let readonly = array.readonly();
+        let copy: Vec<f32>;
+        let data: &[f32] = match readonly.as_slice() {
+            Ok(s) => s,
+            Err(_) => {
+                copy = readonly.as_array().iter().copied().collect();
+                &copy
+            }
+        };
+        check_finite(data, dim)?;
         if single {
             let mut a = [0i64];
-            self.act_rows(&data, 1, &mut a);
+            self.act_rows(data, 1, &mut a);
             return Ok(a[0].into_pyobject(py)?.into_any());
         }
         let mut out = vec![0i64; rows];
         // A large batch runs without the GIL.
         if rows >= 64 {
-            py.detach(|| self.act_rows(&data, rows, &mut out));
+            py.detach(|| self.act_rows(data, rows, &mut out));
         } else {
-            self.act_rows(&data, rows, &mut out);
+            self.act_rows(data, rows, &mut out);
         }
         Ok(PyArray1::from_vec(py, out).into_any())
     }
 
-    /// The method's name: bc, bc-irm, ccil or ibc.
+    /// The method's name: bc, bc-irm, ccil, ibc or icp.
     #[getter]
     fn method(&self) -> &'static str {
         self.checkpoint.method.name()
@@ -571,12 +582,14 @@ pub(crate) fn train(
         selection_env,
         ..TrainRequest::new(task, config.clone())
     };
-    let prepared = request.prepare().map_err(learn_err)?;
     if let Some(out) = &out {
         ibc_agent::check_writable(out).map_err(|e| PyOSError::new_err(e.to_string()))?;
     }
     let command = command.to_string();
+    // Generating the demonstrations is long work too: on the worker.
     let trained = run_detached(py, progress.as_ref(), |sink| {
+        let prepared = request.prepare()?;
+        LearnError::check_interrupted(sink)?;
         let Trained { checkpoint, .. } = train_with_progress(
             &prepared.demos,
             &config,
