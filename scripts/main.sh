@@ -44,6 +44,13 @@ results+=(results/reproduce/results.csv results/reproduce/results.json results/r
 ibc reproduce --quick --protocol panel --out results/panel-quick --quiet
 results+=(results/panel-quick/results.csv results/panel-quick/results.json results/panel-quick/summary.md
     results/panel-quick/figures/ results/panel-quick/jobs/)
+# ICP beside BC on the same panel, and its search seed by seed (RESULTS.md,
+# "ICP on the panel protocol").
+ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,icp --no-oracle \
+    --out results/icp-panel --quiet
+results+=(results/icp-panel/summary.md results/icp-panel/results.csv)
+cargo run --release --locked -q -p ibc-agent --example icp_search -- 10 3,5 > results/icp-search.jsonl
+results+=(results/icp-search.jsonl)
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown
 

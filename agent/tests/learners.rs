@@ -291,3 +291,81 @@ fn every_learner_stops_when_its_progress_sink_asks() {
         assert_eq!(sink.done.into_inner(), expected, "{}", config.method());
     }
 }
+
+/// CartPole demonstrations in environments 0 and 1, each its own episodes
+/// (the panel protocol's mode).
+fn distinct_cartpole_demos(trajectories: usize) -> Demonstrations {
+    let family = EnvSpec::new(Task::CartPole);
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(
+        &family,
+        &[0, 1],
+        trajectories,
+        DEMO_SEED,
+        DemoMode::Distinct,
+        &mut expert,
+    )
+    .unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
+}
+
+/// ICP on CartPole with distinct demonstrations: the true state's dims are
+/// an invariant set, the chosen dims hold the pole's angle and angular
+/// velocity (dims 2 and 3, which the expert's action depends on most), and
+/// the policy file round-trips with the dims it reads.
+#[test]
+fn icp_keeps_an_invariant_set_with_the_poles_dims_and_its_file_round_trips() {
+    let family = EnvSpec::new(Task::CartPole);
+    let demos = distinct_cartpole_demos(5);
+    let mut config = MethodConfig::default_for(Method::Icp);
+    config.set_updates(300);
+    let cp = train(&demos, &config, Some(&family.clone().with_env_index(0)), None, "tests").unwrap();
+    let report: ibc_agent::methods::icp::IcpReport = serde_json::from_value(cp.report.clone()).unwrap();
+    // Candidates: the 7 dims but the indicator (dim 7), all 128 subsets.
+    assert_eq!(report.candidate_dims, (0..7).collect::<Vec<usize>>());
+    assert_eq!(report.candidates.len(), 128);
+    let truth = report.candidates.iter().find(|c| c.dims == [0, 1, 2, 3]).unwrap();
+    assert!(truth.accepted, "{truth:?}");
+    assert!(
+        !report.fallback && report.dims.contains(&2) && report.dims.contains(&3),
+        "{:?}",
+        report.dims
+    );
+    let ibc_agent::policy::PolicyInput::Select { dims } = &cp.input else {
+        panic!("ICP reads selected dims, got {:?}", cp.input);
+    };
+    assert_eq!(dims, &report.dims);
+    let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+    assert_eq!(back, cp);
+}
+
+/// Score regression of ICP against BC on the same demonstrations (CartPole,
+/// N = 5, distinct demonstrations, 2,000 updates each), scored in unseen
+/// environments 2..=9 (5 episodes each, seeds 0..5): the panel mean and
+/// the worst environment of each. The thresholds come from the run
+/// measured when ICP landed (printed by this test), with room below it.
+#[test]
+fn icp_score_regression_on_a_small_cartpole_panel() {
+    let family = EnvSpec::new(Task::CartPole);
+    let demos = distinct_cartpole_demos(5);
+    let env = family.with_env_index(0);
+    let panel = |method: Method| -> (f64, f64, Vec<f64>) {
+        let mut config = MethodConfig::default_for(method);
+        config.set_updates(2_000);
+        let cp = train(&demos, &config, Some(&env), None, "tests").unwrap();
+        let means: Vec<f64> = (2..=9).map(|e| score(&cp, Some(e), 5)).collect();
+        let mean = means.iter().sum::<f64>() / means.len() as f64;
+        let worst = means.iter().copied().fold(f64::INFINITY, f64::min);
+        (mean, worst, means)
+    };
+    let (bc_mean, bc_worst, bc_envs) = panel(Method::Bc);
+    let (icp_mean, icp_worst, icp_envs) = panel(Method::Icp);
+    println!("bc: mean {bc_mean:.2}, worst {bc_worst:.2}, {bc_envs:?}");
+    println!("icp: mean {icp_mean:.2}, worst {icp_worst:.2}, {icp_envs:?}");
+    // Measured: ICP 500.00 in all eight environments; BC 211.50 (38.6, 42.6,
+    // 87.8, 500, 500, 13.6, 9.4, 500), worst 9.40.
+    assert!(icp_mean >= 450.0 && icp_worst >= 400.0, "icp: {icp_envs:?}");
+    assert!(bc_worst < 100.0, "bc: {bc_envs:?}");
+    assert!(icp_mean > bc_mean + 150.0, "icp {icp_mean} against bc {bc_mean}");
+}

@@ -44,9 +44,15 @@ def network(path_or_text) -> dict:
     text = path_or_text.read_text() if isinstance(path_or_text, Path) else path_or_text
     record = json.loads(text)
     record.pop("command")
-    for clock in ("wall_seconds", "timings"):
-        record["report"].pop(clock, None)
-    return record
+
+    def strip(value):
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if k not in ("wall_seconds", "timings")}
+        if isinstance(value, list):
+            return [strip(v) for v in value]
+        return value
+
+    return strip(record)
 
 
 def numpy_actions(record: dict, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -352,3 +358,19 @@ def test_policies_pickle_save_and_expose_their_report(cli_policy, tmp_path):
     spec = policy.env_spec
     assert spec.id == "ibc_gym/CartPole-v1" and spec.kwargs["env_index"] == 0
     assert "bc" in repr(policy)
+
+
+def test_icp_trains_from_python_and_reads_only_its_dims(ibc, tmp_path):
+    policy = agents.train("icp", "Acrobot-v1", trajectories=2, demos="distinct", updates=50, seed=3)
+    dims = policy.report["dims"]
+    assert dims and all(0 <= d < 9 for d in dims)  # never the indicator (dim 9)
+    assert json.loads(policy.to_json())["input"] == {"kind": "select", "dims": dims}
+    # The policy reads its dims alone: changing the others changes nothing.
+    obs = np.random.default_rng(0).standard_normal((200, 10)).astype(np.float32)
+    other = obs.copy()
+    other[:, [d for d in range(10) if d not in dims]] += 5.0
+    np.testing.assert_array_equal(policy(obs), policy(other))
+    cli = tmp_path / "icp.json"
+    run(ibc, "train", "--method", "icp", "--task", "acrobot", "--trajectories", "2", "--demos", "distinct",
+        "--updates", "50", "--seed", "3", "--out", str(cli), "--quiet")
+    assert network(policy.to_json()) == network(cli)

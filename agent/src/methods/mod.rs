@@ -12,6 +12,7 @@
 pub mod bc;
 pub mod ccil;
 pub mod ibc;
+pub mod icp;
 mod report;
 mod request;
 mod train;

@@ -7,6 +7,7 @@ use serde::Serialize;
 use super::bc::FitReport;
 use super::ccil::CcilReport;
 use super::ibc::IbcReport;
+use super::icp::IcpReport;
 
 /// A training run's report. It serializes to its method's report as it
 /// is (no tag): the `report` of a policy file.
@@ -21,6 +22,8 @@ pub enum MethodReport {
     Ccil(CcilReport),
     /// IBC: its three phases.
     Ibc(Box<IbcReport>),
+    /// ICP: its search and its policy's fit.
+    Icp(IcpReport),
 }
 
 /// The headline numbers of a report: those a sweep stores with every job
@@ -41,6 +44,9 @@ pub struct Headline {
     /// CCIL: the environment episodes the selection used.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub selection_episodes: Option<usize>,
+    /// ICP: the observation dims the policy reads.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dims: Option<Vec<usize>>,
     /// IBC: the latents the policy reads.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub parents: Option<Vec<usize>>,
@@ -65,6 +71,7 @@ impl MethodReport {
             MethodReport::Bc(fit) | MethodReport::BcIrm(fit) => fit,
             MethodReport::Ccil(r) => &r.fit,
             MethodReport::Ibc(r) => &r.policy,
+            MethodReport::Icp(r) => &r.fit,
         }
     }
 
@@ -87,6 +94,10 @@ impl MethodReport {
                 headline.mcc = r.identifiability.as_ref().map(|m| m.mcc);
                 headline.parent_precision = r.parent_scores.as_ref().map(|s| s.precision);
                 headline.parent_recall = r.parent_scores.as_ref().map(|s| s.recall);
+            }
+            MethodReport::Icp(r) => {
+                headline.dims = Some(r.dims.clone());
+                headline.parents_fallback = Some(r.fallback);
             }
         }
         headline

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::bc::{self, BcConfig, IrmConfig, IrmSetting, NoIrm};
 use super::ccil::{self, CcilConfig};
 use super::ibc::{self, IbcConfig};
+use super::icp::{self, IcpConfig};
 use super::report::MethodReport;
 use crate::data::{CollectConfig, Dataset, DemoMode, Demonstrations, LearnError, PolicyAction, collect};
 use crate::nn::DensePolicyNet;
@@ -36,6 +37,8 @@ pub enum MethodConfig {
     Ccil(CcilConfig),
     /// IBC (boxed: it is several times larger than the others).
     Ibc(Box<IbcConfig>),
+    /// Invariant prediction on the observation, then BC (boxed, as IBC).
+    Icp(Box<IcpConfig>),
 }
 
 impl MethodConfig {
@@ -46,6 +49,7 @@ impl MethodConfig {
             Method::BcIrm => MethodConfig::BcIrm(BcConfig::irm()),
             Method::Ccil => MethodConfig::Ccil(CcilConfig::default()),
             Method::Ibc => MethodConfig::Ibc(Box::default()),
+            Method::Icp => MethodConfig::Icp(Box::default()),
         }
     }
 
@@ -64,6 +68,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(_) => Method::BcIrm,
             MethodConfig::Ccil(_) => Method::Ccil,
             MethodConfig::Ibc(_) => Method::Ibc,
+            MethodConfig::Icp(_) => Method::Icp,
         }
     }
 
@@ -74,6 +79,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.seed = seed,
             MethodConfig::Ccil(c) => c.bc.seed = seed,
             MethodConfig::Ibc(c) => c.set_seed(seed),
+            MethodConfig::Icp(c) => c.set_seed(seed),
         }
     }
 
@@ -84,6 +90,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.seed,
             MethodConfig::Ccil(c) => c.bc.seed,
             MethodConfig::Ibc(c) => c.policy.seed,
+            MethodConfig::Icp(c) => c.bc.seed,
         }
     }
 
@@ -95,6 +102,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.updates,
             MethodConfig::Ccil(c) => c.bc.updates,
             MethodConfig::Ibc(c) => c.policy.updates,
+            MethodConfig::Icp(c) => c.bc.updates,
         }
     }
 
@@ -105,6 +113,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.updates = updates,
             MethodConfig::Ccil(c) => c.bc.updates = updates,
             MethodConfig::Ibc(c) => c.policy.updates = updates,
+            MethodConfig::Icp(c) => c.bc.updates = updates,
         }
     }
 
@@ -115,6 +124,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.irm.penalty(),
             MethodConfig::Ccil(c) => c.bc.irm.penalty(),
             MethodConfig::Ibc(c) => c.policy.irm.penalty(),
+            MethodConfig::Icp(c) => c.bc.irm.penalty(),
         }
     }
 
@@ -125,6 +135,7 @@ impl MethodConfig {
             MethodConfig::BcIrm(c) => c.irm.penalty_mut(),
             MethodConfig::Ccil(c) => c.bc.irm.penalty_mut(),
             MethodConfig::Ibc(c) => c.policy.irm.penalty_mut(),
+            MethodConfig::Icp(c) => c.bc.irm.penalty_mut(),
         }
     }
 }
@@ -318,6 +329,18 @@ fn fit(
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
+        MethodConfig::Icp(c) => {
+            // The indicator is the last dim when the family injects one.
+            let indicator = env
+                .map(|e| e.injection().map(|inj| inj.is_some_and(|inj| inj.indicator)))
+                .transpose()?
+                .unwrap_or(false);
+            let trained = icp::train(demos, c, indicator, progress)?;
+            let input = PolicyInput::Select {
+                dims: trained.report.dims.clone(),
+            };
+            Ok((trained.net, input, MethodReport::Icp(trained.report)))
+        }
     }
 }
 
@@ -347,7 +370,7 @@ mod tests {
         let refs: Vec<&Dataset> = datasets.iter().collect();
         let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
         let env = family.with_env_index(0);
-        for method in [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc] {
+        for method in Method::EVERY {
             let mut config = MethodConfig::default_for(method);
             config.set_updates(40);
             if let MethodConfig::Ibc(c) = &mut config {
@@ -367,6 +390,7 @@ mod tests {
                 Method::Bc | Method::BcIrm => vec![40],
                 Method::Ccil => vec![40, 20],
                 Method::Ibc => vec![30, 1, 40 + 20],
+                Method::Icp => vec![1, 40],
             };
             assert_eq!(totals, expected, "{method}: {stages:?}");
             for (name, total, done) in &stages {

@@ -112,11 +112,15 @@ pub enum Method {
     Ccil,
     /// Invariant Behavioral Cloning (the paper's method).
     Ibc,
+    /// Invariant prediction on the observation's dims, then BC on them.
+    Icp,
 }
 
 impl Method {
-    /// Every method.
+    /// The paper's methods: the default series of `ibc reproduce`.
     pub const ALL: [Method; 4] = [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc];
+    /// Every method `ibc train` knows: the paper's and ICP.
+    pub const EVERY: [Method; 5] = [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc, Method::Icp];
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -125,6 +129,7 @@ impl Method {
             Method::BcIrm => "bc-irm",
             Method::Ccil => "ccil",
             Method::Ibc => "ibc",
+            Method::Icp => "icp",
         }
     }
 }
@@ -138,8 +143,8 @@ impl std::fmt::Display for Method {
 impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+        Method::EVERY.into_iter().find(|m| m.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Method::EVERY.iter().map(|m| m.name()).collect();
             format!("unknown method {s:?} (one of {})", names.join(", "))
         })
     }
@@ -158,6 +163,11 @@ pub enum PolicyInput {
     },
     /// IBC's inferred parents of the action, `g((x - mean) / scale)`.
     Latent(LatentEncoder),
+    /// Some dims of `x`, in the given order (ICP's chosen dims): `x[dims]`.
+    Select {
+        /// The dims read, ascending, each once.
+        dims: Vec<usize>,
+    },
 }
 
 /// IBC's phase-3 encoder: `x -> PA(A)`, an MLP on the standardized
@@ -260,6 +270,7 @@ impl PolicyInput {
             PolicyInput::Full => obs_dim,
             PolicyInput::Graph { .. } => 2 * obs_dim,
             PolicyInput::Latent(e) => e.latent_dim(),
+            PolicyInput::Select { dims } => dims.len(),
         }
     }
 }
@@ -377,6 +388,14 @@ impl PolicyCheckpoint {
             return Err(CheckpointError::Network(format!(
                 "the graph has {} entries for {} observation dims",
                 mask.len(),
+                r.obs_dim
+            )));
+        }
+        if let PolicyInput::Select { dims } = &r.input
+            && (dims.is_empty() || dims.windows(2).any(|w| w[0] >= w[1]) || dims.iter().any(|&d| d >= r.obs_dim))
+        {
+            return Err(CheckpointError::Network(format!(
+                "the selected dims {dims:?} are not distinct ascending dims of a {}-dim observation",
                 r.obs_dim
             )));
         }
@@ -519,6 +538,10 @@ enum InputState {
         standardized: Vec<f32>,
         scratch: Scratch,
     },
+    Select {
+        dims: Vec<usize>,
+        input: Vec<f32>,
+    },
 }
 
 impl LearnedPolicy {
@@ -530,6 +553,10 @@ impl LearnedPolicy {
             PolicyInput::Graph { mask } => InputState::Graph {
                 mask: mask.iter().map(|&g| f32::from(u8::from(g))).collect(),
                 input: vec![0.0; 2 * obs_dim],
+            },
+            PolicyInput::Select { dims } => InputState::Select {
+                input: vec![0.0; dims.len()],
+                dims,
             },
             PolicyInput::Latent(encoder) => InputState::Latent {
                 standardized: vec![0.0; encoder.obs_dim()],
@@ -564,6 +591,12 @@ impl LearnedPolicy {
                 }
                 let z = encoder.net.forward(standardized, scratch);
                 self.net.logits(z, &mut self.scratch)
+            }
+            InputState::Select { dims, input } => {
+                for (v, &d) in input.iter_mut().zip(dims.iter()) {
+                    *v = obs[d];
+                }
+                self.net.logits(input, &mut self.scratch)
             }
         }
     }
@@ -610,6 +643,7 @@ mod tests {
             PolicyInput::Graph {
                 mask: vec![true, true, false, true, false, false, true, false],
             },
+            PolicyInput::Select { dims: vec![0, 2, 3, 6] },
         ] {
             let cp = sample(input);
             let text = cp.to_json().unwrap();
@@ -620,6 +654,29 @@ mod tests {
                 assert_eq!(a.logits(&x).to_vec(), b.logits(&x).to_vec());
                 assert_eq!(a.act(&x), b.act(&x));
             }
+        }
+    }
+
+    /// A selecting policy reads exactly its dims, and a file whose dims
+    /// are not distinct ascending dims of the observation is refused.
+    #[test]
+    fn a_selecting_policy_reads_its_dims_only_and_bad_dims_are_refused() {
+        let cp = sample(PolicyInput::Select { dims: vec![1, 4, 5] });
+        let mut p = cp.policy();
+        let mut scratch = cp.net.scratch();
+        for x in obs(2) {
+            let picked = [x[1], x[4], x[5]];
+            let direct = cp.net.logits(&picked, &mut scratch).to_vec();
+            assert_eq!(p.logits(&x).to_vec(), direct);
+        }
+        let file: serde_json::Value = serde_json::from_str(&cp.to_json().unwrap()).unwrap();
+        for bad in [[1, 4, 8], [4, 1, 5], [1, 1, 5]] {
+            let mut edited = file.clone();
+            edited["input"]["dims"] = serde_json::json!(bad);
+            let err = PolicyCheckpoint::from_json(&edited.to_string())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("selected dims"), "{bad:?}: {err}");
         }
     }
 

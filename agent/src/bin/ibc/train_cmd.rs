@@ -15,7 +15,7 @@ use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 /// Arguments of `ibc train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The learner: bc, bc-irm, ccil or ibc.
+    /// The learner: bc, bc-irm, ccil, ibc or icp.
     #[arg(long)]
     method: Method,
     /// Task with discrete actions: cartpole, acrobot or lunarlander (gymnasium
@@ -230,6 +230,22 @@ fn print_report(report: &MethodReport) -> Result<(), CliError> {
                 graph.episodes_used,
                 json(&graph.env_index),
                 json(&graph.graph)
+            )?;
+        }
+        MethodReport::Icp(r) => {
+            let accepted = r.candidates.iter().filter(|c| c.accepted).count();
+            out!(
+                "ICP: dims {}{} of {}, {accepted} of {} sets invariant at level {:.3e} ({} rows)",
+                json(&r.dims),
+                if r.fallback {
+                    " (no invariant set: all read)"
+                } else {
+                    ""
+                },
+                json(&r.candidate_dims),
+                r.candidates.len(),
+                shown(r.level),
+                r.rows
             )?;
         }
         MethodReport::Ibc(r) => {

@@ -63,7 +63,7 @@
 //! ```
 
 mod rng;
-mod tree;
+pub(crate) mod tree;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
