@@ -47,8 +47,9 @@ pub struct ReproduceArgs {
     /// Tasks, comma-separated [default: cartpole,acrobot,lunarlander].
     #[arg(long, value_name = "T,...", value_delimiter = ',', value_parser = parse_task)]
     tasks: Vec<Task>,
-    /// Methods besides the oracle (BC on the plain task), comma-separated
-    /// [default: every method].
+    /// Methods besides the oracle (BC on the plain task), comma-separated:
+    /// bc, bc-irm, ccil, ibc, icp [default: the paper's bc, bc-irm, ccil,
+    /// ibc].
     #[arg(long, value_name = "M,...", value_delimiter = ',')]
     methods: Vec<Method>,
     /// Leave out the oracle line (BC on the plain task).
