@@ -149,16 +149,13 @@ impl PyPolicy {
     /// the family's own, i.e. its first training environment or the plain
     /// task), checked to fit the policy.
     fn spec_for(&self, env_index: Option<u32>) -> PyResult<EnvSpec> {
-        let base = self.checkpoint.env.clone().ok_or_else(|| {
+        let spec = match env_index {
+            None => self.checkpoint.env.clone(),
+            Some(e) => self.checkpoint.env_spec(Some(e)),
+        }
+        .ok_or_else(|| {
             PyValueError::new_err("this policy file records no environment (it was not trained on a task)")
         })?;
-        let spec = match env_index {
-            None => base,
-            Some(e) => EnvSpec {
-                env_index: Some(e),
-                ..base
-            },
-        };
         self.checkpoint.check_env(&spec).map_err(checkpoint_err)?;
         Ok(spec)
     }
@@ -319,7 +316,7 @@ impl PyPolicy {
         seed: u64,
     ) -> PyResult<Vec<EnvReturns<'py>>> {
         let specs: Vec<EnvSpec> = env_indices.iter().map(|&e| self.spec_for(e)).collect::<PyResult<_>>()?;
-        let policy = &self.checkpoint.policy();
+        let policy = &self.policy;
         let results = py.detach(|| {
             specs
                 .iter()
@@ -713,8 +710,8 @@ pub(crate) fn score<'py>(
     if let Ok(ours) = policy.cast::<PyPolicy>() {
         let ours = ours.borrow();
         ours.checkpoint.check_env(&cell.env_spec()).map_err(checkpoint_err)?;
-        let learned = ours.checkpoint.policy();
-        let card = py.detach(|| cell.score_learned(&learned)).map_err(value_err)?;
+        let policy = &ours.policy;
+        let card = py.detach(|| cell.score_learned(policy)).map_err(value_err)?;
         return to_python(py, &card);
     }
     if !policy.is_callable() {

@@ -209,15 +209,8 @@ impl Cell {
         F: FnMut(&[f32], usize, &mut [i64]) -> Result<(), E>,
     {
         let references = self.references()?;
-        let mut summaries = Vec::new();
-        for (e, role) in self.targets() {
-            let spec = self.job.env.family.clone().with_env_index(e);
-            summaries.push((
-                e,
-                role,
-                evaluate_batched(&spec, self.job.eval_episodes, EVAL_SEED, &mut act)?,
-            ));
-        }
+        let summaries =
+            self.evaluate_targets(|spec| evaluate_batched(spec, self.job.eval_episodes, EVAL_SEED, &mut act))?;
         Ok(self.scorecard(summaries, references)?)
     }
 
@@ -225,18 +218,26 @@ impl Cell {
     /// same numbers as [`Cell::score`] on the same policy.
     pub fn score_learned(&self, policy: &LearnedPolicy) -> Result<Scorecard, ReproduceError> {
         let references = self.references()?;
-        let mut summaries = Vec::new();
-        for (e, role) in self.targets() {
-            let spec = self.job.env.family.clone().with_env_index(e);
-            let summary = evaluate_parallel(&spec, policy, self.job.eval_episodes, EVAL_SEED).map_err(|err| {
+        let summaries = self.evaluate_targets(|spec| {
+            evaluate_parallel(spec, policy, self.job.eval_episodes, EVAL_SEED).map_err(|err| {
                 ReproduceError::InvalidJob {
                     label: self.job.describe(),
-                    reason: format!("evaluation in env {e}: {err}"),
+                    reason: format!("evaluation in env {:?}: {err}", spec.env_index),
                 }
-            })?;
-            summaries.push((e, role, summary));
-        }
+            })
+        })?;
         self.scorecard(summaries, references)
+    }
+
+    /// `evaluate` in every scored environment ([`Cell::targets`]), in order.
+    fn evaluate_targets<E>(
+        &self,
+        mut evaluate: impl FnMut(&EnvSpec) -> Result<EvalSummary, E>,
+    ) -> Result<Vec<(u32, EnvRole, EvalSummary)>, E> {
+        self.targets()
+            .into_iter()
+            .map(|(e, role)| Ok((e, role, evaluate(&self.job.env.family.clone().with_env_index(e))?)))
+            .collect()
     }
 
     fn scorecard(

@@ -268,9 +268,8 @@ fn search(demos: &Demonstrations, rows: &[u32], dims: &[usize], config: &IcpConf
     let p_values = sets
         .par_iter()
         .map(|s| {
-            let z: Vec<f64> = (0..n)
-                .flat_map(|r| s.iter().map(|&j| x[j][r]).collect::<Vec<_>>())
-                .collect();
+            let x = &x;
+            let z: Vec<f64> = (0..n).flat_map(|r| s.iter().map(move |&j| x[j][r])).collect();
             let z = (!s.is_empty()).then(|| Matrix::new(&z, n, s.len())).transpose()?;
             fcit::test(Matrix::new(&one_hot, n, k)?, Matrix::column(&env), z, &fcit_config)
         })
@@ -302,17 +301,6 @@ fn search(demos: &Demonstrations, rows: &[u32], dims: &[usize], config: &IcpConf
         chosen: choose(&candidates),
         candidates,
     })
-}
-
-/// The index of the largest value (ties to the lowest).
-fn argmax(values: &[f64]) -> i64 {
-    let mut best = 0;
-    for (i, v) in values.iter().enumerate() {
-        if *v > values[best] {
-            best = i;
-        }
-    }
-    best as i64
 }
 
 /// The fold of every search row: each environment's rows in `folds`
@@ -354,7 +342,7 @@ fn held_out_accuracy(
             let hits = test
                 .iter()
                 .zip(pred.chunks_exact(k))
-                .filter(|(i, p)| argmax(p) == actions[**i as usize])
+                .filter(|(i, p)| crate::nn::argmax(p) as i64 == actions[**i as usize])
                 .count();
             hits as f64 / test.len() as f64
         })

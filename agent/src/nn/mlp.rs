@@ -425,10 +425,12 @@ pub struct Scratch {
 }
 
 /// The index of the largest value (the first one on ties; NaN never wins).
-pub fn argmax(values: &[f32]) -> usize {
+pub fn argmax<T: PartialOrd>(values: &[T]) -> usize {
     let mut best = 0;
-    for (i, &v) in values.iter().enumerate() {
-        if v > values[best] || values[best].is_nan() {
+    for (i, v) in values.iter().enumerate() {
+        // A value not equal to itself is NaN.
+        let best_is_nan = values[best].partial_cmp(&values[best]).is_none();
+        if *v > values[best] || best_is_nan {
             best = i;
         }
     }

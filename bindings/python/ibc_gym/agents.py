@@ -206,8 +206,6 @@ def train(
         raise ValueError(f"trajectories must be at least 1, got {trajectories}")
     if demos not in ("shared", "distinct"):
         raise ValueError(f"demos must be 'shared' or 'distinct', got {demos!r}")
-    if plain and demos == "distinct":
-        raise ValueError("distinct demonstrations need several training environments; the plain task is one")
     table = _table(datasets) if datasets is not None else None
     dataset_dirs = None
     if datasets is not None and table is None:
