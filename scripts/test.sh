@@ -26,11 +26,12 @@ phase "cargo test"
 # ibc-py is a Python extension module: its tests run through pytest below.
 cargo test --workspace --exclude ibc-py --locked
 
-# The package under test is built with the `pytest` profile: release
-# optimizations without LTO and with parallel codegen, which builds in a
-# fraction of the time and runs the same code (benchmarks use `release`).
+# The package under test is built with the `dev` profile, the profile of
+# `cargo test` above, and with the same features (workspace-hack/): it reuses
+# that build of every dependency and of ibc-envs and ibc-agent, and compiles
+# only pyo3, numpy and the bindings. Benchmarks use `release`.
 phase "build ibc_gym"
-MATURIN_PEP517_ARGS="--profile pytest" \
+MATURIN_PEP517_ARGS="--profile dev" \
     python3 -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./bindings
 phase "pytest"
 SDL_VIDEODRIVER=dummy python3 -m pytest tests/python -q
