@@ -3,7 +3,8 @@
 # results so far: bit-exact parity with gymnasium, LunarLander's heuristic
 # scores beside Box2D's, the shipped experts' scores, the offline learners'
 # CartPole table of RESULTS.md ("Offline learners"), the quick `ibc reproduce`
-# sweeps (the paper's protocol and the panel protocol) and the throughput
+# sweeps (the paper's protocol and the panel protocol, ICP, the penalized
+# baselines, ibc-inv and the oracle encoder) and the throughput
 # tables of BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -51,6 +52,23 @@ ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,icp
 results+=(results/icp-panel/summary.md results/icp-panel/results.csv)
 cargo run --release --locked -q -p ibc-agent --example icp_search -- 10 3,5 > results/icp-search.jsonl
 results+=(results/icp-search.jsonl)
+# BC+IRMv1 and V-REx under the reference and DomainBed's schedules (RESULTS.md,
+# "Penalized BC on the panel"), ibc-inv, and IBC with the oracle encoder
+# ("ibc-inv on the panel, and where IBC loses the return").
+ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,bc-irm,vrex \
+    --penalty-schedules reference,domainbed --no-oracle --out results/penalty-panel --quiet
+results+=(results/penalty-panel/summary.md results/penalty-panel/results.csv)
+ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,ibc-inv --no-oracle \
+    --out results/ibcinv-panel --quiet
+results+=(results/ibcinv-panel/summary.md results/ibcinv-panel/results.csv)
+for task in CartPole-v1 Acrobot-v1; do
+    for seed in 0 1; do
+        for variant in ibc-inv ibc-inv+true-encoder ibc+true-encoder; do
+            python3 scripts/oracle_encoder.py results/ibcinv-panel "$task" "$seed" "$variant"
+        done
+    done
+done > results/oracle-encoder.jsonl
+results+=(results/oracle-encoder.jsonl)
 cargo bench -p ibc-envs --bench envs
 python3 bench/envs.py --markdown
 

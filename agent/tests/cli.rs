@@ -758,6 +758,33 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
     std::fs::write(&big, r#"{"batch_size": 100000000}"#).unwrap();
     let e = train_fails("cartpole", &["--config", &s(&big)]);
     assert!(e.contains("batch_size must be at most"), "{e}");
+    // Penalty configurations: each error names the field or the method.
+    let penalty_fails = |method: &str, json: &str| {
+        let file = dir.join(format!("{method}-penalty.json"));
+        std::fs::write(&file, json).unwrap();
+        fails(&[
+            "train",
+            "--method",
+            method,
+            "--task",
+            "cartpole",
+            "--trajectories",
+            "1",
+            "--quiet",
+            "--config",
+            &s(&file),
+        ])
+    };
+    let e = penalty_fails("vrex", r#"{"irm": {"kind": "irmv1"}}"#);
+    assert!(e.contains("kind must be \"vrex\""), "{e}");
+    let e = penalty_fails("bc-irm", r#"{"irm": {"kind": "vrex"}}"#);
+    assert!(e.contains("--method vrex"), "{e}");
+    let e = penalty_fails("bc-irm", r#"{"irm": {"schedule": "domainbed"}}"#);
+    assert!(e.contains("rescale false"), "{e}");
+    let e = penalty_fails("bc-irm", r#"{"irm": {"schedule": "domain_bed"}}"#);
+    assert!(e.contains("domain_bed"), "{e}");
+    let e = penalty_fails("vrex", r#"{"irm": {"selection": {"holdout": 1.5}}}"#);
+    assert!(e.contains("holdout must be in (0, 1)"), "{e}");
 
     // collect: every target is checked before anything is written.
     let root = dir.join("ds");
@@ -791,6 +818,8 @@ fn mismatches_and_bad_outputs_fail_before_any_work() {
     assert!(e.contains("--trajectories: 1001"), "{e}");
     let e = fails(&[&plan[..], &["--updates", "0"]].concat());
     assert!(e.contains("--updates and --episodes"), "{e}");
+    let e = fails(&[&plan[..], &["--penalty-schedules", "domain_bed"]].concat());
+    assert!(e.contains("unknown penalty schedule"), "{e}");
     // The panel protocol's options, checked before planning.
     let panel = [&plan[..], &["--protocol", "panel"]].concat();
     for (extra, message) in [

@@ -151,3 +151,72 @@ fn a_seed_fixes_the_whole_pipeline() {
     }
     assert_eq!(a.report["phase2_rows"], 600);
 }
+
+/// ibc-inv: IBC whose phase 2 is the invariance search over the latents.
+/// Its report carries the search (every subset of the 8 latents, a
+/// p-value each, accuracies for the accepted ones) instead of the collider
+/// tests, the policy reads the chosen latents, and the file round-trips;
+/// IBC's own configuration is unchanged (no `discovery` in its JSON).
+#[test]
+fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
+    use ibc_agent::methods::ibc::{Discovery, IbcInvConfig};
+    let family = EnvSpec::new(Task::CartPole);
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(&family, &[0, 1], 3, DEMO_SEED, DemoMode::Distinct, &mut expert).unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    let demos = Demonstrations::from_datasets(&refs, Some(3)).unwrap();
+    let mut config = IbcInvConfig::default();
+    let small = small_config();
+    config.0.phase1 = small.phase1;
+    config.0.policy.updates = 1000;
+    config.0.encoder.updates = 500;
+    let env = family.with_env_index(0);
+    let cp = train(
+        &demos,
+        &MethodConfig::IbcInv(Box::new(config.clone())),
+        Some(&env),
+        None,
+        "test",
+    )
+    .unwrap();
+    assert_eq!(cp.method, Method::IbcInv);
+    let r = &cp.report;
+    assert!(r.get("parents").is_none(), "no collider tests");
+    let candidates = r["invariance"]["candidates"].as_array().unwrap();
+    assert_eq!(candidates.len(), 256, "every subset of 8 latents");
+    let level = r["invariance"]["level"].as_f64().unwrap();
+    assert!((level - (1.0 - 0.95f64.powf(1.0 / 256.0))).abs() < 1e-12);
+    for c in candidates {
+        let p = c["p_value"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p));
+        assert_eq!(c["accepted"].as_bool().unwrap(), p >= level);
+        assert_eq!(c["accuracy"].is_null(), !c["accepted"].as_bool().unwrap());
+    }
+    let kept: Vec<usize> = serde_json::from_value(r["kept"].clone()).unwrap();
+    let fallback = r["fallback"].as_bool().unwrap();
+    if !fallback {
+        let chosen = candidates.iter().find(|c| c["dims"] == r["kept"]).unwrap();
+        assert!(chosen["accepted"].as_bool().unwrap(), "the chosen set is invariant");
+    }
+    let PolicyInput::Latent(encoder) = &cp.input else {
+        panic!("ibc-inv reads latents, got {:?}", cp.input)
+    };
+    assert_eq!(encoder.parents(), &kept[..]);
+    assert_eq!(cp.config["config"]["discovery"]["rule"], "invariance");
+    let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+    assert_eq!(back, cp);
+    let again: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
+    assert_eq!(again, MethodConfig::IbcInv(Box::new(config)));
+
+    // The defaults fill in the search; the collider rule is refused.
+    let filled = MethodConfig::from_json_fields(Method::IbcInv, serde_json::json!({})).unwrap();
+    let MethodConfig::IbcInv(filled) = filled else {
+        unreachable!()
+    };
+    assert!(matches!(filled.0.discovery, Discovery::Invariance(_)));
+    let err = MethodConfig::from_json_fields(Method::IbcInv, serde_json::json!({"discovery": {"rule": "colliders"}}))
+        .unwrap_err();
+    assert!(err.to_string().contains("invariance search"), "{err}");
+    let ibc = serde_json::to_value(IbcConfig::default()).unwrap();
+    assert!(ibc.get("discovery").is_none());
+}

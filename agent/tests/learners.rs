@@ -369,3 +369,47 @@ fn icp_score_regression_on_a_small_cartpole_panel() {
     assert!(bc_worst < 100.0, "bc: {bc_envs:?}");
     assert!(icp_mean > bc_mean + 150.0, "icp {icp_mean} against bc {bc_mean}");
 }
+
+/// V-REx and DomainBed's schedule through the one entry point: the
+/// configuration and the training-domain validation land in the policy
+/// file, which round-trips; a penalty of the other method is refused
+/// before any work.
+#[test]
+fn vrex_and_the_domainbed_schedule_train_select_and_round_trip() {
+    use ibc_agent::methods::bc::{GridSelection, IrmConfig, PenaltyKind};
+    let demos = distinct_cartpole_demos(2);
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let mut config = MethodConfig::default_for(Method::Vrex);
+    config.set_updates(120);
+    *config.irm_mut().unwrap() = IrmConfig {
+        anneal_updates: 40,
+        selection: Some(Box::new(GridSelection {
+            penalty_weights: vec![1.0, 1e2],
+            anneal_updates: vec![40, 80],
+            holdout: 0.2,
+        })),
+        ..IrmConfig::domainbed(PenaltyKind::Vrex)
+    };
+    let cp = train(&demos, &config, Some(&env), None, "tests").unwrap();
+    assert_eq!(cp.method, Method::Vrex);
+    assert_eq!(cp.config["config"]["irm"]["kind"], "vrex");
+    assert_eq!(cp.config["config"]["irm"]["schedule"], "domainbed");
+    let grid = &cp.report["selection"];
+    assert_eq!(grid["points"].as_array().unwrap().len(), 4);
+    let chosen = &grid["points"][grid["chosen"].as_u64().unwrap() as usize];
+    let accs = chosen["held_out_accuracy"].as_array().unwrap();
+    assert_eq!(accs.len(), 2, "one held-out accuracy per training environment");
+    assert!(accs.iter().all(|a| (0.0..=1.0).contains(&a.as_f64().unwrap())));
+    let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+    assert_eq!(back, cp);
+    // The stored configuration trains the same network again.
+    let again: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
+    assert_eq!(again, config);
+
+    let mut wrong = MethodConfig::default_for(Method::BcIrm);
+    wrong.irm_mut().unwrap().kind = PenaltyKind::Vrex;
+    let err = train(&demos, &wrong, Some(&env), None, "tests").unwrap_err();
+    assert!(err.to_string().contains("--method vrex"), "{err}");
+    let err = MethodConfig::from_json_fields(Method::Vrex, serde_json::json!({"irm": {"kind": "irmv1"}})).unwrap_err();
+    assert!(err.to_string().contains("V-REx"), "{err}");
+}

@@ -224,7 +224,7 @@ impl PyPolicy {
         Ok(PyArray1::from_vec(py, out).into_any())
     }
 
-    /// The method's name: bc, bc-irm, ccil, ibc or icp.
+    /// The method's name: bc, bc-irm, ccil, ibc, ibc-inv, icp or vrex.
     #[getter]
     fn method(&self) -> &'static str {
         self.checkpoint.method.name()

@@ -374,3 +374,21 @@ def test_icp_trains_from_python_and_reads_only_its_dims(ibc, tmp_path):
     run(ibc, "train", "--method", "icp", "--task", "acrobot", "--trajectories", "2", "--demos", "distinct",
         "--updates", "50", "--seed", "3", "--out", str(cli), "--quiet")
     assert network(policy.to_json()) == network(cli)
+
+
+def test_vrex_with_domainbeds_schedule_and_selection_trains_as_the_cli_does(ibc, tmp_path):
+    config = {"irm": {"schedule": "domainbed", "rescale": False, "l2": 0.0, "anneal_updates": 20,
+                      "selection": {"penalty_weights": [1.0, 10.0], "anneal_updates": [20]}}}
+    policy = agents.train("vrex", "CartPole-v1", trajectories=1, config=config, updates=40, seed=2)
+    assert policy.method == "vrex"
+    grid = policy.report["selection"]
+    assert [p["penalty_weight"] for p in grid["points"]] == [1.0, 10.0]
+    assert policy.config["irm"]["kind"] == "vrex"
+    path = tmp_path / "vrex.json"
+    path.write_text(json.dumps(config))
+    cli = tmp_path / "vrex-policy.json"
+    run(ibc, "train", "--method", "vrex", "--task", "cartpole", "--trajectories", "1", "--config", str(path),
+        "--updates", "40", "--seed", "2", "--out", str(cli), "--quiet")
+    assert network(policy.to_json()) == network(cli)
+    with pytest.raises(ValueError, match="V-REx"):
+        agents.train("vrex", "CartPole-v1", trajectories=1, config={"irm": {"kind": "irmv1"}}, updates=5)

@@ -279,6 +279,62 @@ impl Demonstrations {
         (0..self.len() as u32).filter(|&i| self.envs[i as usize] == e).collect()
     }
 
+    /// The rows `rows`, in that order (each must be in range).
+    pub fn select_rows(&self, rows: &[u32]) -> Result<Self, LearnError> {
+        if rows.is_empty() {
+            return Err(LearnError::Data("no rows selected".into()));
+        }
+        if let Some(&r) = rows.iter().find(|&&r| r as usize >= self.len()) {
+            return Err(LearnError::Data(format!(
+                "row {r} is out of range for {} rows",
+                self.len()
+            )));
+        }
+        let mut obs = Vec::with_capacity(rows.len() * self.dim);
+        for &r in rows {
+            obs.extend_from_slice(self.observation(r as usize));
+        }
+        let envs: Vec<u32> = rows.iter().map(|&r| self.envs[r as usize]).collect();
+        let mut env_indices = envs.clone();
+        env_indices.sort_unstable();
+        env_indices.dedup();
+        Ok(Self {
+            dim: self.dim,
+            n_actions: self.n_actions,
+            obs,
+            actions: rows.iter().map(|&r| self.actions[r as usize]).collect(),
+            envs,
+            env_indices,
+            trajectories: self.trajectories,
+        })
+    }
+
+    /// Each environment's rows split in recorded order: the first `1 -
+    /// holdout` of them and the last `holdout` (at least one row on each
+    /// side). Trajectories are contiguous, so the held-out rows are whole
+    /// trajectories where an environment has several, and never neighbours
+    /// of a kept row but at one boundary per environment.
+    pub fn split_tail(&self, holdout: f64) -> Result<(Self, Self), LearnError> {
+        if !(holdout > 0.0 && holdout < 1.0) {
+            return Err(LearnError::Config(format!("holdout must be in (0, 1), got {holdout}")));
+        }
+        let (mut kept, mut held) = (Vec::new(), Vec::new());
+        for &e in &self.env_indices {
+            let rows = self.rows_of_env(e);
+            if rows.len() < 2 {
+                return Err(LearnError::Data(format!(
+                    "environment {e} has {} row(s): a hold-out split needs at least 2",
+                    rows.len()
+                )));
+            }
+            let n_held = ((rows.len() as f64 * holdout).ceil() as usize).clamp(1, rows.len() - 1);
+            let cut = rows.len() - n_held;
+            kept.extend_from_slice(&rows[..cut]);
+            held.extend_from_slice(&rows[cut..]);
+        }
+        Ok((self.select_rows(&kept)?, self.select_rows(&held)?))
+    }
+
     /// The same rows with only the columns `dims`, in that order.
     pub fn select_dims(&self, dims: &[usize]) -> Result<Self, LearnError> {
         if dims.is_empty() {

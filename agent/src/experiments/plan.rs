@@ -11,6 +11,7 @@ use thiserror::Error;
 
 use super::fingerprint::EnvSettings;
 use super::job::{Job, JobPolicy, MAX_TRAIN_ENVS, Study};
+use crate::methods::bc::{IrmConfig, PenaltyKind, PenaltySchedule};
 use crate::methods::ibc::IbcConfig;
 use crate::methods::ibc::nfivae::PriorKind;
 use crate::methods::ibc::parents::ParentRule;
@@ -180,14 +181,28 @@ impl Profile {
 /// phase-1 and phase-3 encoder updates are capped at half of `updates`
 /// (CI-sized sweeps; the full profile keeps every default).
 pub fn method_config(method: Method, updates: Option<usize>) -> MethodConfig {
-    let mut config = MethodConfig::default_for(method);
+    scaled(MethodConfig::default_for(method), updates)
+}
+
+/// `config` in a sweep capped at `updates` Adam updates ([`method_config`]).
+fn scaled(mut config: MethodConfig, updates: Option<usize>) -> MethodConfig {
     if let Some(updates) = updates {
         let default_updates = config.updates().max(1);
         config.set_updates(updates);
         if let Some(irm) = config.irm_mut() {
             irm.anneal_updates = irm.anneal_updates * updates / default_updates;
+            if let Some(grid) = &mut irm.selection {
+                for a in &mut grid.anneal_updates {
+                    *a = *a * updates / default_updates;
+                }
+            }
         }
-        if let MethodConfig::Ibc(ibc) = &mut config {
+        let ibc = match &mut config {
+            MethodConfig::Ibc(c) => Some(&mut **c),
+            MethodConfig::IbcInv(c) => Some(&mut c.0),
+            _ => None,
+        };
+        if let Some(ibc) = ibc {
             let half = (updates / 2).max(1);
             ibc.phase1.updates = ibc.phase1.updates.min(half);
             ibc.phase1.eval_every = ibc.phase1.eval_every.min(ibc.phase1.updates);
@@ -199,14 +214,39 @@ pub fn method_config(method: Method, updates: Option<usize>) -> MethodConfig {
 
 /// The main series of the sweep: `(label, config, plain)` for the oracle
 /// (`bc-plain`: BC on the plain task) and every method of `methods`
-/// (default: [`Method::ALL`]), in that order.
-pub fn main_series(methods: &[Method], updates: Option<usize>) -> Vec<(String, MethodConfig, bool)> {
+/// (default: [`Method::ALL`]), in that order. A method with an invariance
+/// penalty (bc-irm, vrex) runs once per schedule of `schedules`: the
+/// reference's as its name, DomainBed's ([`IrmConfig::domainbed`], with
+/// training-domain validation) as `<name>-domainbed`.
+pub fn main_series(
+    methods: &[Method],
+    schedules: &[PenaltySchedule],
+    updates: Option<usize>,
+) -> Vec<(String, MethodConfig, bool)> {
     let mut series = vec![("bc-plain".to_string(), method_config(Method::Bc, updates), true)];
-    series.extend(
-        methods
-            .iter()
-            .map(|&m| (m.name().to_string(), method_config(m, updates), false)),
-    );
+    for &m in methods {
+        let kind = match m {
+            Method::BcIrm => PenaltyKind::Irmv1,
+            Method::Vrex => PenaltyKind::Vrex,
+            _ => {
+                series.push((m.name().to_string(), method_config(m, updates), false));
+                continue;
+            }
+        };
+        for &schedule in schedules {
+            let (label, config) = match schedule {
+                PenaltySchedule::Reference => (m.name().to_string(), MethodConfig::default_for(m)),
+                PenaltySchedule::DomainBed => {
+                    let mut config = MethodConfig::default_for(m);
+                    if let Some(irm) = config.irm_mut() {
+                        *irm = IrmConfig::domainbed(kind);
+                    }
+                    (format!("{}-domainbed", m.name()), config)
+                }
+            };
+            series.push((label, scaled(config, updates), false));
+        }
+    }
     series
 }
 
@@ -392,6 +432,9 @@ pub struct PlanOptions {
     pub tasks: Vec<Task>,
     /// Methods besides the oracle (default [`Method::ALL`]).
     pub methods: Vec<Method>,
+    /// The schedules of the penalized methods' series (default: the
+    /// reference's alone; [`main_series`]).
+    pub penalty_schedules: Vec<PenaltySchedule>,
     /// Include the oracle line (BC on the plain task).
     pub oracle: bool,
     /// Include the studies: the paper's ablations ([`ablation_jobs`]; only
@@ -424,6 +467,7 @@ impl PlanOptions {
             protocol: Protocol::Paper,
             tasks: TASKS.to_vec(),
             methods: Method::ALL.to_vec(),
+            penalty_schedules: vec![PenaltySchedule::Reference],
             oracle: true,
             ablations: true,
             seeds: None,
@@ -509,7 +553,7 @@ pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
         for policy in [JobPolicy::Expert, JobPolicy::Random] {
             jobs.push(Job::reference(task, policy, settings.reference_episodes));
         }
-        for (label, config, plain) in main_series(&options.methods, settings.updates) {
+        for (label, config, plain) in main_series(&options.methods, &options.penalty_schedules, settings.updates) {
             if plain && !options.oracle {
                 continue;
             }
@@ -552,6 +596,43 @@ mod tests {
     use super::*;
     use crate::experiments::job::{DEMO_SEED_STRIDE, MAX_SEED, demo_seed};
     use crate::policy::SELECTION_SEED;
+
+    #[test]
+    fn domainbed_series_sit_beside_the_reference_ones() {
+        use crate::methods::bc::GridSelection;
+        let both = [PenaltySchedule::Reference, PenaltySchedule::DomainBed];
+        let series = main_series(&[Method::Bc, Method::BcIrm, Method::Vrex], &both, Some(3_000));
+        let labels: Vec<&str> = series.iter().map(|(l, _, _)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            ["bc-plain", "bc", "bc-irm", "bc-irm-domainbed", "vrex", "vrex-domainbed"]
+        );
+        let irm = |i: usize| series[i].1.irm().unwrap().clone();
+        assert_eq!(irm(2).schedule, PenaltySchedule::Reference);
+        assert_eq!(irm(2).anneal_updates, 1_500);
+        let db = irm(3);
+        assert_eq!(
+            (db.schedule, db.kind, db.penalty_weight),
+            (PenaltySchedule::DomainBed, PenaltyKind::Irmv1, 1e2)
+        );
+        // The anneal step and the grid's keep their share of training.
+        assert_eq!(db.anneal_updates, 150);
+        let grid = db.selection.unwrap();
+        assert_eq!(grid.anneal_updates, vec![150, 1_500]);
+        assert_eq!(grid.penalty_weights, GridSelection::default().penalty_weights);
+        assert_eq!(
+            (irm(4).kind, irm(4).schedule),
+            (PenaltyKind::Vrex, PenaltySchedule::Reference)
+        );
+        assert_eq!((irm(5).kind, irm(5).penalty_weight), (PenaltyKind::Vrex, 1e1));
+        assert_eq!(series[3].1.method(), Method::BcIrm);
+        assert_eq!(series[5].1.method(), Method::Vrex);
+        // Without the option, only the reference series.
+        assert_eq!(
+            PlanOptions::new(Profile::Quick).penalty_schedules,
+            vec![PenaltySchedule::Reference]
+        );
+    }
 
     #[test]
     fn quick_updates_scale_the_irm_anneal_step() {

@@ -11,10 +11,19 @@
 //!    ridge regression on every episode so far, with `G` of the next episode
 //!    drawn from the Boltzmann distribution `p(G) ~ exp(Q(G) / T)`. Under a
 //!    linear `Q` that distribution factorizes, `p(G_j = 1) = sigmoid(w_j /
-//!    T)`, so no enumeration of the `2^d` graphs is needed. Returns are
-//!    standardized over the episodes so far, so `T` is in standard
-//!    deviations of the return. After the last episode the mode graph,
-//!    `G_j = [w_j > 0]`, is the result.
+//!    T)`, so no enumeration of the `2^d` graphs is needed. After the last
+//!    episode the mode graph, `G_j = [w_j > 0]`, is the result.
+//!
+//! de Haan et al.'s code (`SoftQAlgo`) runs the same loop: one episode per
+//! iteration, `w` from zero, sklearn's `Ridge(alpha=1)` of the return on the
+//! mask after every episode (intercept unpenalized), masks drawn from
+//! `Bernoulli(logits = w / T)`, the dims with positive coefficients at the
+//! end. It differs from ours in one place: it regresses the raw return, at a
+//! temperature in the return's units (10 in its runs), where we standardize
+//! the returns over the episodes so far and take `T` in standard deviations
+//! (default 1), so one temperature means the same exploration on CartPole's
+//! 0-500 returns as on Acrobot's -500-0. `returns: "raw"` with `temperature:
+//! 10` is de Haan's rule exactly.
 //!
 //! The reference code reduced CCIL to input dropout (no graph, no
 //! selection); [`GraphSelection::None`] is that mode (acting with every dim
@@ -51,6 +60,29 @@ pub struct PolicyExecution {
     /// Episode `i` of the selection resets with seed `seed + i`, disjoint
     /// from the evaluation seeds.
     pub seed: u64,
+    /// What the ridge regression fits: the standardized returns (ours) or
+    /// the raw ones (de Haan's; left out of the JSON when standardized, so
+    /// sweeps' job hashes stay).
+    #[serde(skip_serializing_if = "SelectionReturns::is_standardized")]
+    pub returns: SelectionReturns,
+}
+
+/// What CCIL's ridge regression fits ([`PolicyExecution::returns`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectionReturns {
+    /// Returns standardized over the episodes so far: `T` in standard
+    /// deviations.
+    #[default]
+    Standardized,
+    /// Raw returns: `T` in the return's units (de Haan et al.'s code).
+    Raw,
+}
+
+impl SelectionReturns {
+    fn is_standardized(&self) -> bool {
+        *self == SelectionReturns::Standardized
+    }
 }
 
 impl Default for PolicyExecution {
@@ -60,6 +92,7 @@ impl Default for PolicyExecution {
             temperature: 1.0,
             ridge: 1.0,
             seed: policy::SELECTION_SEED,
+            returns: SelectionReturns::Standardized,
         }
     }
 }
@@ -271,7 +304,7 @@ pub fn select_graph(
             Ok::<(), ibc_envs::EnvError>(())
         })?;
         episodes.push(SelectionEpisode { graph, ret: ep.ret });
-        w = fit_linear_q(&episodes, d, config.ridge);
+        w = fit_linear_q(&episodes, d, config.ridge, config.returns);
         progress.advance(1);
         LearnError::check_interrupted(progress)?;
     }
@@ -286,9 +319,9 @@ pub fn select_graph(
     })
 }
 
-/// Ridge regression of the standardized returns on the graphs with an
-/// unpenalized intercept; returns `w`.
-pub fn fit_linear_q(episodes: &[SelectionEpisode], d: usize, ridge: f64) -> Vec<f64> {
+/// Ridge regression of the (standardized or raw) returns on the graphs
+/// with an unpenalized intercept; returns `w`.
+pub fn fit_linear_q(episodes: &[SelectionEpisode], d: usize, ridge: f64, returns: SelectionReturns) -> Vec<f64> {
     let n = episodes.len();
     let mean = episodes.iter().map(|e| e.ret).sum::<f64>() / n as f64;
     let var = episodes.iter().map(|e| (e.ret - mean).powi(2)).sum::<f64>() / n as f64;
@@ -296,7 +329,12 @@ pub fn fit_linear_q(episodes: &[SelectionEpisode], d: usize, ridge: f64) -> Vec<
         // Every return equal: no evidence either way.
         return vec![0.0; d];
     }
-    let sd = var.sqrt();
+    // The intercept is unpenalized, so centring changes only it: raw
+    // returns give `w` scaled by the standard deviation.
+    let sd = match returns {
+        SelectionReturns::Standardized => var.sqrt(),
+        SelectionReturns::Raw => 1.0,
+    };
     let x = DMatrix::from_fn(n, d + 1, |r, c| {
         if c == d {
             1.0
@@ -338,8 +376,37 @@ mod tests {
                 SelectionEpisode { graph, ret }
             })
             .collect();
-        let w = fit_linear_q(&episodes, 3, 0.1);
+        let w = fit_linear_q(&episodes, 3, 0.1, SelectionReturns::Standardized);
         assert!(w[0] > 0.5 && w[2] < -0.2 && w[1].abs() < 0.1, "{w:?}");
-        assert_eq!(fit_linear_q(&episodes[..1], 3, 1.0), vec![0.0; 3]);
+        assert_eq!(
+            fit_linear_q(&episodes[..1], 3, 1.0, SelectionReturns::Standardized),
+            vec![0.0; 3]
+        );
+        // Raw returns: the same fit in the return's units.
+        let mean = episodes.iter().map(|e| e.ret).sum::<f64>() / 40.0;
+        let sd = (episodes.iter().map(|e| (e.ret - mean).powi(2)).sum::<f64>() / 40.0).sqrt();
+        let raw = fit_linear_q(&episodes, 3, 0.1, SelectionReturns::Raw);
+        for (r, s) in raw.iter().zip(&w) {
+            assert!((r - sd * s).abs() < 1e-6 * sd, "{raw:?} vs {sd} * {w:?}");
+        }
+    }
+
+    #[test]
+    fn ridge_with_one_dim_is_the_closed_form() {
+        // sklearn's Ridge(alpha) with an intercept, one regressor: w =
+        // S_xy / (S_xx + alpha) over centred sums.
+        let data = [(true, 12.0), (false, 3.0), (true, 9.0), (true, 15.0), (false, 6.0)];
+        let episodes: Vec<SelectionEpisode> = data
+            .iter()
+            .map(|&(g, ret)| SelectionEpisode { graph: vec![g], ret })
+            .collect();
+        let xs: Vec<f64> = data.iter().map(|&(g, _)| f64::from(u8::from(g))).collect();
+        let ys: Vec<f64> = data.iter().map(|&(_, r)| r).collect();
+        let (mx, my) = (xs.iter().sum::<f64>() / 5.0, ys.iter().sum::<f64>() / 5.0);
+        let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        let expected = sxy / (sxx + 1.0);
+        let w = fit_linear_q(&episodes, 1, 1.0, SelectionReturns::Raw);
+        assert!((w[0] - expected).abs() < 1e-6, "{} vs {expected}", w[0]);
     }
 }

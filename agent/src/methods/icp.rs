@@ -79,7 +79,34 @@ impl Default for IcpConfig {
     }
 }
 
-impl IcpConfig {
+/// The search's settings alone (ICP's but the policy): what IBC's
+/// environment-aware phase 2 runs on the latents.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InvarianceSearch {
+    /// Family-wise level of the invariance tests (Sidak-corrected over the
+    /// candidates).
+    pub alpha: f64,
+    /// The largest candidate set (`None`: every candidate dim).
+    pub max_set_size: Option<usize>,
+    /// Rows the search uses at most (thinned evenly per environment).
+    pub max_rows: usize,
+    /// Blocks of the held-out accuracy.
+    pub folds: usize,
+    /// `min_samples_split` of the accuracy's regression tree.
+    pub min_samples_split: usize,
+    /// FCIT's settings (its seed fixes every p-value).
+    pub fcit: FcitConfig,
+}
+
+impl Default for InvarianceSearch {
+    fn default() -> Self {
+        let icp = IcpConfig::default();
+        icp.search()
+    }
+}
+
+impl InvarianceSearch {
     /// Checks the settings.
     pub fn validate(&self) -> Result<(), LearnError> {
         let bad = |m: String| Err(LearnError::Config(format!("icp: {m}")));
@@ -104,6 +131,25 @@ impl IcpConfig {
         self.fcit
             .validate()
             .map_err(|e| LearnError::Config(format!("icp: {e}")))
+    }
+}
+
+impl IcpConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        self.search().validate()
+    }
+
+    /// The search's settings.
+    pub fn search(&self) -> InvarianceSearch {
+        InvarianceSearch {
+            alpha: self.alpha,
+            max_set_size: self.max_set_size,
+            max_rows: self.max_rows,
+            folds: self.folds,
+            min_samples_split: self.min_samples_split,
+            fcit: self.fcit.clone(),
+        }
     }
 
     /// Sets every seed (the tests' and the policy's).
@@ -166,9 +212,8 @@ pub fn train(
     config.validate()?;
     let d = demos.dim();
     let candidate_dims: Vec<usize> = (0..d - usize::from(indicator && d > 1)).collect();
-    let rows = thinned_rows(demos, config.max_rows);
     progress.begin("ICP search (invariance, prediction)", 1);
-    let search = search(demos, &rows, &candidate_dims, config)?;
+    let search = invariant_sets(demos, &candidate_dims, &config.search())?;
     progress.advance(1);
     LearnError::check_interrupted(progress)?;
     let (dims, fallback) = match search.chosen {
@@ -190,7 +235,7 @@ pub fn train(
             dims,
             fallback,
             candidate_dims,
-            rows: rows.len(),
+            rows: search.rows,
             level: search.level,
             candidates: search.candidates,
             fit: fitted.report,
@@ -211,10 +256,28 @@ fn thinned_rows(demos: &Demonstrations, max_rows: usize) -> Vec<u32> {
 }
 
 /// The outcome of the search.
-struct Search {
-    level: f64,
-    candidates: Vec<Candidate>,
-    chosen: Option<Vec<usize>>,
+#[derive(Debug, Clone, PartialEq)]
+pub struct Search {
+    /// Rows the search used.
+    pub rows: usize,
+    /// The Sidak-corrected level of each test.
+    pub level: f64,
+    /// Every candidate, in search order.
+    pub candidates: Vec<Candidate>,
+    /// The chosen set (`None`: no set accepted).
+    pub chosen: Option<Vec<usize>>,
+}
+
+/// The search (module docs) over the subsets of `candidate_dims` of
+/// `demos`' columns, on at most `config.max_rows` thinned rows.
+pub fn invariant_sets(
+    demos: &Demonstrations,
+    candidate_dims: &[usize],
+    config: &InvarianceSearch,
+) -> Result<Search, LearnError> {
+    config.validate()?;
+    let rows = thinned_rows(demos, config.max_rows);
+    search(demos, &rows, candidate_dims, config)
 }
 
 /// Every subset of `dims` with at most `max` elements, by size then
@@ -234,7 +297,12 @@ fn subsets(dims: &[usize], max: usize) -> Vec<Vec<usize>> {
     all
 }
 
-fn search(demos: &Demonstrations, rows: &[u32], dims: &[usize], config: &IcpConfig) -> Result<Search, LearnError> {
+fn search(
+    demos: &Demonstrations,
+    rows: &[u32],
+    dims: &[usize],
+    config: &InvarianceSearch,
+) -> Result<Search, LearnError> {
     if dims.len() > 16 {
         return Err(LearnError::Config(format!(
             "icp searches every subset of the observation's dims: {} dims is too many (at most 16)",
@@ -297,6 +365,7 @@ fn search(demos: &Demonstrations, rows: &[u32], dims: &[usize], config: &IcpConf
         c.accuracy_se = Some(se);
     });
     Ok(Search {
+        rows: n,
         level,
         chosen: choose(&candidates),
         candidates,
@@ -327,7 +396,7 @@ fn held_out_accuracy(
     actions: &[i64],
     k: usize,
     fold: &[usize],
-    config: &IcpConfig,
+    config: &InvarianceSearch,
 ) -> (f64, f64) {
     let used: Vec<&Column> = dims.iter().map(|&j| &columns[j]).collect();
     let accs: Vec<f64> = (0..config.folds)

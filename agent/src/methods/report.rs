@@ -24,6 +24,8 @@ pub enum MethodReport {
     Ibc(Box<IbcReport>),
     /// ICP: its search and its policy's fit.
     Icp(IcpReport),
+    /// BC with V-REx.
+    Vrex(FitReport),
 }
 
 /// The headline numbers of a report: those a sweep stores with every job
@@ -35,6 +37,16 @@ pub struct Headline {
     /// phase-3 policy's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub train_accuracy: Option<f64>,
+    /// The penalty weight a training-domain validation chose.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub penalty_weight: Option<f64>,
+    /// The anneal step a training-domain validation chose.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anneal_updates: Option<usize>,
+    /// The chosen grid point's mean held-out accuracy over the training
+    /// environments.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_out_accuracy: Option<f64>,
     /// CCIL: how the graph was selected (`policy_execution` or `none`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub selection_mode: Option<String>,
@@ -68,7 +80,7 @@ impl MethodReport {
     /// The fit of the policy network (IBC: its phase-3 policy).
     pub fn policy_fit(&self) -> &FitReport {
         match self {
-            MethodReport::Bc(fit) | MethodReport::BcIrm(fit) => fit,
+            MethodReport::Bc(fit) | MethodReport::BcIrm(fit) | MethodReport::Vrex(fit) => fit,
             MethodReport::Ccil(r) => &r.fit,
             MethodReport::Ibc(r) => &r.policy,
             MethodReport::Icp(r) => &r.fit,
@@ -77,12 +89,17 @@ impl MethodReport {
 
     /// The headline numbers.
     pub fn headline(&self) -> Headline {
+        let fit = self.policy_fit();
+        let chosen = fit.selection.as_ref().and_then(|s| s.points.get(s.chosen));
         let mut headline = Headline {
-            train_accuracy: Some(self.policy_fit().train_accuracy),
+            train_accuracy: Some(fit.train_accuracy),
+            penalty_weight: chosen.map(|p| p.penalty_weight),
+            anneal_updates: chosen.map(|p| p.anneal_updates),
+            held_out_accuracy: chosen.map(|p| p.mean_held_out_accuracy),
             ..Headline::default()
         };
         match self {
-            MethodReport::Bc(_) | MethodReport::BcIrm(_) => {}
+            MethodReport::Bc(_) | MethodReport::BcIrm(_) | MethodReport::Vrex(_) => {}
             MethodReport::Ccil(r) => {
                 headline.selection_mode = Some(r.selection.mode.clone());
                 headline.selection_graph = Some(r.selection.graph.clone());

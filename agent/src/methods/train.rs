@@ -11,9 +11,9 @@
 use ibc_envs::{Action, EnvSpec, Task};
 use serde::{Deserialize, Serialize};
 
-use super::bc::{self, BcConfig, IrmConfig, IrmSetting, NoIrm};
+use super::bc::{self, BcConfig, IrmConfig, IrmSetting, NoIrm, PenaltyKind, VrexPenalty};
 use super::ccil::{self, CcilConfig};
-use super::ibc::{self, IbcConfig};
+use super::ibc::{self, IbcConfig, IbcInvConfig};
 use super::icp::{self, IcpConfig};
 use super::report::MethodReport;
 use crate::data::{CollectConfig, Dataset, DemoMode, Demonstrations, LearnError, PolicyAction, collect};
@@ -22,10 +22,10 @@ use crate::policy::{Method, Policy, PolicyCheckpoint, PolicyInput};
 use crate::progress::{Progress, Silent};
 
 /// A method and its full configuration. Each variant holds exactly what
-/// its method takes: plain BC's and CCIL's training loops have no IRMv1
-/// penalty (`"irm": null` in JSON), BC+IRMv1's always has one, IBC's
-/// phase-3 policy may have either (`{"policy": {"irm": null}}` is plain BC
-/// on the parents).
+/// its method takes: plain BC's and CCIL's training loops have no
+/// invariance penalty (`"irm": null` in JSON), BC+IRMv1's always has
+/// IRMv1's and V-REx's always V-REx's, IBC's phase-3 policy may have any
+/// or none (`{"policy": {"irm": null}}` is plain BC on the parents).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "method", content = "config", rename_all = "kebab-case")]
 pub enum MethodConfig {
@@ -39,6 +39,10 @@ pub enum MethodConfig {
     Ibc(Box<IbcConfig>),
     /// Invariant prediction on the observation, then BC (boxed, as IBC).
     Icp(Box<IcpConfig>),
+    /// BC with V-REx's penalty.
+    Vrex(BcConfig<VrexPenalty>),
+    /// IBC with the invariance search as phase 2 (boxed, as IBC).
+    IbcInv(Box<IbcInvConfig>),
 }
 
 impl MethodConfig {
@@ -50,6 +54,8 @@ impl MethodConfig {
             Method::Ccil => MethodConfig::Ccil(CcilConfig::default()),
             Method::Ibc => MethodConfig::Ibc(Box::default()),
             Method::Icp => MethodConfig::Icp(Box::default()),
+            Method::Vrex => MethodConfig::Vrex(BcConfig::vrex()),
+            Method::IbcInv => MethodConfig::IbcInv(Box::default()),
         }
     }
 
@@ -69,6 +75,8 @@ impl MethodConfig {
             MethodConfig::Ccil(_) => Method::Ccil,
             MethodConfig::Ibc(_) => Method::Ibc,
             MethodConfig::Icp(_) => Method::Icp,
+            MethodConfig::Vrex(_) => Method::Vrex,
+            MethodConfig::IbcInv(_) => Method::IbcInv,
         }
     }
 
@@ -77,8 +85,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.seed = seed,
             MethodConfig::BcIrm(c) => c.seed = seed,
+            MethodConfig::Vrex(c) => c.seed = seed,
             MethodConfig::Ccil(c) => c.bc.seed = seed,
             MethodConfig::Ibc(c) => c.set_seed(seed),
+            MethodConfig::IbcInv(c) => c.0.set_seed(seed),
             MethodConfig::Icp(c) => c.set_seed(seed),
         }
     }
@@ -88,8 +98,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.seed,
             MethodConfig::BcIrm(c) => c.seed,
+            MethodConfig::Vrex(c) => c.seed,
             MethodConfig::Ccil(c) => c.bc.seed,
             MethodConfig::Ibc(c) => c.policy.seed,
+            MethodConfig::IbcInv(c) => c.0.policy.seed,
             MethodConfig::Icp(c) => c.bc.seed,
         }
     }
@@ -100,8 +112,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.updates,
             MethodConfig::BcIrm(c) => c.updates,
+            MethodConfig::Vrex(c) => c.updates,
             MethodConfig::Ccil(c) => c.bc.updates,
             MethodConfig::Ibc(c) => c.policy.updates,
+            MethodConfig::IbcInv(c) => c.0.policy.updates,
             MethodConfig::Icp(c) => c.bc.updates,
         }
     }
@@ -111,8 +125,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.updates = updates,
             MethodConfig::BcIrm(c) => c.updates = updates,
+            MethodConfig::Vrex(c) => c.updates = updates,
             MethodConfig::Ccil(c) => c.bc.updates = updates,
             MethodConfig::Ibc(c) => c.policy.updates = updates,
+            MethodConfig::IbcInv(c) => c.0.policy.updates = updates,
             MethodConfig::Icp(c) => c.bc.updates = updates,
         }
     }
@@ -122,8 +138,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.irm.penalty(),
             MethodConfig::BcIrm(c) => c.irm.penalty(),
+            MethodConfig::Vrex(c) => c.irm.penalty(),
             MethodConfig::Ccil(c) => c.bc.irm.penalty(),
             MethodConfig::Ibc(c) => c.policy.irm.penalty(),
+            MethodConfig::IbcInv(c) => c.0.policy.irm.penalty(),
             MethodConfig::Icp(c) => c.bc.irm.penalty(),
         }
     }
@@ -133,8 +151,10 @@ impl MethodConfig {
         match self {
             MethodConfig::Bc(c) => c.irm.penalty_mut(),
             MethodConfig::BcIrm(c) => c.irm.penalty_mut(),
+            MethodConfig::Vrex(c) => c.irm.penalty_mut(),
             MethodConfig::Ccil(c) => c.bc.irm.penalty_mut(),
             MethodConfig::Ibc(c) => c.policy.irm.penalty_mut(),
+            MethodConfig::IbcInv(c) => c.0.policy.irm.penalty_mut(),
             MethodConfig::Icp(c) => c.bc.irm.penalty_mut(),
         }
     }
@@ -309,8 +329,17 @@ fn fit(
             Ok((fitted.net, PolicyInput::Full, MethodReport::Bc(fitted.report)))
         }
         MethodConfig::BcIrm(c) => {
+            if c.irm.kind != PenaltyKind::Irmv1 {
+                return Err(LearnError::Config(
+                    "bc-irm's penalty is IRMv1's: train V-REx with --method vrex".into(),
+                ));
+            }
             let fitted = fit_bc(demos, &c.clone().into_optional(), config.method(), progress)?;
             Ok((fitted.net, PolicyInput::Full, MethodReport::BcIrm(fitted.report)))
+        }
+        MethodConfig::Vrex(c) => {
+            let fitted = fit_bc(demos, &c.clone().into_optional(), config.method(), progress)?;
+            Ok((fitted.net, PolicyInput::Full, MethodReport::Vrex(fitted.report)))
         }
         MethodConfig::Ccil(c) => {
             let env = env.ok_or_else(|| LearnError::Config("CCIL's graph selection needs an environment".into()))?;
@@ -329,6 +358,12 @@ fn fit(
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
+        MethodConfig::IbcInv(c) => {
+            let true_dims = env.map(|e| e.task.obs_dim());
+            let trained = ibc::train(demos, &c.0, true_dims, progress)?;
+            let input = trained.input();
+            Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
+        }
         MethodConfig::Icp(c) => {
             // The indicator is the last dim when the family injects one.
             let indicator = env
@@ -344,14 +379,15 @@ fn fit(
     }
 }
 
-/// BC or BC+IRMv1: one stage of `updates` steps.
+/// BC, BC+IRMv1 or V-REx: one stage of `updates` steps (times the grid
+/// points of a training-domain validation).
 fn fit_bc(
     demos: &Demonstrations,
     config: &BcConfig,
     method: Method,
     progress: &dyn Progress,
 ) -> Result<bc::Fitted, LearnError> {
-    progress.begin(method.name(), config.updates as u64);
+    progress.begin(method.name(), config.total_updates() as u64);
     bc::fit(demos, config, &mut bc::Identity, progress)
 }
 
@@ -373,7 +409,12 @@ mod tests {
         for method in Method::EVERY {
             let mut config = MethodConfig::default_for(method);
             config.set_updates(40);
-            if let MethodConfig::Ibc(c) = &mut config {
+            let ibc_config = match &mut config {
+                MethodConfig::Ibc(c) => Some(&mut **c),
+                MethodConfig::IbcInv(c) => Some(&mut c.0),
+                _ => None,
+            };
+            if let Some(c) = ibc_config {
                 c.phase1.updates = 30;
                 c.encoder.updates = 20;
                 c.phase2_rows = Some(300);
@@ -387,9 +428,9 @@ mod tests {
             let stages = recorder.stages.into_inner().unwrap();
             let totals: Vec<u64> = stages.iter().map(|s| s.1).collect();
             let expected: Vec<u64> = match method {
-                Method::Bc | Method::BcIrm => vec![40],
+                Method::Bc | Method::BcIrm | Method::Vrex => vec![40],
                 Method::Ccil => vec![40, 20],
-                Method::Ibc => vec![30, 1, 40 + 20],
+                Method::Ibc | Method::IbcInv => vec![30, 1, 40 + 20],
                 Method::Icp => vec![1, 40],
             };
             assert_eq!(totals, expected, "{method}: {stages:?}");

@@ -114,13 +114,27 @@ pub enum Method {
     Ibc,
     /// Invariant prediction on the observation's dims, then BC on them.
     Icp,
+    /// BC with the V-REx penalty (Krueger et al. 2021).
+    Vrex,
+    /// IBC whose phase 2 is an invariance search with the environment
+    /// label.
+    IbcInv,
 }
 
 impl Method {
     /// The paper's methods: the default series of `ibc reproduce`.
     pub const ALL: [Method; 4] = [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc];
-    /// Every method `ibc train` knows: the paper's and ICP.
-    pub const EVERY: [Method; 5] = [Method::Bc, Method::BcIrm, Method::Ccil, Method::Ibc, Method::Icp];
+    /// Every method `ibc train` knows: the paper's, ICP, V-REx and
+    /// ibc-inv.
+    pub const EVERY: [Method; 7] = [
+        Method::Bc,
+        Method::BcIrm,
+        Method::Ccil,
+        Method::Ibc,
+        Method::Icp,
+        Method::Vrex,
+        Method::IbcInv,
+    ];
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -130,6 +144,8 @@ impl Method {
             Method::Ccil => "ccil",
             Method::Ibc => "ibc",
             Method::Icp => "icp",
+            Method::Vrex => "vrex",
+            Method::IbcInv => "ibc-inv",
         }
     }
 }

@@ -35,7 +35,7 @@ from . import _core
 Policy = _core.Policy
 """A trained policy (a policy file in memory); see ``_core.Policy``."""
 
-METHODS = ("bc", "bc-irm", "ccil", "ibc", "icp")
+METHODS = ("bc", "bc-irm", "ccil", "ibc", "ibc-inv", "icp", "vrex")
 """The learners ``train`` knows."""
 
 EnvIndices = Union[int, str, Iterable[int], None]
@@ -167,7 +167,7 @@ def train(
     out: Union[str, os.PathLike, None] = None,
     progress: Union[ProgressCallback, bool, None] = None,
 ) -> Policy:
-    """Trains ``method`` (bc, bc-irm, ccil, ibc, icp) on expert demonstrations of
+    """Trains ``method`` (bc, bc-irm, ccil, ibc, ibc-inv, icp, vrex) on expert demonstrations of
     ``task`` and returns the policy; what ``ibc train`` does with the same
     arguments, to the bit.
 

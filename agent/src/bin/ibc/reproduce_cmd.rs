@@ -10,6 +10,7 @@ use ibc_agent::experiments::{
     DEMO_SEED_STRIDE, Job, MAX_SEED, PlanOptions, Profile, Protocol, SweepOptions, SweepReport, TASKS, cached_part,
     plan, run_sweep_with_progress,
 };
+use ibc_agent::methods::bc::PenaltySchedule;
 use ibc_agent::policy::Method;
 
 use crate::bars::CountBar;
@@ -48,10 +49,17 @@ pub struct ReproduceArgs {
     #[arg(long, value_name = "T,...", value_delimiter = ',', value_parser = parse_task)]
     tasks: Vec<Task>,
     /// Methods besides the oracle (BC on the plain task), comma-separated:
-    /// bc, bc-irm, ccil, ibc, icp [default: the paper's bc, bc-irm, ccil,
-    /// ibc].
+    /// bc, bc-irm, ccil, ibc, icp, vrex [default: the paper's bc, bc-irm,
+    /// ccil, ibc].
     #[arg(long, value_name = "M,...", value_delimiter = ',')]
     methods: Vec<Method>,
+    /// Schedules of the penalized methods (bc-irm, vrex), comma-separated:
+    /// reference (Arjovsky et al.'s code, the series named after the
+    /// method) and domainbed (DomainBed's, with training-domain validation
+    /// of the weight and anneal step: the series `<method>-domainbed`)
+    /// [default: reference].
+    #[arg(long, value_name = "S,...", value_delimiter = ',')]
+    penalty_schedules: Vec<PenaltySchedule>,
     /// Leave out the oracle line (BC on the plain task).
     #[arg(long)]
     no_oracle: bool,
@@ -158,6 +166,15 @@ fn plan_options(args: &ReproduceArgs) -> Result<PlanOptions, CliError> {
     }
     if !args.methods.is_empty() {
         options.methods = args.methods.clone();
+    }
+    if !args.penalty_schedules.is_empty() {
+        let mut schedules = Vec::new();
+        for &s in &args.penalty_schedules {
+            if !schedules.contains(&s) {
+                schedules.push(s);
+            }
+        }
+        options.penalty_schedules = schedules;
     }
     options.oracle = !args.no_oracle;
     options.seeds = (!args.seeds.is_empty()).then(|| args.seeds.clone());

@@ -15,7 +15,7 @@ use crate::{CliError, command_line, parse_spurious, parse_task, read_json_file};
 /// Arguments of `ibc train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The learner: bc, bc-irm, ccil, ibc or icp.
+    /// The learner: bc, bc-irm, vrex, ccil, ibc, ibc-inv or icp.
     #[arg(long)]
     method: Method,
     /// Task with discrete actions: cartpole, acrobot or lunarlander (gymnasium
@@ -218,10 +218,33 @@ fn shown(x: f64) -> f64 {
     if x.is_finite() { x } else { f64::NAN }
 }
 
-/// What CCIL's selection and IBC's phases did, one line each.
+/// What a training-domain validation, CCIL's selection and IBC's phases
+/// did, one line each.
 fn print_report(report: &MethodReport) -> Result<(), CliError> {
+    if let Some(grid) = &report.policy_fit().selection {
+        let shown_points: Vec<String> = grid
+            .points
+            .iter()
+            .map(|p| {
+                format!(
+                    "{:e}@{}: {:.3}",
+                    p.penalty_weight, p.anneal_updates, p.mean_held_out_accuracy
+                )
+            })
+            .collect();
+        if let Some(chosen) = grid.points.get(grid.chosen) {
+            out!(
+                "training-domain validation ({} of {} rows held out): weight {:e}, anneal {} chosen of {}",
+                grid.rows_held_out,
+                grid.rows_kept + grid.rows_held_out,
+                chosen.penalty_weight,
+                chosen.anneal_updates,
+                shown_points.join(", ")
+            )?;
+        }
+    }
     match report {
-        MethodReport::Bc(_) | MethodReport::BcIrm(_) => {}
+        MethodReport::Bc(_) | MethodReport::BcIrm(_) | MethodReport::Vrex(_) => {}
         MethodReport::Ccil(r) => {
             let graph = &r.selection;
             out!(
@@ -249,14 +272,25 @@ fn print_report(report: &MethodReport) -> Result<(), CliError> {
             )?;
         }
         MethodReport::Ibc(r) => {
+            let (tests, level) = match (&r.parents, &r.invariance) {
+                (Some(p), _) => (format!("{} collider tests", p.tests), p.level),
+                (None, Some(inv)) => (
+                    format!(
+                        "{} of {} latent sets invariant",
+                        inv.candidates.iter().filter(|c| c.accepted).count(),
+                        inv.candidates.len()
+                    ),
+                    inv.level,
+                ),
+                (None, None) => ("no tests".to_string(), f64::NAN),
+            };
             out!(
-                "IBC: parents {} of {} latents{} ({} tests at level {:.3e}), identifiability MCC {}, \
+                "IBC: parents {} of {} latents{} ({tests} at level {:.3e}), identifiability MCC {}, \
                  encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
                 json(&r.kept),
                 r.phase1.latent_dim,
                 if r.fallback { " (none found: all kept)" } else { "" },
-                r.parents.tests,
-                shown(r.parents.level),
+                shown(level),
                 r.identifiability
                     .as_ref()
                     .map(|m| m.mcc)

@@ -8,6 +8,11 @@
 //!    rows are tested pair by pair with FCIT, unconditionally and given the
 //!    action; latents in pairs whose dependence appears given the action
 //!    (colliders on `z_i -> a <- z_j`) are the action's parents PA(A).
+//!    The environment-aware variant (`ibc train --method ibc-inv`,
+//!    [`Discovery::Invariance`]) uses the environment label instead: ICP's
+//!    invariant-prediction search ([`crate::methods::icp`]) over the
+//!    latents, the smallest set `S` with `a _||_ e | z_S` that predicts the
+//!    action within one standard error of the best.
 //! 3. **Phase 3**: a policy on PA(A) trained with BC+IRMv1 ([`crate::methods::bc`]),
 //!    and a new encoder `x -> PA(A)` fitted by regression, so the policy
 //!    can act on an observation alone (the NF-iVAE encoder also reads the
@@ -33,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{self, BatchSampler, Demonstrations, LearnError};
 use crate::methods::bc::{self, BcConfig, FitReport};
+use crate::methods::icp::{self, Candidate, InvarianceSearch};
 use crate::nn::{self, Activation, DenseMlp, DensePolicyNet, Mlp, MlpConfig, scalar};
 use crate::policy::{LatentEncoder, PolicyInput};
 use crate::progress::Progress;
@@ -80,13 +86,35 @@ impl Default for RegressionConfig {
     }
 }
 
+/// How phase 2 finds the action's parents among the latents.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "snake_case")]
+pub enum Discovery {
+    /// The paper's collider rule on pairs of latents ([`IbcConfig::parents`]).
+    Colliders,
+    /// ICP's invariant-prediction search over the latents, with the
+    /// environment label (ibc-inv).
+    Invariance(InvarianceSearch),
+}
+
+impl Discovery {
+    fn is_colliders(&self) -> bool {
+        *self == Discovery::Colliders
+    }
+}
+
 /// Every setting of IBC, one per phase.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IbcConfig {
     /// Phase 1: the NF-iVAE (or the iVAE).
     pub phase1: Phase1Config,
-    /// Phase 2: the collider rule and FCIT.
+    /// Phase 2's rule: the paper's colliders (left out of the JSON, so
+    /// configurations written before ibc-inv keep their bytes and job
+    /// hashes) or the invariance search.
+    #[serde(skip_serializing_if = "Discovery::is_colliders")]
+    pub discovery: Discovery,
+    /// Phase 2: the collider rule and FCIT (with [`Discovery::Colliders`]).
     pub parents: ParentConfig,
     /// Phase 2 tests at most this many training rows (a seeded subsample;
     /// `None`: all). FCIT's cost grows with the rows; the decision needs a
@@ -96,16 +124,23 @@ pub struct IbcConfig {
     pub policy: BcConfig,
     /// Phase 3: the encoder `x -> PA(A)`.
     pub encoder: RegressionConfig,
+    /// An oracle for studies: the only observation dims the phase-3
+    /// encoder reads (the others get zero weight); `None`, every dim (left
+    /// out of the JSON then).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_dims: Option<Vec<usize>>,
 }
 
 impl Default for IbcConfig {
     fn default() -> Self {
         Self {
             phase1: Phase1Config::default(),
+            discovery: Discovery::Colliders,
             parents: ParentConfig::default(),
             phase2_rows: Some(20_000),
             policy: BcConfig::irm().into_optional(),
             encoder: RegressionConfig::default(),
+            encoder_dims: None,
         }
     }
 }
@@ -115,6 +150,9 @@ impl IbcConfig {
     pub fn set_seed(&mut self, seed: u64) {
         self.phase1.seed = seed;
         self.parents.fcit.seed = seed;
+        if let Discovery::Invariance(search) = &mut self.discovery {
+            search.fcit.seed = seed;
+        }
         self.policy.seed = seed;
         self.encoder.seed = seed;
     }
@@ -123,6 +161,9 @@ impl IbcConfig {
     pub fn validate(&self) -> Result<(), LearnError> {
         self.phase1.validate()?;
         self.policy.validate()?;
+        if let Discovery::Invariance(search) = &self.discovery {
+            search.validate()?;
+        }
         let e = &self.encoder;
         if e.net.hidden.contains(&0)
             || e.batch_size == 0
@@ -134,11 +175,77 @@ impl IbcConfig {
                 crate::data::MAX_BATCH_SIZE
             )));
         }
+        if let Some(dims) = &self.encoder_dims {
+            let mut sorted = dims.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            if dims.is_empty() || sorted.len() != dims.len() {
+                return Err(LearnError::Config(
+                    "encoder_dims must list at least one dim, each once".into(),
+                ));
+            }
+        }
         if self.phase2_rows.is_some_and(|r| r < 20) {
             return Err(LearnError::Config("phase2_rows must be at least 20".into()));
         }
         Ok(())
     }
+}
+
+/// The configuration of ibc-inv: an [`IbcConfig`] whose phase 2 is the
+/// invariance search. Its JSON is an `IbcConfig`'s, `discovery` optional
+/// (the default search when left out; it must be the invariance search).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IbcInvConfig(pub IbcConfig);
+
+impl Default for IbcInvConfig {
+    fn default() -> Self {
+        Self(IbcConfig {
+            discovery: Discovery::Invariance(InvarianceSearch::default()),
+            ..IbcConfig::default()
+        })
+    }
+}
+
+impl Serialize for IbcInvConfig {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for IbcInvConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+        match fields.get("discovery") {
+            None => {
+                let default = serde_json::to_value(Discovery::Invariance(InvarianceSearch::default()))
+                    .map_err(D::Error::custom)?;
+                fields.insert("discovery".into(), default);
+            }
+            Some(d) if d.get("rule").is_some_and(|r| r == "invariance") => {}
+            Some(d) => {
+                return Err(D::Error::custom(format!(
+                    "ibc-inv's phase 2 is the invariance search: discovery.rule must be \"invariance\", got {d}"
+                )));
+            }
+        }
+        IbcConfig::deserialize(serde_json::Value::Object(fields))
+            .map(IbcInvConfig)
+            .map_err(D::Error::custom)
+    }
+}
+
+/// What the invariance search of phase 2 found (ibc-inv).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InvarianceReport {
+    /// Rows the search used.
+    pub rows: usize,
+    /// The Sidak-corrected level of each test.
+    pub level: f64,
+    /// Every candidate set of latents, in search order, with its p-value
+    /// and held-out accuracy.
+    pub candidates: Vec<Candidate>,
 }
 
 /// One logged point of the phase-3 encoder's fit.
@@ -211,8 +318,13 @@ pub struct IbcReport {
     pub phase1: Phase1Report,
     /// Rows phase 2 tested.
     pub phase2_rows: usize,
-    /// Phase 2's tests and decision (every p-value).
-    pub parents: ParentReport,
+    /// Phase 2's collider tests and decision (every p-value), with the
+    /// paper's rule.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parents: Option<ParentReport>,
+    /// Phase 2's invariance search (ibc-inv).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub invariance: Option<InvarianceReport>,
     /// The latents the policy reads: PA(A), or every latent when phase 2
     /// kept none (`fallback`).
     pub kept: Vec<usize>,
@@ -305,23 +417,41 @@ pub fn train(
 
     // Phase 2: the action's parents among the latents.
     let t2 = Instant::now();
-    let rows = phase2_rows(demos.len(), config);
-    let sub_means: Vec<f64> = rows
-        .iter()
-        .flat_map(|&i| means[i * d..(i + 1) * d].iter().copied())
-        .collect();
-    let sub_actions: Vec<i64> = rows.iter().map(|&i| demos.actions()[i]).collect();
     progress.begin("IBC phase 2 (parents)", 1);
-    let parents = parents::discover(&sub_means, d, &sub_actions, &config.parents)
-        .map_err(|e| LearnError::Config(format!("phase 2: {e}")))?;
+    let (found, rows_tested, parents, invariance) = match &config.discovery {
+        Discovery::Colliders => {
+            let rows = phase2_rows(demos.len(), config);
+            let sub_means: Vec<f64> = rows
+                .iter()
+                .flat_map(|&i| means[i * d..(i + 1) * d].iter().copied())
+                .collect();
+            let sub_actions: Vec<i64> = rows.iter().map(|&i| demos.actions()[i]).collect();
+            let parents = parents::discover(&sub_means, d, &sub_actions, &config.parents)
+                .map_err(|e| LearnError::Config(format!("phase 2: {e}")))?;
+            (parents.parents.clone(), rows.len(), Some(parents), None)
+        }
+        Discovery::Invariance(search) => {
+            let latents = Demonstrations::from_parts(
+                d,
+                demos.n_actions(),
+                means.iter().map(|&v| v as f32).collect(),
+                demos.actions().to_vec(),
+                demos.env_labels().to_vec(),
+            )?;
+            let all: Vec<usize> = (0..d).collect();
+            let found = icp::invariant_sets(&latents, &all, search)?;
+            let report = InvarianceReport {
+                rows: found.rows,
+                level: found.level,
+                candidates: found.candidates,
+            };
+            (found.chosen.unwrap_or_default(), report.rows, None, Some(report))
+        }
+    };
     progress.advance(1);
     LearnError::check_interrupted(progress)?;
-    let fallback = parents.parents.is_empty();
-    let kept: Vec<usize> = if fallback {
-        (0..d).collect()
-    } else {
-        parents.parents.clone()
-    };
+    let fallback = found.is_empty();
+    let kept: Vec<usize> = if fallback { (0..d).collect() } else { found };
     let parent_scores = identifiability.as_ref().map(|m| ParentScores::new(&kept, m));
     let phase2_seconds = t2.elapsed().as_secs_f64();
 
@@ -347,7 +477,10 @@ pub fn train(
     );
     let (fitted, regression) = rayon::join(
         || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
-        || fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
+        || match &config.encoder_dims {
+            None => fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
+            Some(dims) => fit_regression_on(&x, demos.dim(), dims, &targets, k, &config.encoder, progress),
+        },
     );
     let (fitted, (regression, encoder_report)) = (fitted?, regression?);
     let encoder = LatentEncoder::new(model.x_mean.clone(), model.x_scale.clone(), regression, kept.clone())
@@ -359,8 +492,9 @@ pub fn train(
         encoder,
         report: IbcReport {
             phase1,
-            phase2_rows: rows.len(),
+            phase2_rows: rows_tested,
             parents,
+            invariance,
             kept,
             fallback,
             identifiability,
@@ -376,6 +510,48 @@ pub fn train(
         },
         model,
     })
+}
+
+/// [`fit_regression`] on the columns `dims` of `x` alone, returned as an
+/// MLP on all `dx` columns whose first layer gives the others zero weight
+/// (so the policy file's encoder keeps its form).
+fn fit_regression_on(
+    x: &[f32],
+    dx: usize,
+    dims: &[usize],
+    y: &[f32],
+    dy: usize,
+    config: &RegressionConfig,
+    progress: &dyn Progress,
+) -> Result<(DenseMlp, RegressionReport), LearnError> {
+    if let Some(&d) = dims.iter().find(|&&d| d >= dx) {
+        return Err(LearnError::Config(format!(
+            "encoder_dims: dim {d} is out of range for {dx} observation dims"
+        )));
+    }
+    let picked: Vec<f32> = x
+        .chunks_exact(dx.max(1))
+        .flat_map(|row| dims.iter().map(move |&d| row[d]))
+        .collect();
+    let (net, report) = fit_regression(&picked, dims.len(), y, dy, config, progress)?;
+    let mut layers = net.layers().to_vec();
+    let Some(first) = layers.first() else {
+        return Err(LearnError::Config("phase 3 encoder: no layer".into()));
+    };
+    let mut weights = vec![0.0; dx * first.output];
+    for (i, &d) in dims.iter().enumerate() {
+        weights[d * first.output..(d + 1) * first.output]
+            .copy_from_slice(&first.weights[i * first.output..(i + 1) * first.output]);
+    }
+    layers[0] = nn::DenseLayer {
+        input: dx,
+        output: first.output,
+        weights,
+        bias: first.bias.clone(),
+    };
+    let widened =
+        DenseMlp::new(layers, net.activation()).map_err(|e| LearnError::Config(format!("phase 3 encoder: {e}")))?;
+    Ok((widened, report))
 }
 
 /// Fits an MLP `x [n, dx] -> y [n, dy]` (row-major) by mean squared error;
@@ -457,6 +633,33 @@ mod tests {
         assert!((s.recall - 0.5).abs() < 1e-12);
         let none = ParentScores::new(&[], &m);
         assert_eq!((none.precision, none.recall), (0.0, 0.0));
+    }
+
+    #[test]
+    fn an_encoder_on_some_dims_ignores_the_others() {
+        let mut rng = ibc_envs::Pcg64::from_seed(4);
+        let n = 200;
+        let x: Vec<f32> = (0..3 * n).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        let y: Vec<f32> = x.chunks_exact(3).map(|r| r[0] - r[2]).collect();
+        let config = RegressionConfig {
+            updates: 200,
+            ..RegressionConfig::default()
+        };
+        let (net, _) = fit_regression_on(&x, 3, &[2, 0], &y, 1, &config, &Silent).unwrap();
+        assert_eq!(net.input_dim(), 3);
+        let picked: Vec<f32> = x.chunks_exact(3).flat_map(|r| [r[2], r[0]]).collect();
+        let (narrow, _) = fit_regression(&picked, 2, &y, 1, &config, &Silent).unwrap();
+        let mut scratch = net.scratch();
+        let mut small_scratch = narrow.scratch();
+        for row in x.chunks_exact(3).take(20) {
+            let wide = net.forward(row, &mut scratch).to_vec();
+            let mut moved = row.to_vec();
+            moved[1] += 3.0;
+            assert_eq!(net.forward(&moved, &mut scratch), &wide[..], "dim 1 is not read");
+            let small = narrow.forward(&[row[2], row[0]], &mut small_scratch);
+            assert!((small[0] - wide[0]).abs() < 1e-5, "{} vs {}", small[0], wide[0]);
+        }
+        assert!(fit_regression_on(&x, 3, &[3], &y, 1, &config, &Silent).is_err());
     }
 
     #[test]

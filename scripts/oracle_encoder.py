@@ -1,0 +1,61 @@
+"""IBC with an oracle phase-3 encoder that reads only the true state's dims.
+
+Trains one cell of a quick panel sweep again through ``ibc_gym`` with the
+sweep job's own configuration, optionally with ``encoder_dims`` set to the
+true state's dims, and scores it on the cell's panel. Prints one JSON line.
+
+    python3 scripts/oracle_encoder.py results/ibcinv-panel CartPole-v1 0 ibc+true-encoder
+
+Variants: ``ibc-inv`` (the sweep's job as it is), ``ibc-inv+true-encoder``,
+``ibc+true-encoder`` (the collider rule's phase 2). The sweep directory must
+hold the ibc-inv jobs of ``ibc reproduce --quick --protocol panel --methods
+bc,ibc-inv``.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import sys
+import time
+
+from ibc_gym import agents, benchmark
+
+TRUE_DIMS = {"CartPole-v1": [0, 1, 2, 3], "Acrobot-v1": [0, 1, 2, 3, 4, 5]}
+N = 5
+
+
+def job_config(sweep: str, task: str, seed: int) -> dict:
+    for path in glob.glob(f"{sweep}/jobs/*.json"):
+        job = json.load(open(path))["job"]
+        if (job["label"], job["task"], job["trajectories"], job["seed"]) == ("ibc-inv", task, N, seed) \
+                and not job.get("study"):
+            return job["policy"]["config"]["config"]
+    raise SystemExit(f"no ibc-inv job for {task}, N = {N}, seed {seed} in {sweep}")
+
+
+def main() -> None:
+    sweep, task, seed, variant = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+    config = dict(job_config(sweep, task, seed))
+    method = "ibc-inv"
+    if variant.startswith("ibc+"):
+        method = "ibc"
+        config.pop("discovery")
+    if variant.endswith("+true-encoder"):
+        config["encoder_dims"] = TRUE_DIMS[task]
+    demos = benchmark.demonstrations(task, "panel", trajectories=N, seed=seed, profile="quick")
+    start = time.time()
+    policy = agents.train(method, task, datasets=demos, config=config, seed=None)
+    seconds = time.time() - start
+    scored = benchmark.score(policy, task, "panel", trajectories=N, seed=seed, profile="quick")
+    report = policy.report
+    print(json.dumps({
+        "task": task, "seed": seed, "variant": variant, "train_seconds": seconds,
+        "kept": report["kept"], "fallback": report["fallback"],
+        "precision": (report.get("parent_scores") or {}).get("precision"),
+        "r2": report["encoder"]["r2"], "panel": scored["panel"], "training_mean": scored["training_mean"],
+    }))
+
+
+if __name__ == "__main__":
+    main()
