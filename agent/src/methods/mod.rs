@@ -1,6 +1,8 @@
 //! The second stage: the offline learners, demonstrations in, a policy
-//! file out. Behavioral cloning and BC+IRMv1 ([`bc`]), CCIL ([`ccil`]) and
-//! Invariant Behavioral Cloning with its three phases ([`ibc`]), behind one
+//! file out. Behavioral cloning, BC+IRMv1 and V-REx under the reference or
+//! DomainBed's schedule ([`bc`]), CCIL ([`ccil`]), invariant prediction on
+//! the observation ([`icp`]) and Invariant Behavioral Cloning with its three
+//! phases, ibc-inv among them ([`ibc`]), behind one
 //! typed layer: a [`Method`], its configuration ([`MethodConfig`]) and its
 //! report ([`MethodReport`], whose [`MethodReport::headline`] is what the
 //! command line and the sweeps print), trained by one entry point
