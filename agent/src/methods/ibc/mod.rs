@@ -473,7 +473,7 @@ pub fn train(
     // The policy and the encoder do not depend on each other: one thread each.
     progress.begin(
         "IBC phase 3 (policy, encoder)",
-        (config.policy.updates + config.encoder.updates) as u64,
+        (config.policy.total_updates() + config.encoder.updates) as u64,
     );
     let (fitted, regression) = rayon::join(
         || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
