@@ -63,7 +63,8 @@ ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,ibc
 results+=(results/ibcinv-panel/summary.md results/ibcinv-panel/results.csv)
 for task in CartPole-v1 Acrobot-v1; do
     for seed in 0 1; do
-        for variant in ibc-inv ibc-inv+true-encoder ibc+true-encoder; do
+        for variant in ibc-inv ibc-inv+true-encoder ibc+true-encoder ibc-inv+invariant-encoder \
+            ibc+invariant-encoder; do
             python3 scripts/oracle_encoder.py results/ibcinv-panel "$task" "$seed" "$variant"
         done
     done

@@ -7,7 +7,9 @@ true state's dims, and scores it on the cell's panel. Prints one JSON line.
     python3 scripts/oracle_encoder.py results/ibcinv-panel CartPole-v1 0 ibc+true-encoder
 
 Variants: ``ibc-inv`` (the sweep's job as it is), ``ibc-inv+true-encoder``,
-``ibc+true-encoder`` (the collider rule's phase 2). The sweep directory must
+``ibc+true-encoder`` (the collider rule's phase 2), and the same with
+``+invariant-encoder``: the encoder reads the observation dims of ICP's
+invariance search (``encoder_inputs``), which needs no oracle. The sweep directory must
 hold the ibc-inv jobs of ``ibc reproduce --quick --protocol panel --methods
 bc,ibc-inv``.
 """
@@ -43,6 +45,8 @@ def main() -> None:
         config.pop("discovery")
     if variant.endswith("+true-encoder"):
         config["encoder_dims"] = TRUE_DIMS[task]
+    if variant.endswith("+invariant-encoder"):
+        config["encoder_inputs"] = {"rule": "invariance"}
     demos = benchmark.demonstrations(task, "panel", trajectories=N, seed=seed, profile="quick")
     start = time.time()
     policy = agents.train(method, task, datasets=demos, config=config, seed=None)
@@ -53,7 +57,7 @@ def main() -> None:
         "task": task, "seed": seed, "variant": variant, "train_seconds": seconds,
         "kept": report["kept"], "fallback": report["fallback"],
         "precision": (report.get("parent_scores") or {}).get("precision"),
-        "r2": report["encoder"]["r2"], "panel": scored["panel"], "training_mean": scored["training_mean"],
+        "r2": report["encoder"]["r2"], "encoder_dims": report.get("encoder_dims"), "panel": scored["panel"], "training_mean": scored["training_mean"],
     }))
 
 

@@ -220,3 +220,51 @@ fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
     let ibc = serde_json::to_value(IbcConfig::default()).unwrap();
     assert!(ibc.get("discovery").is_none());
 }
+
+/// An encoder whose inputs an invariance search chose: the report names
+/// them, they never include the indicator (CartPole's dim 7), and the
+/// policy ignores every other dim.
+#[test]
+fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
+    use ibc_agent::methods::ibc::EncoderInputs;
+    use ibc_agent::methods::icp::InvarianceSearch;
+    let family = EnvSpec::new(Task::CartPole);
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(&family, &[0, 1], 2, DEMO_SEED, DemoMode::Distinct, &mut expert).unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+    let mut config = small_config();
+    config.phase1.updates = 200;
+    config.policy.updates = 300;
+    config.encoder.updates = 300;
+    config.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+    let env = family.with_env_index(0);
+    let cp = train(
+        &demos,
+        &MethodConfig::Ibc(Box::new(config.clone())),
+        Some(&env),
+        None,
+        "test",
+    )
+    .unwrap();
+    let dims: Vec<usize> = serde_json::from_value(cp.report["encoder_dims"].clone()).unwrap();
+    assert!(!dims.is_empty() && dims.iter().all(|&d| d < 7), "{dims:?}");
+    assert_eq!(cp.config["config"]["encoder_inputs"]["rule"], "invariance");
+    let mut policy = cp.policy();
+    let mut act = |o: &[f32]| match policy.act(o) {
+        ibc_agent::envs::Action::Discrete(a) => a,
+        other => panic!("CartPole's actions are discrete, got {other:?}"),
+    };
+    for i in (0..demos.len()).step_by(97) {
+        let obs = demos.observation(i).to_vec();
+        let mut moved = obs.clone();
+        for d in (0..8).filter(|d| !dims.contains(d)) {
+            moved[d] += 2.5;
+        }
+        assert_eq!(act(&obs), act(&moved), "row {i}: only {dims:?} are read");
+    }
+    let mut both = config;
+    both.encoder_dims = Some(vec![0, 1]);
+    let err = train(&demos, &MethodConfig::Ibc(Box::new(both)), Some(&env), None, "test").unwrap_err();
+    assert!(err.to_string().contains("give one"), "{err}");
+}

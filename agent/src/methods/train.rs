@@ -354,29 +354,33 @@ fn fit(
         MethodConfig::Ibc(c) => {
             // The true state is the first dims of the observation.
             let true_dims = env.map(|e| e.task.obs_dim());
-            let trained = ibc::train(demos, c, true_dims, progress)?;
+            let trained = ibc::train(demos, c, true_dims, has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
         MethodConfig::IbcInv(c) => {
             let true_dims = env.map(|e| e.task.obs_dim());
-            let trained = ibc::train(demos, &c.0, true_dims, progress)?;
+            let trained = ibc::train(demos, &c.0, true_dims, has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
         MethodConfig::Icp(c) => {
-            // The indicator is the last dim when the family injects one.
-            let indicator = env
-                .map(|e| e.injection().map(|inj| inj.is_some_and(|inj| inj.indicator)))
-                .transpose()?
-                .unwrap_or(false);
-            let trained = icp::train(demos, c, indicator, progress)?;
+            let trained = icp::train(demos, c, has_indicator(env)?, progress)?;
             let input = PolicyInput::Select {
                 dims: trained.report.dims.clone(),
             };
             Ok((trained.net, input, MethodReport::Icp(trained.report)))
         }
     }
+}
+
+/// Whether the observations of `env`'s family end with the environment
+/// indicator (the family injects one).
+fn has_indicator(env: Option<&EnvSpec>) -> Result<bool, LearnError> {
+    Ok(env
+        .map(|e| e.injection().map(|inj| inj.is_some_and(|inj| inj.indicator)))
+        .transpose()?
+        .unwrap_or(false))
 }
 
 /// BC, BC+IRMv1 or V-REx: one stage of `updates` steps (times the grid

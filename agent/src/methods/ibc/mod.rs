@@ -103,6 +103,24 @@ impl Discovery {
     }
 }
 
+/// Which observation dims phase 3's encoder `x -> PA(A)` reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "snake_case")]
+pub enum EncoderInputs {
+    /// Every dim (the paper's).
+    All,
+    /// The dims of ICP's invariance search on the observation (all but the
+    /// indicator): those whose relation to the action is the same in every
+    /// training environment and that predict it best.
+    Invariance(InvarianceSearch),
+}
+
+impl EncoderInputs {
+    fn is_all(&self) -> bool {
+        *self == EncoderInputs::All
+    }
+}
+
 /// Every setting of IBC, one per phase.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -129,6 +147,10 @@ pub struct IbcConfig {
     /// out of the JSON then).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub encoder_dims: Option<Vec<usize>>,
+    /// Which dims the phase-3 encoder reads, chosen from the training data
+    /// (left out of the JSON when every dim).
+    #[serde(skip_serializing_if = "EncoderInputs::is_all")]
+    pub encoder_inputs: EncoderInputs,
 }
 
 impl Default for IbcConfig {
@@ -141,6 +163,7 @@ impl Default for IbcConfig {
             policy: BcConfig::irm().into_optional(),
             encoder: RegressionConfig::default(),
             encoder_dims: None,
+            encoder_inputs: EncoderInputs::All,
         }
     }
 }
@@ -174,6 +197,14 @@ impl IbcConfig {
                 "phase-3 encoder: widths must be positive, batch_size in 1..={}, learning_rate positive",
                 crate::data::MAX_BATCH_SIZE
             )));
+        }
+        if let EncoderInputs::Invariance(search) = &self.encoder_inputs {
+            search.validate()?;
+            if self.encoder_dims.is_some() {
+                return Err(LearnError::Config(
+                    "encoder_dims and encoder_inputs both choose the encoder's inputs: give one".into(),
+                ));
+            }
         }
         if let Some(dims) = &self.encoder_dims {
             let mut sorted = dims.clone();
@@ -340,6 +371,10 @@ pub struct IbcReport {
     pub policy: FitReport,
     /// Phase 3's encoder fit.
     pub encoder: RegressionReport,
+    /// The observation dims the encoder reads, when not all of them
+    /// (`encoder_dims` or `encoder_inputs`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder_dims: Option<Vec<usize>>,
     /// Wall times.
     pub timings: Timings,
 }
@@ -393,7 +428,9 @@ fn phase2_rows(n: usize, config: &IbcConfig) -> Vec<usize> {
 }
 
 /// Runs IBC on `demos`. `true_dims`: the first that many observation dims
-/// are the true state (for the identifiability report), when known.
+/// are the true state (for the identifiability report), when known;
+/// `indicator`: the last observation dim is the environment indicator
+/// (which an invariance search of the encoder's inputs leaves out).
 ///
 /// `progress` sees three stages: phase 1's updates, phase 2 (one step: the
 /// tests), and phase 3's policy and encoder updates together (they run on
@@ -402,6 +439,7 @@ pub fn train(
     demos: &Demonstrations,
     config: &IbcConfig,
     true_dims: Option<usize>,
+    indicator: bool,
     progress: &dyn Progress,
 ) -> Result<Trained, LearnError> {
     config.validate()?;
@@ -470,6 +508,16 @@ pub fn train(
         demos.env_labels().to_vec(),
     )?;
     let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
+    let encoder_dims = match (&config.encoder_dims, &config.encoder_inputs) {
+        (Some(dims), _) => Some(dims.clone()),
+        (None, EncoderInputs::All) => None,
+        (None, EncoderInputs::Invariance(search)) => {
+            let candidates: Vec<usize> = (0..demos.dim() - usize::from(indicator && demos.dim() > 1)).collect();
+            let found = icp::invariant_sets(demos, &candidates, search)?;
+            // No invariant set, or only the empty one: every dim, as IBC.
+            found.chosen.filter(|d| !d.is_empty())
+        }
+    };
     // The policy and the encoder do not depend on each other: one thread each.
     progress.begin(
         "IBC phase 3 (policy, encoder)",
@@ -477,7 +525,7 @@ pub fn train(
     );
     let (fitted, regression) = rayon::join(
         || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
-        || match &config.encoder_dims {
+        || match &encoder_dims {
             None => fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
             Some(dims) => fit_regression_on(&x, demos.dim(), dims, &targets, k, &config.encoder, progress),
         },
@@ -501,6 +549,7 @@ pub fn train(
             parent_scores,
             policy: fitted.report,
             encoder: encoder_report,
+            encoder_dims,
             timings: Timings {
                 phase1: phase1_seconds,
                 phase2: phase2_seconds,
