@@ -334,22 +334,14 @@ impl Serialize for VrexPenalty {
 
 impl<'de> Deserialize<'de> for VrexPenalty {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        use serde::de::Error;
-        let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
-        match fields.get("kind") {
-            None => {
-                fields.insert("kind".into(), serde_json::Value::from("vrex"));
-            }
-            Some(kind) if kind == "vrex" => {}
-            Some(kind) => {
-                return Err(D::Error::custom(format!(
-                    "this method's penalty is V-REx's: kind must be \"vrex\", got {kind}"
-                )));
-            }
-        }
-        IrmConfig::deserialize(serde_json::Value::Object(fields))
-            .map(VrexPenalty)
-            .map_err(D::Error::custom)
+        super::with_fixed_field(
+            deserializer,
+            "kind",
+            serde_json::Value::from("vrex"),
+            |kind| kind == "vrex",
+            "this method's penalty is V-REx's: kind must be \"vrex\"",
+        )
+        .map(VrexPenalty)
     }
 }
 
@@ -632,8 +624,8 @@ fn env_penalty(irm: &IrmConfig, logits: Tensor<2>, actions: Tensor<2, Int>) -> O
 fn combine(
     irm: &IrmConfig,
     u: usize,
-    risks: &mut Vec<Tensor<1>>,
-    penalties: &mut Vec<Tensor<1>>,
+    risks: &[Tensor<1>],
+    penalties: &[Tensor<1>],
     net: &PolicyNet,
 ) -> Result<(Tensor<1>, Tensor<1>, Tensor<1>), LearnError> {
     let n_envs = risks.len() as f64;
@@ -643,7 +635,8 @@ fn combine(
     let penalty = match irm.kind {
         PenaltyKind::Irmv1 => {
             let total = penalties
-                .drain(..)
+                .iter()
+                .cloned()
                 .reduce(|a, b| a + b)
                 .unwrap_or_else(|| summed.zeros_like());
             match irm.schedule {
@@ -663,7 +656,6 @@ fn combine(
                 .div_scalar(n_envs)
         }
     };
-    risks.clear();
     let risk = match irm.schedule {
         PenaltySchedule::Reference => summed,
         PenaltySchedule::DomainBed => summed.div_scalar(n_envs),
@@ -758,7 +750,9 @@ fn fit_once(
                     // scale before the weight's jump.
                     optimizer = AdamConfig::new().init();
                 }
-                let (loss, risk, penalty) = combine(irm, u, &mut risks, &mut penalties, &net)?;
+                let (loss, risk, penalty) = combine(irm, u, &risks, &penalties, &net)?;
+                risks.clear();
+                penalties.clear();
                 risk_sum += scalar(risk.detach())?;
                 penalty_sum += scalar(penalty.detach())?;
                 loss
@@ -815,11 +809,16 @@ fn fit_selected(
 ) -> Result<Fitted, LearnError> {
     let start = Instant::now();
     let (kept, held) = demos.split_tail(grid.holdout)?;
+    // Each training environment's held-out rows, uploaded once for all
+    // grid points.
     let held_by_env = held
         .env_indices()
         .iter()
-        .map(|&e| held.select_rows(&held.rows_of_env(e)))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|&e| {
+            let rows = held.select_rows(&held.rows_of_env(e))?;
+            Ok((DeviceTable::new(&rows, &nn::cpu()), rows.len()))
+        })
+        .collect::<Result<Vec<_>, LearnError>>()?;
     let mut points: Vec<GridPoint> = Vec::with_capacity(grid.penalty_weights.len() * grid.anneal_updates.len());
     let mut best: Option<(usize, Fitted)> = None;
     for &penalty_weight in &grid.penalty_weights {
@@ -834,10 +833,7 @@ fn fit_selected(
             let dense = PolicyNet::from_dense(&fitted.net, &nn::cpu())?;
             let held_out_accuracy = held_by_env
                 .iter()
-                .map(|env_rows| {
-                    let table = DeviceTable::new(env_rows, &nn::cpu());
-                    Ok(correct_actions(&dense, input, &table)? as f64 / env_rows.len() as f64)
-                })
+                .map(|(table, n)| Ok(correct_actions(&dense, input, table)? as f64 / *n as f64))
                 .collect::<Result<Vec<f64>, LearnError>>()?;
             let mean = held_out_accuracy.iter().sum::<f64>() / held_out_accuracy.len() as f64;
             let better = best
@@ -996,13 +992,13 @@ mod tests {
         let value = |x: Tensor<1>| scalar(x).unwrap();
         let (r0, r1, p0, p1) = (0.7_f32, 0.3_f32, 0.02_f32, 0.06_f32);
         let run = |irm: &IrmConfig, u: usize| {
-            let mut risks = vec![t(r0), t(r1)];
-            let mut penalties = if irm.kind == PenaltyKind::Irmv1 {
+            let risks = vec![t(r0), t(r1)];
+            let penalties = if irm.kind == PenaltyKind::Irmv1 {
                 vec![t(p0), t(p1)]
             } else {
                 vec![]
             };
-            let (loss, risk, penalty) = combine(irm, u, &mut risks, &mut penalties, &net).unwrap();
+            let (loss, risk, penalty) = combine(irm, u, &risks, &penalties, &net).unwrap();
             (value(loss), value(risk), value(penalty))
         };
         let close = |a: f64, b: f64| (a - b).abs() < 1e-6 * (1.0 + b.abs());

@@ -20,6 +20,34 @@ mod request;
 mod train;
 
 pub use crate::data::LearnError;
+
+/// Deserializes a `T` from a JSON object one of whose fields a method
+/// fixes (V-REx's penalty `kind`, ibc-inv's `discovery`): `key` is filled
+/// with `default` when absent and refused with `refusal` (and the value
+/// given) when `accept` says no.
+fn with_fixed_field<'de, D, T>(
+    deserializer: D,
+    key: &str,
+    default: serde_json::Value,
+    accept: impl Fn(&serde_json::Value) -> bool,
+    refusal: &str,
+) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned,
+{
+    use serde::Deserialize;
+    use serde::de::Error;
+    let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+    match fields.get(key) {
+        None => {
+            fields.insert(key.into(), default);
+        }
+        Some(given) if accept(given) => {}
+        Some(given) => return Err(D::Error::custom(format!("{refusal}, got {given}"))),
+    }
+    serde_json::from_value(serde_json::Value::Object(fields)).map_err(D::Error::custom)
+}
 pub use crate::policy::Method;
 pub use report::{Headline, MethodReport};
 pub use request::{DEFAULT_SELECTION_ENV, DemoSource, PreparedRun, TrainRequest};

@@ -247,23 +247,16 @@ impl Serialize for IbcInvConfig {
 impl<'de> Deserialize<'de> for IbcInvConfig {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         use serde::de::Error;
-        let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
-        match fields.get("discovery") {
-            None => {
-                let default = serde_json::to_value(Discovery::Invariance(InvarianceSearch::default()))
-                    .map_err(D::Error::custom)?;
-                fields.insert("discovery".into(), default);
-            }
-            Some(d) if d.get("rule").is_some_and(|r| r == "invariance") => {}
-            Some(d) => {
-                return Err(D::Error::custom(format!(
-                    "ibc-inv's phase 2 is the invariance search: discovery.rule must be \"invariance\", got {d}"
-                )));
-            }
-        }
-        IbcConfig::deserialize(serde_json::Value::Object(fields))
-            .map(IbcInvConfig)
-            .map_err(D::Error::custom)
+        let default =
+            serde_json::to_value(Discovery::Invariance(InvarianceSearch::default())).map_err(D::Error::custom)?;
+        crate::methods::with_fixed_field(
+            deserializer,
+            "discovery",
+            default,
+            |d| d.get("rule").is_some_and(|r| r == "invariance"),
+            "ibc-inv's phase 2 is the invariance search: discovery.rule must be \"invariance\"",
+        )
+        .map(IbcInvConfig)
     }
 }
 
