@@ -2,6 +2,8 @@
 //! known (in)dependence. Parity with the Python package is tested in
 //! tests/python/test_fcit.py.
 
+use std::collections::BTreeSet;
+
 use ibc_agent::stats::fcit::{self, Draws, FcitConfig, FcitError, Matrix, MinSamplesSplit};
 
 /// SplitMix64 and Box-Muller: test data without a dependency.
@@ -312,4 +314,106 @@ fn bad_inputs_are_errors() {
         Err(FcitError::Draws(_))
     ));
     assert!(fcit::test_with_draws(col, col, Some(col), &cfg, &draws).is_ok());
+}
+
+/// Trajectory data: 40 trajectories of 50 rows, each an AR(1) walk
+/// (phi 0.98) that never depends on the environment label, which is the
+/// trajectory's parity. With row-level splits a tree tells the trajectory,
+/// and so the label, from the walk's level (each test row's neighbours are
+/// in the training rows), and the test rejects independence that holds;
+/// with splits that keep each trajectory whole it holds its level. The
+/// conditional case conditions on a column independent of both.
+#[test]
+fn splits_by_trajectory_hold_the_level_on_autocorrelated_rows() {
+    let (trajectories, length, trials) = (40usize, 50usize, 40u64);
+    let groups: Vec<u32> = (0..trajectories as u32)
+        .flat_map(|t| std::iter::repeat_n(t, length))
+        .collect();
+    let label: Vec<f64> = groups.iter().map(|&t| f64::from(t % 2)).collect();
+    let (mut by_rows, mut by_trajectories) = (0, 0);
+    let mut rng = Rng(11);
+    for trial in 0..trials {
+        let mut x = Vec::with_capacity(groups.len());
+        for _ in 0..trajectories {
+            let mut v = rng.normal() * 5.0;
+            for _ in 0..length {
+                v = 0.98 * v + rng.normal();
+                x.push(v);
+            }
+        }
+        let noise = rng.normals(x.len());
+        let z = (trial % 2 == 1).then(|| Matrix::column(&noise));
+        let cfg = FcitConfig {
+            seed: trial,
+            discrete: [false, true],
+            ..FcitConfig::default()
+        };
+        let rows = fcit::test(Matrix::column(&x), Matrix::column(&label), z, &cfg).unwrap();
+        let whole = fcit::test_grouped(Matrix::column(&x), Matrix::column(&label), z, &groups, &cfg).unwrap();
+        by_rows += usize::from(rows < 0.05);
+        by_trajectories += usize::from(whole < 0.05);
+    }
+    // Measured: row-level splits reject 33 of the 40 trials at 0.05,
+    // trajectory splits 2 (5%). The bounds: at least half, and at most 2.5
+    // times alpha's share.
+    assert!(by_rows >= 20, "row-level splits rejected {by_rows} of {trials}");
+    assert!(
+        by_trajectories <= 5,
+        "trajectory splits rejected {by_trajectories} of {trials}"
+    );
+}
+
+#[test]
+fn grouped_draws_never_cut_a_group() {
+    let groups: Vec<u32> = [7u32, 7, 7, 2, 2, 9, 9, 9, 9, 4].repeat(10);
+    let cfg = FcitConfig {
+        seed: 3,
+        ..FcitConfig::default()
+    };
+    let draws = Draws::grouped(&groups, true, &cfg).unwrap();
+    // Four groups, num_perm 8: leave one group out, each group once.
+    assert_eq!(draws.test_sizes.len(), 4);
+    let mut tested = Vec::new();
+    for (p, &size) in draws.data_permutations.iter().zip(&draws.test_sizes) {
+        let mut sorted = p.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..groups.len() as u32).collect::<Vec<_>>());
+        let test: BTreeSet<u32> = p[..size].iter().map(|&r| groups[r as usize]).collect();
+        let train: BTreeSet<u32> = p[size..].iter().map(|&r| groups[r as usize]).collect();
+        assert_eq!(test.len(), 1);
+        assert!(test.is_disjoint(&train), "{test:?} {train:?}");
+        tested.extend(p[..size].iter().copied());
+    }
+    tested.sort_unstable();
+    assert_eq!(
+        tested,
+        (0..groups.len() as u32).collect::<Vec<_>>(),
+        "every row tested once"
+    );
+    // More groups than num_perm: num_perm folds.
+    let many: Vec<u32> = (0..200).map(|r| r / 10).collect();
+    assert_eq!(
+        Draws::grouped(&many, true, &cfg).unwrap().test_sizes.len(),
+        cfg.num_perm
+    );
+    for split in &draws.cv_splits {
+        let test: BTreeSet<u32> = split.test.iter().map(|&r| groups[r as usize]).collect();
+        let train: BTreeSet<u32> = split.train.iter().map(|&r| groups[r as usize]).collect();
+        assert!(test.is_disjoint(&train));
+        assert!(split.test.len() >= cfg.n_test_cv(groups.len()));
+    }
+    assert_eq!(draws, Draws::grouped(&groups, true, &cfg).unwrap(), "seeded");
+    let err = fcit::test_grouped(
+        Matrix::column(&vec![0.0; 100]),
+        Matrix::column(&vec![1.0; 100]),
+        None,
+        &groups[..99],
+        &cfg,
+    )
+    .unwrap_err();
+    assert!(matches!(err, FcitError::RowMismatch { name: "groups", .. }), "{err}");
+    assert!(matches!(
+        Draws::grouped(&[5; 40], true, &cfg),
+        Err(FcitError::Config(_))
+    ));
 }

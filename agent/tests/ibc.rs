@@ -23,6 +23,24 @@ fn cartpole_demos(trajectories: usize) -> Demonstrations {
     Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
 }
 
+/// Each training environment its own expert episodes (the panel
+/// protocol's demonstrations), reset with seeds from 1000.
+fn distinct_demos(task: Task, trajectories: usize) -> Demonstrations {
+    let family = EnvSpec::new(task);
+    let mut expert = shipped::load(task).unwrap().policy();
+    let datasets = demonstrations(
+        &family,
+        &[0, 1],
+        trajectories,
+        DEMO_SEED,
+        DemoMode::Distinct,
+        &mut expert,
+    )
+    .unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
+}
+
 /// A CI-sized IBC: fewer updates in every phase than the defaults.
 fn small_config() -> IbcConfig {
     let mut c = IbcConfig::default();
@@ -161,10 +179,7 @@ fn a_seed_fixes_the_whole_pipeline() {
 fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
     use ibc_agent::methods::ibc::{Discovery, IbcInvConfig};
     let family = EnvSpec::new(Task::CartPole);
-    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
-    let datasets = demonstrations(&family, &[0, 1], 3, DEMO_SEED, DemoMode::Distinct, &mut expert).unwrap();
-    let refs: Vec<&Dataset> = datasets.iter().collect();
-    let demos = Demonstrations::from_datasets(&refs, Some(3)).unwrap();
+    let demos = distinct_demos(Task::CartPole, 3);
     let mut config = IbcInvConfig::default();
     let small = small_config();
     config.0.phase1 = small.phase1;
@@ -229,10 +244,7 @@ fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
     use ibc_agent::methods::ibc::EncoderInputs;
     use ibc_agent::methods::icp::InvarianceSearch;
     let family = EnvSpec::new(Task::CartPole);
-    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
-    let datasets = demonstrations(&family, &[0, 1], 2, DEMO_SEED, DemoMode::Distinct, &mut expert).unwrap();
-    let refs: Vec<&Dataset> = datasets.iter().collect();
-    let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+    let demos = distinct_demos(Task::CartPole, 2);
     let mut config = small_config();
     config.phase1.updates = 200;
     config.policy.updates = 300;
@@ -267,4 +279,133 @@ fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
     both.encoder_dims = Some(vec![0, 1]);
     let err = train(&demos, &MethodConfig::Ibc(Box::new(both)), Some(&env), None, "test").unwrap_err();
     assert!(err.to_string().contains("give one"), "{err}");
+}
+
+/// Oracle parents: phase 2 keeps exactly the latents the identifiability
+/// assignment pairs with the 4 true state dims, and tests nothing; on an
+/// entangled observation, where no dim is the true state, they are refused
+/// before any training.
+#[test]
+fn oracle_parents_are_the_latents_paired_with_the_true_state() {
+    use ibc_agent::envs::EntangleConfig;
+    use ibc_agent::methods::ibc::Discovery;
+    let demos = cartpole_demos(2);
+    let mut config = small_config();
+    config.phase1.updates = 200;
+    config.policy.updates = 200;
+    config.encoder.updates = 200;
+    config.discovery = Discovery::Oracle;
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let cp = train(
+        &demos,
+        &MethodConfig::Ibc(Box::new(config.clone())),
+        Some(&env),
+        None,
+        "test",
+    )
+    .unwrap();
+    let r = &cp.report;
+    let mut assigned: Vec<usize> = serde_json::from_value(r["identifiability"]["assignment"].clone()).unwrap();
+    assigned.sort_unstable();
+    let kept: Vec<usize> = serde_json::from_value(r["kept"].clone()).unwrap();
+    assert_eq!(kept, assigned);
+    assert_eq!(kept.len(), 4, "one latent per true state dim");
+    assert_eq!(r["parent_scores"]["precision"], 1.0);
+    assert_eq!(r["parent_scores"]["recall"], 1.0);
+    assert_eq!(r["phase2_rows"], 0);
+    assert!(r.get("parents").is_none() && r.get("invariance").is_none());
+    assert_eq!(cp.config["config"]["discovery"]["rule"], "oracle");
+    let again: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
+    assert_eq!(again, MethodConfig::Ibc(Box::new(config.clone())));
+
+    let mut entangled = EnvSpec::new(Task::CartPole);
+    entangled.spurious.entangle = Some(EntangleConfig::default());
+    let err = train(
+        &demos,
+        &MethodConfig::Ibc(Box::new(config)),
+        Some(&entangled.with_env_index(0)),
+        None,
+        "test",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("entangled"), "{err}");
+}
+
+/// Score regression of ibc-inv against BC on the same demonstrations
+/// (Acrobot, N = 5, distinct demonstrations, CI-sized phases), scored in
+/// unseen environments 2..=9 (5 episodes each): ibc-inv as configured by
+/// default, and with the phase-3 encoder on the observation dims of ICP's
+/// invariance search (`encoder_inputs`). Thresholds from the run measured
+/// when the test landed (printed by it), with room below.
+#[test]
+fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
+    use ibc_agent::methods::ibc::{EncoderInputs, IbcInvConfig};
+    use ibc_agent::methods::icp::InvarianceSearch;
+    let family = EnvSpec::new(Task::Acrobot);
+    let demos = distinct_demos(Task::Acrobot, 5);
+    let env = family.with_env_index(0);
+    type Scores = (f64, f64, Vec<f64>, Vec<f64>, serde_json::Value);
+    let panel = |config: MethodConfig| -> Scores {
+        let cp = train(&demos, &config, Some(&env), None, "test").unwrap();
+        let means: Vec<f64> = [0, 1].into_iter().chain(2..=9).map(|e| score(&cp, e, 5)).collect();
+        let (training, means) = means.split_at(2);
+        let mean = means.iter().sum::<f64>() / means.len() as f64;
+        let worst = means.iter().copied().fold(f64::INFINITY, f64::min);
+        (mean, worst, means.to_vec(), training.to_vec(), cp.report)
+    };
+    let mut inv = IbcInvConfig::default();
+    let small = small_config();
+    inv.0.phase1 = small.phase1;
+    inv.0.policy.updates = 2000;
+    inv.0.encoder.updates = 1000;
+    let mut inv_encoder = inv.clone();
+    inv_encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+    let bc = BcConfig {
+        updates: 2000,
+        ..BcConfig::default()
+    };
+    let (bc_mean, bc_worst, bc_envs, bc_training, _) = panel(MethodConfig::Bc(bc));
+    let (inv_mean, inv_worst, inv_envs, inv_training, inv_report) = panel(MethodConfig::IbcInv(Box::new(inv)));
+    let (enc_mean, enc_worst, enc_envs, enc_training, enc_report) = panel(MethodConfig::IbcInv(Box::new(inv_encoder)));
+    println!("bc: mean {bc_mean:.2}, worst {bc_worst:.2}, {bc_envs:?}");
+    println!(
+        "ibc-inv: mean {inv_mean:.2}, worst {inv_worst:.2}, {inv_envs:?}, kept {}",
+        inv_report["kept"]
+    );
+    println!(
+        "ibc-inv, invariant encoder: mean {enc_mean:.2}, worst {enc_worst:.2}, {enc_envs:?}, kept {}, encoder reads {}",
+        enc_report["kept"], enc_report["encoder_dims"]
+    );
+    let dims: Vec<usize> = serde_json::from_value(enc_report["encoder_dims"].clone()).unwrap();
+    assert!(
+        dims.iter().all(|&d| d < 9),
+        "the indicator (dim 9) is never read: {dims:?}"
+    );
+    // Measured (training envs 0 and 1; panel 2..=9):
+    // - BC: -76.8, -78.0; panel mean -161.22, worst -311.20.
+    // - ibc-inv: -76.8, -78.8; -500.00 in every panel env. It keeps latents
+    //   1, 2, 3, but its phase-3 encoder reads every observation dim, so
+    //   new mixings of the spurious dims move the latents it acts on.
+    // - ibc-inv with the invariant encoder: -85.6, -84.2; panel mean
+    //   -206.02, worst -500.00; the search gave it dims 1, 5 and the
+    //   spurious 7.
+    // What is asserted: every learner solves its training environments;
+    // default ibc-inv stays at the floor of the panel while BC does not;
+    // the invariant encoder lifts ibc-inv's panel mean off the floor.
+    for (name, training) in [
+        ("bc", &bc_training),
+        ("ibc-inv", &inv_training),
+        ("encoder", &enc_training),
+    ] {
+        assert!(
+            training.iter().all(|&r| r >= -120.0),
+            "{name} in its training envs: {training:?}"
+        );
+    }
+    assert!(bc_mean >= -250.0, "bc: {bc_envs:?}");
+    assert!(inv_mean <= -450.0, "ibc-inv: {inv_envs:?}");
+    assert!(
+        enc_mean >= -300.0 && enc_mean > inv_mean + 150.0,
+        "invariant encoder: {enc_envs:?}"
+    );
 }

@@ -14,10 +14,12 @@ use ibc_agent::experiments::aggregate::{self, PanelStat};
 use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
-    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, Job, JobOutcome, JobPolicy, JobRecord, MAX_TRAIN_ENVS, PlanError,
-    PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs,
-    method_config, plan, run_sweep,
+    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY, Job, JobOutcome, JobPolicy, JobRecord,
+    MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings,
+    distinct_demo_seed, extra_train_envs, method_config, plan, run_sweep,
 };
+use ibc_agent::methods::MethodConfig;
+use ibc_agent::methods::ibc::Discovery;
 use ibc_agent::policy::{Method, SOLVED_SHARE_AT};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -83,6 +85,28 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
                 assert_eq!(job.eval_episodes, settings.panel_episodes);
                 assert!(job.validate().is_ok());
             }
+            (JobPolicy::Learner { .. }, Some(study)) if study.name == IBC_PHASES_STUDY => {
+                assert!(matches!(job.task, Task::CartPole | Task::Acrobot));
+                assert_eq!(job.env, EnvSettings::panel(job.task, vec![0, 1], default_panel.clone()));
+                assert_eq!(job.trajectories, settings.ablation_trajectories);
+                let (_, label) = IBC_PHASES.iter().find(|(v, _)| *v == study.value).unwrap();
+                assert_eq!(job.label, *label);
+                let JobPolicy::Learner {
+                    config: MethodConfig::Ibc(c),
+                    ..
+                } = &job.policy
+                else {
+                    panic!("the phases study runs IBC, got {}", job.describe())
+                };
+                // Each variant replaces exactly one phase's output.
+                let replaced = [
+                    c.discovery == Discovery::Oracle,
+                    c.policy.irm.is_none(),
+                    c.encoder_dims == Some((0..job.task.obs_dim()).collect()),
+                ];
+                let expected: Vec<bool> = (1..=3).map(|v| v as f64 == study.value).collect();
+                assert_eq!(replaced.to_vec(), expected, "{}", job.describe());
+            }
             (JobPolicy::Learner { .. }, Some(study)) => {
                 assert_eq!(study.name, TRAIN_ENVS_STUDY);
                 assert!(matches!(job.task, Task::CartPole | Task::Acrobot));
@@ -107,9 +131,23 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
             assert_eq!(runs, ns.len() * settings.seeds.len(), "{task:?} {label}");
         }
     }
-    // The study: BC and IBC, every count, every seed, CartPole and Acrobot.
-    let study = panel.iter().filter(|j| j.study.is_some()).count();
-    assert_eq!(study, 2 * 2 * settings.train_env_counts.len() * settings.seeds.len());
+    // The studies: BC and IBC, every count, every seed, CartPole and
+    // Acrobot; IBC's four phase variants, every seed, the same two tasks.
+    let count = |name: &str| {
+        panel
+            .iter()
+            .filter(|j| j.study.as_ref().is_some_and(|s| s.name == name))
+            .count()
+    };
+    assert_eq!(
+        count(TRAIN_ENVS_STUDY),
+        2 * 2 * settings.train_env_counts.len() * settings.seeds.len()
+    );
+    assert_eq!(count(IBC_PHASES_STUDY), 2 * IBC_PHASES.len() * settings.seeds.len());
+    assert_eq!(
+        panel.iter().filter(|j| j.study.is_some()).count(),
+        count(TRAIN_ENVS_STUDY) + count(IBC_PHASES_STUDY)
+    );
     // Every job once.
     let hashes: BTreeSet<String> = panel.iter().map(|j| j.hash().unwrap()).collect();
     assert_eq!(hashes.len(), panel.len());
@@ -122,6 +160,17 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         .iter()
         .find(|j| j.label == "bc/train-envs-2" && j.task == Task::CartPole && j.seed == 0);
     assert_eq!(k2.unwrap().run_hash().unwrap(), main.run_hash().unwrap());
+    // The phases study's IBC is the main series' IBC at that N.
+    let ibc = |label: &str| {
+        panel
+            .iter()
+            .find(|j| j.task == Task::Acrobot && j.label == label && j.trajectories == 5 && j.seed == 1)
+            .unwrap()
+            .run_hash()
+            .unwrap()
+    };
+    assert_eq!(ibc("ibc/phases-ibc"), ibc("ibc"));
+    assert_ne!(ibc("ibc/oracle-parents"), ibc("ibc"));
 }
 
 #[test]
@@ -386,4 +435,36 @@ fn a_panel_sweep_scores_each_environment_as_alone_and_writes_its_summary() {
 
 fn reproduce_dynamics(env: &EnvSettings) -> Option<String> {
     ibc_agent::experiments::dynamics_fingerprint(env).ok()
+}
+
+/// The study over the number of training environments covers every method
+/// of the plan among BC, IBC, ICP and ibc-inv, and no other.
+#[test]
+fn the_train_envs_study_covers_the_invariance_methods() {
+    let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+    options.methods = vec![Method::Bc, Method::Icp, Method::IbcInv, Method::BcIrm];
+    let jobs = plan(&options).unwrap();
+    let settings = Profile::Quick.settings();
+    let mut labels: Vec<&str> = jobs
+        .iter()
+        .filter(|j| j.study.as_ref().is_some_and(|s| s.name == TRAIN_ENVS_STUDY))
+        .map(|j| j.label.as_str())
+        .collect();
+    labels.sort_unstable();
+    labels.dedup();
+    let expected: Vec<String> = ["bc", "ibc-inv", "icp"]
+        .iter()
+        .flat_map(|m| {
+            settings
+                .train_env_counts
+                .iter()
+                .map(move |k| format!("{m}/train-envs-{k}"))
+        })
+        .collect();
+    assert_eq!(labels, expected);
+    // No IBC among the methods: no phases study.
+    assert!(
+        jobs.iter()
+            .all(|j| j.study.as_ref().is_none_or(|s| s.name != IBC_PHASES_STUDY))
+    );
 }

@@ -69,6 +69,9 @@ pub struct Demonstrations {
     envs: Vec<u32>,
     env_indices: Vec<u32>,
     trajectories: usize,
+    /// The trajectory of every row, numbered across the table (`None` for
+    /// tables built from parts without them).
+    trajectory_ids: Option<Vec<u32>>,
 }
 
 /// The environment a dataset is from: the index of its stored injection
@@ -143,8 +146,10 @@ impl Demonstrations {
             envs: Vec::new(),
             env_indices: Vec::new(),
             trajectories: 0,
+            trajectory_ids: Some(Vec::new()),
         };
         let mut per_env = usize::MAX;
+        let mut trajectory = 0u32;
         for ds in datasets {
             if ds.metadata().action_space != first.metadata().action_space || ds.obs_dim() != dim {
                 return Err(LearnError::Data(format!(
@@ -175,6 +180,10 @@ impl Demonstrations {
                 out.obs.extend_from_slice(obs);
                 out.actions.extend_from_slice(actions);
                 out.envs.extend(std::iter::repeat_n(e, actions.len()));
+                if let Some(ids) = &mut out.trajectory_ids {
+                    ids.extend(std::iter::repeat_n(trajectory, actions.len()));
+                }
+                trajectory += 1;
             }
         }
         if out.actions.is_empty() {
@@ -221,7 +230,38 @@ impl Demonstrations {
             envs,
             env_indices,
             trajectories: 0,
+            trajectory_ids: None,
         })
+    }
+
+    /// The same table with the trajectory of every row (any numbering;
+    /// rows of one trajectory share an id, which no other environment's
+    /// rows use).
+    pub fn with_trajectory_ids(mut self, ids: Vec<u32>) -> Result<Self, LearnError> {
+        if ids.len() != self.len() {
+            return Err(LearnError::Data(format!(
+                "{} trajectory ids for {} rows",
+                ids.len(),
+                self.len()
+            )));
+        }
+        let mut env_of = std::collections::HashMap::new();
+        for (&id, &e) in ids.iter().zip(&self.envs) {
+            if *env_of.entry(id).or_insert(e) != e {
+                return Err(LearnError::Data(format!(
+                    "trajectory {id} has rows in environments {} and {e}",
+                    env_of[&id]
+                )));
+            }
+        }
+        self.trajectory_ids = Some(ids);
+        Ok(self)
+    }
+
+    /// The trajectory of every row, when known (tables read from
+    /// datasets; [`Demonstrations::with_trajectory_ids`]).
+    pub fn trajectory_ids(&self) -> Option<&[u32]> {
+        self.trajectory_ids.as_deref()
     }
 
     /// Number of steps.
@@ -306,6 +346,10 @@ impl Demonstrations {
             envs,
             env_indices,
             trajectories: self.trajectories,
+            trajectory_ids: self
+                .trajectory_ids
+                .as_ref()
+                .map(|ids| rows.iter().map(|&r| ids[r as usize]).collect()),
         })
     }
 
@@ -359,6 +403,7 @@ impl Demonstrations {
             envs: self.envs.clone(),
             env_indices: self.env_indices.clone(),
             trajectories: self.trajectories,
+            trajectory_ids: self.trajectory_ids.clone(),
         })
     }
 }

@@ -812,3 +812,39 @@ fn distinct_demonstrations_are_each_environments_own_rollout() {
         datasets[1].metadata().extra[DEMOS_KEY]
     );
 }
+
+#[test]
+fn demonstrations_know_the_trajectory_of_every_row() {
+    use crate::data::Demonstrations;
+    let (_, datasets) = collect_random(Task::CartPole, 3, &[0, 1], 40);
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    let demos = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+    let ids = demos.trajectory_ids().unwrap().to_vec();
+    // Two episodes per environment, numbered in table order, each one
+    // contiguous run of rows as long as the episode.
+    let mut runs: Vec<(u32, usize)> = Vec::new();
+    for &id in &ids {
+        match runs.last_mut() {
+            Some((last, len)) if *last == id => *len += 1,
+            _ => runs.push((id, 1)),
+        }
+    }
+    assert_eq!(runs.iter().map(|r| r.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
+    let lengths: Vec<usize> = datasets
+        .iter()
+        .flat_map(|ds| ds.episodes()[..2].iter().map(|ep| ep.len()))
+        .collect();
+    assert_eq!(runs.iter().map(|r| r.1).collect::<Vec<_>>(), lengths);
+    // Row selections and column selections keep them.
+    let picked = demos.select_rows(&[3, 0, (demos.len() - 1) as u32]).unwrap();
+    assert_eq!(picked.trajectory_ids().unwrap(), [ids[3], ids[0], 3]);
+    assert_eq!(demos.select_dims(&[0]).unwrap().trajectory_ids().unwrap(), &ids[..]);
+    // From parts: none until given, and then checked.
+    let parts = Demonstrations::from_parts(1, 2, vec![0.0; 4], vec![0, 1, 0, 1], vec![0, 0, 1, 1]).unwrap();
+    assert!(parts.trajectory_ids().is_none());
+    assert!(parts.clone().with_trajectory_ids(vec![0, 0, 1]).is_err());
+    let err = parts.clone().with_trajectory_ids(vec![0, 0, 0, 1]).unwrap_err();
+    assert!(err.to_string().contains("environments 0 and 1"), "{err}");
+    let given = parts.with_trajectory_ids(vec![5, 5, 9, 9]).unwrap();
+    assert_eq!(given.trajectory_ids().unwrap(), [5, 5, 9, 9]);
+}

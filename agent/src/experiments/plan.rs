@@ -372,7 +372,7 @@ fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
 }
 
 /// The study over the number of training environments (panel protocol):
-/// BC and IBC (those of `methods`) on CartPole and Acrobot at
+/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` on CartPole and Acrobot at
 /// `settings.ablation_trajectories` trajectories per environment, trained
 /// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
 /// and scored on `panel`, for every seed. Study `train-envs`, labels
@@ -388,7 +388,7 @@ pub fn train_envs_study(
         return Ok(Vec::new());
     }
     let mut jobs = Vec::new();
-    for method in [Method::Bc, Method::Ibc].into_iter().filter(|m| methods.contains(m)) {
+    for method in TRAIN_ENVS_METHODS.into_iter().filter(|m| methods.contains(m)) {
         let config = method_config(method, settings.updates);
         for &k in &settings.train_env_counts {
             let env = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
@@ -416,6 +416,74 @@ pub fn train_envs_study(
 
 /// The name of the study over the number of training environments.
 pub const TRAIN_ENVS_STUDY: &str = "train-envs";
+
+/// The methods of the study over the number of training environments,
+/// those of a plan's methods among them: BC, IBC, and the two whose search
+/// compares environments (ICP, ibc-inv), the premise being that more
+/// environments make the causal structure identifiable.
+pub const TRAIN_ENVS_METHODS: [Method; 4] = [Method::Bc, Method::Ibc, Method::Icp, Method::IbcInv];
+
+/// The name of the study of IBC phase by phase.
+pub const IBC_PHASES_STUDY: &str = "ibc-phases";
+
+/// The variants of the study of IBC phase by phase: `(value, label)`,
+/// value 0 IBC itself.
+pub const IBC_PHASES: [(f64, &str); 4] = [
+    (0.0, "ibc/phases-ibc"),
+    (1.0, "ibc/oracle-parents"),
+    (2.0, "ibc/bc-phase3"),
+    (3.0, "ibc/true-encoder"),
+];
+
+/// The study of IBC phase by phase (panel protocol), each variant
+/// replacing one phase's output by what an oracle knows, so the variant
+/// that recovers the return names the phase that loses it: IBC itself
+/// (value 0; the main series' run at that N, same [`Job::run_hash`]); the
+/// latents paired with the true state as PA(A) (1, phase 2's oracle,
+/// [`crate::methods::ibc::Discovery::Oracle`]); plain BC instead of BC+IRMv1
+/// on PA(A) (2, phase 3's policy); the phase-3 encoder on the true state
+/// dims alone (3, phase 3's encoder, `encoder_dims`). The ceiling, BC on
+/// the true state, is the oracle line `bc-plain`: the true state dims of an
+/// injected environment are the plain task's observation, so a policy on
+/// them scores in every panel environment what it scores on the plain
+/// task. CartPole and Acrobot, at `settings.ablation_trajectories`
+/// trajectories per environment, every seed; only when `methods` has IBC.
+pub fn ibc_phases_study(task: Task, methods: &[Method], env: &EnvSettings, settings: &ProfileSettings) -> Vec<Job> {
+    if !matches!(task, Task::CartPole | Task::Acrobot) || !methods.contains(&Method::Ibc) {
+        return Vec::new();
+    }
+    let MethodConfig::Ibc(base) = method_config(Method::Ibc, settings.updates) else {
+        return Vec::new();
+    };
+    let mut jobs = Vec::new();
+    for (value, label) in IBC_PHASES {
+        let mut config = (*base).clone();
+        match value as u8 {
+            1 => config.discovery = crate::methods::ibc::Discovery::Oracle,
+            2 => config.policy.irm = None,
+            3 => config.encoder_dims = Some((0..task.obs_dim()).collect()),
+            _ => {}
+        }
+        for &seed in &settings.seeds {
+            let mut job = Job::learner_in(
+                env.clone(),
+                label,
+                MethodConfig::Ibc(Box::new(config.clone())),
+                false,
+                settings.ablation_trajectories,
+                seed,
+                settings.panel_episodes,
+            );
+            job.study = Some(Study {
+                name: IBC_PHASES_STUDY.into(),
+                parameter: "variant (0 IBC, 1 oracle parents, 2 plain-BC phase 3, 3 true-state encoder)".into(),
+                value,
+            });
+            jobs.push(job);
+        }
+    }
+    jobs
+}
 
 /// A panel plan's unseen environments and its main series' training
 /// environments.
@@ -585,7 +653,11 @@ pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
             // The ablations are IBC's: only when IBC is among the methods.
             None if options.methods.contains(&Method::Ibc) => jobs.extend(ablation_jobs(task, ns, &settings)),
             None => {}
-            Some((unseen, _)) => jobs.extend(train_envs_study(task, &options.methods, unseen, &settings)?),
+            Some((unseen, train)) => {
+                jobs.extend(train_envs_study(task, &options.methods, unseen, &settings)?);
+                let env = EnvSettings::panel(task, train.clone(), unseen.clone());
+                jobs.extend(ibc_phases_study(task, &options.methods, &env, &settings));
+            }
         }
     }
     Ok(jobs)

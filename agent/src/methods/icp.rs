@@ -34,6 +34,28 @@
 //!
 //! If no set is accepted, the policy reads every candidate dim (the report
 //! says so). The report carries every candidate's p-value and accuracy.
+//!
+//! Trajectory rows are autocorrelated, which row-level tests read as
+//! evidence. Three settings, each off by default (and then absent from the
+//! JSON, so configurations and job hashes written before them stand):
+//!
+//! - `splits: "trajectories"`: FCIT's splits are folds of whole
+//!   trajectories ([`fcit::test_grouped`]) instead of random rows.
+//! - `mechanisms: "report" | "exclude"`: a per-dim test of `x_j _||_ e | a`
+//!   ([`MechanismRule`]): the expert acts on the true state alike in every
+//!   environment, so a dim whose relation to the action changes with `e`
+//!   is a nuisance; `exclude` searches only the dims it does not flag.
+//!   `mechanism_permutations: B` gives each test a trajectory-level
+//!   permutation p-value, exact when whole trajectories are exchangeable
+//!   across environments (as a true state dim's are).
+//! - `calibration: R`: the report's [`Calibration`], the tests' rejections
+//!   under `R` trajectory-level permutations of the environment labels,
+//!   i.e. their false-positive rate on this very data.
+//!
+//! Trajectory-level splits, permutations and calibration need the
+//! trajectory of every row (demonstrations read from datasets,
+//! [`Demonstrations::trajectory_ids`]). With more than two environments
+//! the label enters FCIT as one-hot columns.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -44,43 +66,45 @@ use crate::progress::Progress;
 use crate::stats::fcit::tree::{Column, Tree};
 use crate::stats::fcit::{self, FcitConfig, Matrix};
 
-/// Every hyperparameter of ICP.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+/// Every hyperparameter of ICP: the search's, then the policy's. Its JSON
+/// is one object, the search's fields beside `"bc"` (every field
+/// optional).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct IcpConfig {
-    /// Family-wise level of the invariance tests (Sidak-corrected over the
-    /// candidates).
-    pub alpha: f64,
-    /// The largest candidate set (`None`: every dim but the indicator).
-    pub max_set_size: Option<usize>,
-    /// Rows the search uses at most (thinned evenly per environment).
-    pub max_rows: usize,
-    /// Blocks of the held-out accuracy.
-    pub folds: usize,
-    /// `min_samples_split` of the accuracy's regression tree.
-    pub min_samples_split: usize,
-    /// FCIT's settings (its seed fixes every p-value).
-    pub fcit: FcitConfig,
+    /// The invariance search over the observation's dims.
+    pub search: InvarianceSearch,
     /// The BC policy on the chosen dims.
     pub bc: BcConfig<NoIrm>,
 }
 
-impl Default for IcpConfig {
-    fn default() -> Self {
-        Self {
-            alpha: 0.05,
-            max_set_size: None,
-            max_rows: 2_000,
-            folds: 5,
-            min_samples_split: 20,
-            fcit: FcitConfig::default(),
-            bc: BcConfig::default(),
-        }
+impl Serialize for IcpConfig {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
+        let serde_json::Value::Object(mut fields) = serde_json::to_value(&self.search).map_err(S::Error::custom)?
+        else {
+            return Err(S::Error::custom("the invariance search serializes to an object"));
+        };
+        fields.insert("bc".into(), serde_json::to_value(&self.bc).map_err(S::Error::custom)?);
+        fields.serialize(serializer)
     }
 }
 
-/// The search's settings alone (ICP's but the policy): what IBC's
-/// environment-aware phase 2 runs on the latents.
+impl<'de> Deserialize<'de> for IcpConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+        let bc = match fields.remove("bc") {
+            Some(bc) => serde_json::from_value(bc).map_err(D::Error::custom)?,
+            None => BcConfig::default(),
+        };
+        let search = serde_json::from_value(serde_json::Value::Object(fields))
+            .map_err(|e| D::Error::custom(format!("{e} (or `bc`, the policy's settings)")))?;
+        Ok(Self { search, bc })
+    }
+}
+
+/// The settings of the invariance search: ICP's on the observation, and
+/// what IBC's environment-aware phase 2 runs on the latents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct InvarianceSearch {
@@ -97,12 +121,89 @@ pub struct InvarianceSearch {
     pub min_samples_split: usize,
     /// FCIT's settings (its seed fixes every p-value).
     pub fcit: FcitConfig,
+    /// How the tests split rows (left out of the JSON at `rows`).
+    #[serde(skip_serializing_if = "Splits::is_rows")]
+    pub splits: Splits,
+    /// The per-dim mechanism test (left out of the JSON when off).
+    #[serde(skip_serializing_if = "MechanismRule::is_off")]
+    pub mechanisms: MechanismRule,
+    /// Trajectory-level permutations of the environment labels that
+    /// measure the tests' false-positive rate on this data (0: none; left
+    /// out of the JSON then).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub calibration: usize,
+    /// Trajectory-level permutations of the environment labels that give
+    /// each mechanism test its p-value (0: FCIT's own; left out of the
+    /// JSON then): `(1 + #{b : p_b <= p}) / (1 + B)` with `p_b` FCIT's
+    /// p-value under permutation `b`, exact when whole trajectories are
+    /// exchangeable across environments, as a true state dim's are.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub mechanism_permutations: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// How the invariance and mechanism tests split rows into FCIT's training
+/// and test sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Splits {
+    /// Row by row, FCIT's own splits.
+    #[default]
+    Rows,
+    /// Whole trajectories ([`fcit::test_grouped`]): a test row's
+    /// neighbours in its trajectory are never training rows. Needs the
+    /// trajectory of every row (demonstrations read from datasets).
+    Trajectories,
+}
+
+impl Splits {
+    fn is_rows(&self) -> bool {
+        *self == Splits::Rows
+    }
+}
+
+/// The per-dim mechanism test: does the environment help predict dim
+/// `x_j` given the action (FCIT of `x_j _||_ e | a`, Sidak-corrected over
+/// the candidate dims)? The expert acts on the true state the same way in
+/// every environment, so a true state dim's distribution given the action
+/// is the same in each; a spurious dim's mixing changes with `e`, which
+/// marks a nuisance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MechanismRule {
+    /// No mechanism test.
+    #[default]
+    Off,
+    /// Test every candidate dim and report; the search is unchanged.
+    Report,
+    /// Test, report, and search only the dims whose mechanism does not
+    /// change with `e`.
+    Exclude,
+}
+
+impl MechanismRule {
+    fn is_off(&self) -> bool {
+        *self == MechanismRule::Off
+    }
 }
 
 impl Default for InvarianceSearch {
     fn default() -> Self {
-        let icp = IcpConfig::default();
-        icp.search()
+        Self {
+            alpha: 0.05,
+            max_set_size: None,
+            max_rows: 2_000,
+            folds: 5,
+            min_samples_split: 20,
+            fcit: FcitConfig::default(),
+            splits: Splits::Rows,
+            mechanisms: MechanismRule::Off,
+            calibration: 0,
+            mechanism_permutations: 0,
+        }
     }
 }
 
@@ -128,6 +229,9 @@ impl InvarianceSearch {
         if self.max_set_size == Some(0) {
             return bad("max_set_size must be at least 1".into());
         }
+        if self.mechanism_permutations > 0 && self.mechanisms == MechanismRule::Off {
+            return bad("mechanism_permutations needs the mechanism test: mechanisms \"report\" or \"exclude\"".into());
+        }
         self.fcit
             .validate()
             .map_err(|e| LearnError::Config(format!("icp: {e}")))
@@ -137,24 +241,12 @@ impl InvarianceSearch {
 impl IcpConfig {
     /// Checks the settings.
     pub fn validate(&self) -> Result<(), LearnError> {
-        self.search().validate()
-    }
-
-    /// The search's settings.
-    pub fn search(&self) -> InvarianceSearch {
-        InvarianceSearch {
-            alpha: self.alpha,
-            max_set_size: self.max_set_size,
-            max_rows: self.max_rows,
-            folds: self.folds,
-            min_samples_split: self.min_samples_split,
-            fcit: self.fcit.clone(),
-        }
+        self.search.validate()
     }
 
     /// Sets every seed (the tests' and the policy's).
     pub fn set_seed(&mut self, seed: u64) {
-        self.fcit.seed = seed;
+        self.search.fcit.seed = seed;
         self.bc.seed = seed;
     }
 }
@@ -174,6 +266,75 @@ pub struct Candidate {
     pub accuracy_se: Option<f64>,
 }
 
+/// One dim's mechanism test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MechanismTest {
+    /// The dim.
+    pub dim: usize,
+    /// The p-value of `x_j _||_ e | a`: FCIT's, or its rank among the
+    /// label permutations' ([`InvarianceSearch::mechanism_permutations`]).
+    pub p_value: f64,
+    /// Rejected at the corrected level: the dim's relation to the action
+    /// changes with the environment.
+    pub changes: bool,
+}
+
+/// The mechanism tests of the candidate dims.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mechanisms {
+    /// The Sidak-corrected level over the dims.
+    pub level: f64,
+    /// The label permutations behind each p-value (0: FCIT's own).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub permutations: usize,
+    /// Every candidate dim's test.
+    pub tests: Vec<MechanismTest>,
+}
+
+/// How often one kind of test rejected under permuted environment labels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rejections {
+    /// Tests run.
+    pub tests: usize,
+    /// Rejected at the nominal `alpha` (a calibrated test: about `alpha`
+    /// of them).
+    pub at_alpha: usize,
+    /// Rejected at the test's corrected level.
+    pub at_level: usize,
+}
+
+/// The tests' false-positive rate measured on the search's own rows:
+/// every permutation gives each trajectory the environment label of
+/// another (the counts per environment kept), so the environment is
+/// independent of everything while each trajectory's autocorrelation
+/// stays, and reruns the invariance test of the chosen set (every
+/// candidate dim when none was chosen) and, when on, every mechanism test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Label permutations.
+    pub permutations: usize,
+    /// The invariance test's rejections.
+    pub invariance: Rejections,
+    /// Every dim's mechanism-test rejections (when on), with FCIT's own
+    /// p-values (a permutation p-value,
+    /// [`InvarianceSearch::mechanism_permutations`], holds its level by
+    /// construction). A true state dim's are its false-positive rate; a nuisance whose mixing is fixed per
+    /// environment stays partly tied to the permuted labels (a few
+    /// trajectories' chance agreement with their old labels), so its rate
+    /// is not one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mechanisms: Option<Vec<DimRejections>>,
+}
+
+/// One dim's mechanism-test rejections under permuted labels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DimRejections {
+    /// The dim.
+    pub dim: usize,
+    /// Its rejections.
+    pub rejections: Rejections,
+}
+
 /// What the search found and the policy's fit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IcpReport {
@@ -189,6 +350,12 @@ pub struct IcpReport {
     pub level: f64,
     /// Every candidate, in search order.
     pub candidates: Vec<Candidate>,
+    /// The mechanism tests (when on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mechanisms: Option<Mechanisms>,
+    /// The measured false-positive rates (when asked for).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
     /// The BC policy's fit on the chosen dims.
     pub fit: FitReport,
 }
@@ -213,7 +380,7 @@ pub fn train(
     let d = demos.dim();
     let candidate_dims: Vec<usize> = (0..d - usize::from(indicator && d > 1)).collect();
     progress.begin("ICP search (invariance, prediction)", 1);
-    let search = invariant_sets(demos, &candidate_dims, &config.search())?;
+    let search = invariant_sets(demos, &candidate_dims, &config.search)?;
     progress.advance(1);
     LearnError::check_interrupted(progress)?;
     let (dims, fallback) = match search.chosen {
@@ -238,6 +405,8 @@ pub fn train(
             rows: search.rows,
             level: search.level,
             candidates: search.candidates,
+            mechanisms: search.mechanisms,
+            calibration: search.calibration,
             fit: fitted.report,
         },
     })
@@ -266,6 +435,10 @@ pub struct Search {
     pub candidates: Vec<Candidate>,
     /// The chosen set (`None`: no set accepted).
     pub chosen: Option<Vec<usize>>,
+    /// The mechanism tests (when on).
+    pub mechanisms: Option<Mechanisms>,
+    /// The measured false-positive rates (when asked for).
+    pub calibration: Option<Calibration>,
 }
 
 /// The search (module docs) over the subsets of `candidate_dims` of
@@ -297,6 +470,213 @@ fn subsets(dims: &[usize], max: usize) -> Vec<Vec<usize>> {
     all
 }
 
+/// Seed stream of the calibration's label permutations.
+const STREAM_CALIBRATION: u128 = 0x6963_7063_616c;
+
+/// The search's columns on its rows.
+struct Table {
+    n: usize,
+    k: usize,
+    /// Every observation dim, one column each.
+    x: Vec<Vec<f64>>,
+    /// The environment label.
+    env: Vec<f64>,
+    actions: Vec<i64>,
+    one_hot: Vec<f64>,
+    /// The trajectory of every row (trajectory-level splits, calibration).
+    groups: Option<Vec<u32>>,
+}
+
+impl Table {
+    fn new(demos: &Demonstrations, rows: &[u32], config: &InvarianceSearch) -> Result<Self, LearnError> {
+        let d = demos.dim();
+        let k = demos.n_actions();
+        let column = |j: usize| -> Vec<f64> {
+            rows.iter()
+                .map(|&r| f64::from(demos.observations()[r as usize * d + j]))
+                .collect()
+        };
+        let actions: Vec<i64> = rows.iter().map(|&r| demos.actions()[r as usize]).collect();
+        let needs_groups =
+            config.splits == Splits::Trajectories || config.calibration > 0 || config.mechanism_permutations > 0;
+        let groups = match demos.trajectory_ids() {
+            Some(ids) => Some(rows.iter().map(|&r| ids[r as usize]).collect()),
+            None if needs_groups => {
+                return Err(LearnError::Config(
+                    "icp: trajectory-level splits and label permutations need the trajectory of every row \
+                     (demonstrations read from datasets)"
+                        .into(),
+                ));
+            }
+            None => None,
+        };
+        Ok(Self {
+            n: rows.len(),
+            k,
+            x: (0..d).map(column).collect(),
+            env: rows
+                .iter()
+                .map(|&r| f64::from(demos.env_labels()[r as usize]))
+                .collect(),
+            one_hot: actions
+                .iter()
+                .flat_map(|&a| (0..k).map(move |c| f64::from(u8::from(a as usize == c))))
+                .collect(),
+            actions,
+            groups,
+        })
+    }
+
+    /// `count` copies of the labels, each giving every trajectory the label
+    /// of another (a shuffle of the trajectories' labels, so the count per
+    /// environment stays), from `stream` of `seed`.
+    fn permuted_labels(&self, count: usize, seed: u64, stream: u128) -> Result<Vec<Vec<f64>>, LearnError> {
+        let Some(groups) = &self.groups else {
+            return Err(LearnError::Config(
+                "icp: label permutations need the trajectory of every row".into(),
+            ));
+        };
+        let mut first: Vec<u32> = Vec::new();
+        let mut label_of = std::collections::HashMap::new();
+        for (&g, &e) in groups.iter().zip(&self.env) {
+            label_of.entry(g).or_insert_with(|| {
+                first.push(g);
+                e
+            });
+        }
+        let mut rng = crate::data::stream(seed, stream);
+        Ok((0..count)
+            .map(|_| {
+                let mut labels: Vec<f64> = first.iter().map(|g| label_of[g]).collect();
+                crate::data::shuffle(&mut labels, &mut rng);
+                let new: std::collections::HashMap<u32, f64> = first.iter().copied().zip(labels).collect();
+                groups.iter().map(|g| new[g]).collect()
+            })
+            .collect())
+    }
+
+    /// FCIT's p-value of `x _||_ y | z` with the search's splits.
+    fn fcit(
+        &self,
+        x: Matrix<'_>,
+        y: Matrix<'_>,
+        z: Option<Matrix<'_>>,
+        splits: Splits,
+        cfg: &FcitConfig,
+    ) -> Result<f64, LearnError> {
+        let p = match (splits, &self.groups) {
+            (Splits::Trajectories, Some(groups)) => fcit::test_grouped(x, y, z, groups, cfg),
+            _ => fcit::test(x, y, z, cfg),
+        };
+        p.map_err(|e| LearnError::Config(format!("icp: {e}")))
+    }
+
+    /// The p-value of `a _||_ e | x_S` (`env` the labels to test).
+    fn invariance(&self, env: &[f64], set: &[usize], config: &InvarianceSearch, seed: u64) -> Result<f64, LearnError> {
+        let mut cfg = config.fcit.clone();
+        cfg.seed = seed;
+        // Both are discrete; the environment label (one column) is the
+        // target: does the action help predict it beyond x_S?
+        cfg.discrete = [true, true];
+        let n = self.n;
+        let z: Vec<f64> = (0..n).flat_map(|r| set.iter().map(move |&j| self.x[j][r])).collect();
+        let z = if set.is_empty() {
+            None
+        } else {
+            Some(Matrix::new(&z, n, set.len()).map_err(|e| LearnError::Config(format!("icp: {e}")))?)
+        };
+        let a = Matrix::new(&self.one_hot, n, self.k).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        let (labels, width) = label_columns(env);
+        let e = Matrix::new(&labels, n, width).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        self.fcit(a, e, z, config.splits, &cfg)
+    }
+
+    /// The p-value of `x_j _||_ e | a` (`env` the labels to test).
+    fn mechanism(&self, env: &[f64], j: usize, config: &InvarianceSearch, seed: u64) -> Result<f64, LearnError> {
+        let mut cfg = config.fcit.clone();
+        cfg.seed = seed;
+        // The label is the target: does x_j help predict it beyond a?
+        cfg.discrete = [false, true];
+        let a = Matrix::new(&self.one_hot, self.n, self.k).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        let (labels, width) = label_columns(env);
+        let e = Matrix::new(&labels, self.n, width).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        self.fcit(Matrix::column(&self.x[j]), e, Some(a), config.splits, &cfg)
+    }
+}
+
+/// Seed stream of the mechanism tests' label permutations.
+const STREAM_MECHANISM: u128 = 0x6963_706d_6563;
+
+/// The environment labels as FCIT's variable: the label itself with two
+/// environments (a regression on it is one on its one-hot code), one-hot
+/// columns over the sorted labels with more (a regression on the label's
+/// value would treat environments 22 and 23 as neighbours). Returns the
+/// row-major columns and their number.
+fn label_columns(env: &[f64]) -> (Vec<f64>, usize) {
+    let mut values: Vec<f64> = env.to_vec();
+    values.sort_by(f64::total_cmp);
+    values.dedup();
+    if values.len() <= 2 {
+        return (env.to_vec(), 1);
+    }
+    let columns = env
+        .iter()
+        .flat_map(|&e| values.iter().map(move |&v| f64::from(u8::from(v == e))))
+        .collect();
+    (columns, values.len())
+}
+
+/// The mechanism tests of `dims` at the Sidak level over them.
+fn mechanism_tests(table: &Table, dims: &[usize], config: &InvarianceSearch) -> Result<Mechanisms, LearnError> {
+    let level = sidak(config.alpha, dims.len());
+    let b = config.mechanism_permutations;
+    let permuted = if b > 0 {
+        table.permuted_labels(b, config.fcit.seed, STREAM_MECHANISM)?
+    } else {
+        Vec::new()
+    };
+    let tests = dims
+        .par_iter()
+        .map(|&dim| {
+            let observed = table.mechanism(&table.env, dim, config, config.fcit.seed)?;
+            let p_value = if b == 0 {
+                observed
+            } else {
+                let as_small = permuted
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, env)| table.mechanism(env, dim, config, permutation_seed(config, i)))
+                    .collect::<Result<Vec<f64>, _>>()?
+                    .into_iter()
+                    .filter(|&p| p <= observed)
+                    .count();
+                (1 + as_small) as f64 / (1 + b) as f64
+            };
+            Ok(MechanismTest {
+                dim,
+                p_value,
+                changes: p_value < level,
+            })
+        })
+        .collect::<Result<Vec<_>, LearnError>>()?;
+    Ok(Mechanisms {
+        level,
+        permutations: b,
+        tests,
+    })
+}
+
+/// FCIT's seed under label permutation `i` (each permutation its own
+/// splits).
+fn permutation_seed(config: &InvarianceSearch, i: usize) -> u64 {
+    config.fcit.seed.wrapping_add(i as u64 + 1)
+}
+
+/// The per-test level of `m` tests at family-wise level `alpha`.
+fn sidak(alpha: f64, m: usize) -> f64 {
+    1.0 - (1.0 - alpha).powf(1.0 / m.max(1) as f64)
+}
+
 fn search(
     demos: &Demonstrations,
     rows: &[u32],
@@ -309,42 +689,24 @@ fn search(
             dims.len()
         )));
     }
-    let d = demos.dim();
-    let k = demos.n_actions();
-    let n = rows.len();
-    let column = |j: usize| -> Vec<f64> {
-        rows.iter()
-            .map(|&r| f64::from(demos.observations()[r as usize * d + j]))
-            .collect()
+    let table = Table::new(demos, rows, config)?;
+    let mechanisms = match config.mechanisms {
+        MechanismRule::Off => None,
+        MechanismRule::Report | MechanismRule::Exclude => Some(mechanism_tests(&table, dims, config)?),
     };
-    let x: Vec<Vec<f64>> = (0..d).map(column).collect();
-    let env: Vec<f64> = rows
-        .iter()
-        .map(|&r| f64::from(demos.env_labels()[r as usize]))
-        .collect();
-    let actions: Vec<i64> = rows.iter().map(|&r| demos.actions()[r as usize]).collect();
-    let one_hot: Vec<f64> = actions
-        .iter()
-        .flat_map(|&a| (0..k).map(move |c| f64::from(u8::from(a as usize == c))))
-        .collect();
-    let sets = subsets(dims, config.max_set_size.unwrap_or(dims.len()));
-    let level = 1.0 - (1.0 - config.alpha).powf(1.0 / sets.len() as f64);
-    let mut fcit_config = config.fcit.clone();
-    // Both are discrete; the environment label (one column) is the target:
-    // does the action help predict it beyond x_S?
-    fcit_config.discrete = [true, true];
+    let searched: Vec<usize> = match (&mechanisms, config.mechanisms) {
+        (Some(m), MechanismRule::Exclude) => m.tests.iter().filter(|t| !t.changes).map(|t| t.dim).collect(),
+        _ => dims.to_vec(),
+    };
+    let sets = subsets(&searched, config.max_set_size.unwrap_or(searched.len()));
+    let level = sidak(config.alpha, sets.len());
     let p_values = sets
         .par_iter()
-        .map(|s| {
-            let x = &x;
-            let z: Vec<f64> = (0..n).flat_map(|r| s.iter().map(move |&j| x[j][r])).collect();
-            let z = (!s.is_empty()).then(|| Matrix::new(&z, n, s.len())).transpose()?;
-            fcit::test(Matrix::new(&one_hot, n, k)?, Matrix::column(&env), z, &fcit_config)
-        })
-        .collect::<Result<Vec<f64>, _>>()
-        .map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        .map(|set| table.invariance(&table.env, set, config, config.fcit.seed))
+        .collect::<Result<Vec<f64>, _>>()?;
     let blocks = blocks(demos, rows, config.folds);
-    let columns: Vec<Column> = x
+    let columns: Vec<Column> = table
+        .x
         .iter()
         .map(|c| Column::new(c.iter().map(|&v| v as f32).collect()))
         .collect();
@@ -360,15 +722,81 @@ fn search(
         })
         .collect();
     candidates.par_iter_mut().filter(|c| c.accepted).for_each(|c| {
-        let (mean, se) = held_out_accuracy(&columns, &c.dims, &one_hot, &actions, k, &blocks, config);
+        let (mean, se) = held_out_accuracy(
+            &columns,
+            &c.dims,
+            &table.one_hot,
+            &table.actions,
+            table.k,
+            &blocks,
+            config,
+        );
         c.accuracy = Some(mean);
         c.accuracy_se = Some(se);
     });
+    let chosen = choose(&candidates);
+    let calibration = if config.calibration == 0 {
+        None
+    } else {
+        let tested = chosen.clone().unwrap_or_else(|| searched.clone());
+        Some(calibrate(&table, &tested, dims, level, mechanisms.as_ref(), config)?)
+    };
     Ok(Search {
-        rows: n,
+        rows: table.n,
         level,
-        chosen: choose(&candidates),
+        chosen,
         candidates,
+        mechanisms,
+        calibration,
+    })
+}
+
+/// [`Calibration`]: `config.calibration` trajectory-level permutations of
+/// the labels, each rerunning the invariance test of `set` (at `level`)
+/// and, when `mechanisms` ran, every mechanism test of `dims` (at their
+/// level), with FCIT's seed moved on for each permutation.
+fn calibrate(
+    table: &Table,
+    set: &[usize],
+    dims: &[usize],
+    level: f64,
+    mechanisms: Option<&Mechanisms>,
+    config: &InvarianceSearch,
+) -> Result<Calibration, LearnError> {
+    let permuted = table.permuted_labels(config.calibration, config.fcit.seed, STREAM_CALIBRATION)?;
+    let count = |p: &[f64], level: f64| Rejections {
+        tests: p.len(),
+        at_alpha: p.iter().filter(|&&p| p < config.alpha).count(),
+        at_level: p.iter().filter(|&&p| p < level).count(),
+    };
+    let seed = |b: usize| permutation_seed(config, b);
+    let invariance = permuted
+        .par_iter()
+        .enumerate()
+        .map(|(b, env)| table.invariance(env, set, config, seed(b)))
+        .collect::<Result<Vec<f64>, _>>()?;
+    let mechanisms = match mechanisms {
+        None => None,
+        Some(m) => Some(
+            dims.par_iter()
+                .map(|&dim| {
+                    let p = permuted
+                        .par_iter()
+                        .enumerate()
+                        .map(|(b, env)| table.mechanism(env, dim, config, seed(b)))
+                        .collect::<Result<Vec<f64>, _>>()?;
+                    Ok(DimRejections {
+                        dim,
+                        rejections: count(&p, m.level),
+                    })
+                })
+                .collect::<Result<Vec<_>, LearnError>>()?,
+        ),
+    };
+    Ok(Calibration {
+        permutations: config.calibration,
+        invariance: count(&invariance, level),
+        mechanisms,
     })
 }
 
@@ -471,6 +899,105 @@ mod tests {
         Demonstrations::from_parts(5, 2, obs, actions, envs).unwrap()
     }
 
+    /// [`synthetic`] cut into trajectories of `length` rows.
+    fn with_trajectories(demos: Demonstrations, length: usize) -> Demonstrations {
+        let ids = (0..demos.len() as u32).map(|r| r / length as u32).collect();
+        demos.with_trajectory_ids(ids).unwrap()
+    }
+
+    #[test]
+    fn the_mechanism_test_flags_the_dim_whose_relation_to_the_action_changes_with_e() {
+        let demos = with_trajectories(synthetic(600, 3), 50);
+        let mut config = quick();
+        config.search.mechanisms = MechanismRule::Report;
+        config.search.splits = Splits::Trajectories;
+        config.search.calibration = 40;
+        let r = train(&demos, &config, true, &crate::progress::Silent).unwrap().report;
+        let m = r.mechanisms.as_ref().unwrap();
+        assert!((m.level - (1.0 - 0.95f64.powf(0.25))).abs() < 1e-15);
+        let flagged: Vec<usize> = m.tests.iter().filter(|t| t.changes).map(|t| t.dim).collect();
+        assert_eq!(flagged, [3], "{m:?}");
+        // Reported, not used: all 16 subsets are searched.
+        assert_eq!(r.candidates.len(), 16);
+        assert_eq!(r.dims, [0, 1]);
+        let c = r.calibration.as_ref().unwrap();
+        assert_eq!((c.permutations, c.invariance.tests), (40, 40));
+        let mc = c.mechanisms.as_ref().unwrap();
+        assert_eq!(mc.iter().map(|d| d.dim).collect::<Vec<_>>(), [0, 1, 2, 3]);
+        assert!(c.invariance.at_level <= c.invariance.at_alpha);
+        // Labels independent of everything: the invariance test and the
+        // mechanism tests of the dims without a per-environment mechanism
+        // (0, 1, 2) hold alpha = 0.05. Measured over 100 permutations: 0-2
+        // rejections at 0.05 each; the bound is twice alpha's share. (The
+        // nuisance, dim 3, rejected 6: its mechanism is tied to the old
+        // labels, with which the permuted ones agree by chance on some
+        // trajectories.)
+        assert!(c.invariance.at_alpha <= 4, "{c:?}");
+        for d in &mc[..3] {
+            assert_eq!(d.rejections.tests, 40);
+            assert!(d.rejections.at_level <= d.rejections.at_alpha);
+            assert!(d.rejections.at_alpha <= 4, "{d:?}");
+        }
+
+        // Excluded: the flagged dim is never a candidate.
+        config.search.mechanisms = MechanismRule::Exclude;
+        config.search.calibration = 0;
+        let r = train(&demos, &config, true, &crate::progress::Silent).unwrap().report;
+        assert_eq!(r.candidates.len(), 8);
+        assert!(r.candidates.iter().all(|c| !c.dims.contains(&3)));
+        assert_eq!(r.dims, [0, 1]);
+        assert!(r.calibration.is_none());
+        assert!((r.level - (1.0 - 0.95f64.powf(1.0 / 8.0))).abs() < 1e-15);
+
+        // Permutation p-values: the nuisance's is the smallest possible,
+        // 1 / (1 + 99), below the level; the other dims' stay above it.
+        config.search.calibration = 0;
+        config.search.mechanism_permutations = 99;
+        let r = train(&demos, &config, true, &crate::progress::Silent).unwrap().report;
+        let m = r.mechanisms.as_ref().unwrap();
+        assert_eq!(m.permutations, 99);
+        assert_eq!(m.tests[3].p_value, 0.01, "{m:?}");
+        assert_eq!(
+            m.tests.iter().filter(|t| t.changes).map(|t| t.dim).collect::<Vec<_>>(),
+            [3]
+        );
+        for t in &m.tests {
+            // A rank among 100: a multiple of 1/100.
+            assert!(((t.p_value * 100.0).round() - t.p_value * 100.0).abs() < 1e-9, "{t:?}");
+        }
+        assert_eq!(r.dims, [0, 1]);
+        config.search.mechanism_permutations = 0;
+
+        // Trajectory-level splits and calibration need trajectories.
+        config.search.calibration = 2;
+        let Err(err) = train(&synthetic(100, 1), &config, true, &crate::progress::Silent) else {
+            panic!("no trajectories: refused")
+        };
+        assert!(err.to_string().contains("trajectory of every row"), "{err}");
+    }
+
+    #[test]
+    fn new_settings_stay_out_of_the_json_at_their_defaults() {
+        let json = serde_json::to_value(IcpConfig::default()).unwrap();
+        for key in ["splits", "mechanisms", "calibration", "mechanism_permutations"] {
+            assert!(json.get(key).is_none(), "{key}");
+        }
+        let set: IcpConfig = serde_json::from_value(
+            serde_json::json!({"splits": "trajectories", "mechanisms": "exclude", "calibration": 5}),
+        )
+        .unwrap();
+        assert_eq!(
+            (set.search.splits, set.search.mechanisms, set.search.calibration),
+            (Splits::Trajectories, MechanismRule::Exclude, 5)
+        );
+        assert_eq!(set.bc, BcConfig::default());
+        let back: IcpConfig = serde_json::from_value(serde_json::to_value(&set).unwrap()).unwrap();
+        assert_eq!(back, set);
+        let err = serde_json::from_value::<IcpConfig>(serde_json::json!({"alpha": 0.1, "bogus": 1})).unwrap_err();
+        assert!(err.to_string().contains("bogus"), "{err}");
+        assert!(serde_json::from_value::<IcpConfig>(serde_json::json!({"mechanisms": "drop"})).is_err());
+    }
+
     fn quick() -> IcpConfig {
         let mut c = IcpConfig::default();
         c.bc.updates = 50;
@@ -512,20 +1039,29 @@ mod tests {
         );
         assert_eq!(a.report.fit.losses, b.report.fit.losses);
         assert_eq!(a.net, b.net);
+        let with = |f: &dyn Fn(&mut InvarianceSearch)| {
+            let mut c = quick();
+            f(&mut c.search);
+            c
+        };
         for bad in [
-            IcpConfig { alpha: 0.0, ..quick() },
-            IcpConfig { folds: 1, ..quick() },
-            IcpConfig {
-                max_set_size: Some(0),
-                ..quick()
-            },
-            IcpConfig {
-                min_samples_split: 1,
-                ..quick()
-            },
+            with(&|s| s.alpha = 0.0),
+            with(&|s| s.folds = 1),
+            with(&|s| s.max_set_size = Some(0)),
+            with(&|s| s.min_samples_split = 1),
+            with(&|s| s.mechanism_permutations = 9),
         ] {
             assert!(matches!(bad.validate(), Err(LearnError::Config(_))));
         }
+    }
+
+    #[test]
+    fn more_than_two_environments_are_one_hot() {
+        assert_eq!(label_columns(&[0.0, 1.0, 1.0]), (vec![0.0, 1.0, 1.0], 1));
+        assert_eq!(
+            label_columns(&[22.0, 0.0, 1.0, 22.0]),
+            (vec![0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], 3)
+        );
     }
 
     #[test]

@@ -352,15 +352,12 @@ fn fit(
             Ok((trained.net, input, MethodReport::Ccil(trained.report)))
         }
         MethodConfig::Ibc(c) => {
-            // The true state is the first dims of the observation.
-            let true_dims = env.map(|e| e.task.obs_dim());
-            let trained = ibc::train(demos, c, true_dims, has_indicator(env)?, progress)?;
+            let trained = ibc::train(demos, c, true_state_dims(env)?, has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
         MethodConfig::IbcInv(c) => {
-            let true_dims = env.map(|e| e.task.obs_dim());
-            let trained = ibc::train(demos, &c.0, true_dims, has_indicator(env)?, progress)?;
+            let trained = ibc::train(demos, &c.0, true_state_dims(env)?, has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
@@ -372,6 +369,15 @@ fn fit(
             Ok((trained.net, input, MethodReport::Icp(trained.report)))
         }
     }
+}
+
+/// How many leading observation dims of `env`'s family are the true state:
+/// the task's state dims, unless the observation is entangled (then no
+/// dim is, and `None`, as when the family is unknown).
+fn true_state_dims(env: Option<&EnvSpec>) -> Result<Option<usize>, LearnError> {
+    let Some(env) = env else { return Ok(None) };
+    let entangled = env.injection()?.is_some_and(|inj| inj.entangle_matrix().is_some());
+    Ok((!entangled).then(|| env.task.obs_dim()))
 }
 
 /// Whether the observations of `env`'s family end with the environment

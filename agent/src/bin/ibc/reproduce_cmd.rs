@@ -49,8 +49,8 @@ pub struct ReproduceArgs {
     #[arg(long, value_name = "T,...", value_delimiter = ',', value_parser = parse_task)]
     tasks: Vec<Task>,
     /// Methods besides the oracle (BC on the plain task), comma-separated:
-    /// bc, bc-irm, ccil, ibc, icp, vrex [default: the paper's bc, bc-irm,
-    /// ccil, ibc].
+    /// bc, bc-irm, ccil, ibc, icp, vrex, ibc-inv [default: the paper's bc,
+    /// bc-irm, ccil, ibc].
     #[arg(long, value_name = "M,...", value_delimiter = ',')]
     methods: Vec<Method>,
     /// Schedules of the penalized methods (bc-irm, vrex), comma-separated:

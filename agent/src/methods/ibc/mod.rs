@@ -12,7 +12,9 @@
 //!    [`Discovery::Invariance`]) uses the environment label instead: ICP's
 //!    invariant-prediction search ([`crate::methods::icp`]) over the
 //!    latents, the smallest set `S` with `a _||_ e | z_S` that predicts the
-//!    action within one standard error of the best.
+//!    action within one standard error of the best. [`Discovery::Oracle`],
+//!    for studies of where the return is lost, keeps the latents that stand
+//!    for the true state.
 //! 3. **Phase 3**: a policy on PA(A) trained with BC+IRMv1 ([`crate::methods::bc`]),
 //!    and a new encoder `x -> PA(A)` fitted by regression, so the policy
 //!    can act on an observation alone (the NF-iVAE encoder also reads the
@@ -95,6 +97,10 @@ pub enum Discovery {
     /// ICP's invariant-prediction search over the latents, with the
     /// environment label (ibc-inv).
     Invariance(InvarianceSearch),
+    /// An oracle for studies: the latents the identifiability assignment
+    /// pairs with the true state dims (needs the true state: demonstrations
+    /// of a task whose observation is not entangled).
+    Oracle,
 }
 
 impl Discovery {
@@ -270,6 +276,12 @@ pub struct InvarianceReport {
     /// Every candidate set of latents, in search order, with its p-value
     /// and held-out accuracy.
     pub candidates: Vec<Candidate>,
+    /// Every latent's mechanism test (when on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mechanisms: Option<icp::Mechanisms>,
+    /// The measured false-positive rates (when asked for).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<icp::Calibration>,
 }
 
 /// One logged point of the phase-3 encoder's fit.
@@ -340,7 +352,7 @@ pub struct Timings {
 pub struct IbcReport {
     /// Phase 1's losses and selection.
     pub phase1: Phase1Report,
-    /// Rows phase 2 tested.
+    /// Rows phase 2 tested (0 with oracle parents, which test nothing).
     pub phase2_rows: usize,
     /// Phase 2's collider tests and decision (every p-value), with the
     /// paper's rule.
@@ -436,6 +448,9 @@ pub fn train(
     progress: &dyn Progress,
 ) -> Result<Trained, LearnError> {
     config.validate()?;
+    if config.discovery == Discovery::Oracle && true_dims.is_none() {
+        return Err(no_true_state());
+    }
     let start = Instant::now();
 
     // Phase 1: latents.
@@ -462,21 +477,34 @@ pub fn train(
             (parents.parents.clone(), rows.len(), Some(parents), None)
         }
         Discovery::Invariance(search) => {
-            let latents = Demonstrations::from_parts(
+            let mut latents = Demonstrations::from_parts(
                 d,
                 demos.n_actions(),
                 means.iter().map(|&v| v as f32).collect(),
                 demos.actions().to_vec(),
                 demos.env_labels().to_vec(),
             )?;
+            if let Some(ids) = demos.trajectory_ids() {
+                latents = latents.with_trajectory_ids(ids.to_vec())?;
+            }
             let all: Vec<usize> = (0..d).collect();
             let found = icp::invariant_sets(&latents, &all, search)?;
             let report = InvarianceReport {
                 rows: found.rows,
                 level: found.level,
                 candidates: found.candidates,
+                mechanisms: found.mechanisms,
+                calibration: found.calibration,
             };
             (found.chosen.unwrap_or_default(), report.rows, None, Some(report))
+        }
+        Discovery::Oracle => {
+            let Some(m) = &identifiability else {
+                return Err(no_true_state());
+            };
+            let mut latents = m.assignment.clone();
+            latents.sort_unstable();
+            (latents, 0, None, None)
         }
     };
     progress.advance(1);
@@ -552,6 +580,12 @@ pub fn train(
         },
         model,
     })
+}
+
+fn no_true_state() -> LearnError {
+    LearnError::Config(
+        "oracle parents need the true state: demonstrations of a task whose observation is not entangled".into(),
+    )
 }
 
 /// [`fit_regression`] on the columns `dims` of `x` alone, returned as an

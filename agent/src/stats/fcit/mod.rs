@@ -262,7 +262,7 @@ pub enum FcitError {
     /// `y` or `z` has a different number of rows than `x`.
     #[error("{name} has {rows} rows but x has {expected}")]
     RowMismatch {
-        /// `"y"` or `"z"`.
+        /// `"y"`, `"z"` or `"groups"`.
         name: &'static str,
         /// Its rows.
         rows: usize,
@@ -332,6 +332,10 @@ pub struct Draws {
     /// Unconditional test only: per split `i`, a further permutation `q` of
     /// those rows (row `r` of split `i` is `x`'s row `p[q[r]]`).
     pub x_repermutations: Vec<Vec<u32>>,
+    /// The test-set size of every split, when not `n_test` (splits of whole
+    /// groups, [`Draws::grouped`]); empty: `n_test` for all.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub test_sizes: Vec<usize>,
 }
 
 /// Draw-stream purposes (the second key of [`SplitMix64::stream`]).
@@ -367,7 +371,100 @@ impl Draws {
             } else {
                 (0..cfg.num_perm).map(|i| perm(STREAM_X_REPERM, i)).collect()
             },
+            test_sizes: Vec::new(),
         }
+    }
+
+    /// The draws of a run on `groups.len()` rows whose splits are folds of
+    /// whole groups: the groups, shuffled, are dealt into `min(groups,
+    /// num_perm)` folds (leave-one-group-out when there are no more groups
+    /// than `num_perm`), and split `i` tests on fold `i` and trains on the
+    /// rest, so every group is tested once and no group is ever cut. On
+    /// trajectories (a group per trajectory) a test row's neighbours,
+    /// which it nearly copies, are then never training rows, as they are
+    /// with row-level splits, where a tree can tell the trajectory (and so
+    /// the environment) from any autocorrelated column; and the t-test's
+    /// ratios come from disjoint test sets, where random splits of a few
+    /// long trajectories would test the same ones again and again. The
+    /// cross-validation's splits take shuffled whole groups until they hold
+    /// `ceil(n * prop_test)` rows. The unconditional test's permutations of
+    /// `x` stay row-level: they only break the dependence of `x` on `y`.
+    /// Group ids can be any `u32`; fewer than 2 groups is an error.
+    ///
+    /// A run with these draws has `data_permutations.len()` splits:
+    /// [`test_grouped`] sets `num_perm` to it.
+    pub fn grouped(groups: &[u32], conditional: bool, cfg: &FcitConfig) -> Result<Self, FcitError> {
+        let n = groups.len();
+        let seed = cfg.seed;
+        let mut order: Vec<u32> = Vec::new();
+        let mut members: std::collections::HashMap<u32, Vec<u32>> = std::collections::HashMap::new();
+        for (row, &g) in groups.iter().enumerate() {
+            members
+                .entry(g)
+                .or_insert_with(|| {
+                    order.push(g);
+                    Vec::new()
+                })
+                .push(row as u32);
+        }
+        if order.len() < 2 {
+            return Err(FcitError::Config(format!(
+                "splits by group need at least 2 groups, got {}",
+                order.len()
+            )));
+        }
+        let folds = order.len().min(cfg.num_perm.max(2));
+        let dealt = SplitMix64::stream(seed, STREAM_DATA, 0).permutation(order.len());
+        let rows_of = |k: u32| members[&order[k as usize]].iter().copied();
+        let (data_permutations, test_sizes): (Vec<Vec<u32>>, Vec<usize>) = (0..folds)
+            .map(|f| {
+                let groups_where = |tested: bool| {
+                    dealt
+                        .iter()
+                        .enumerate()
+                        .filter(move |(pos, _)| (pos % folds == f) == tested)
+                        .flat_map(|(_, &k)| rows_of(k))
+                };
+                // The fold's rows first: they are the test set.
+                let mut rows: Vec<u32> = groups_where(true).collect();
+                let size = rows.len();
+                rows.extend(groups_where(false));
+                (rows, size)
+            })
+            .unzip();
+        let cv_split = |s: usize| {
+            let at_least = cfg.n_test_cv(n).max(1);
+            let shuffled = SplitMix64::stream(seed, STREAM_CV, s as u64).permutation(order.len());
+            let mut rows = Vec::with_capacity(n);
+            let mut size = 0;
+            for (i, &k) in shuffled.iter().enumerate() {
+                rows.extend(rows_of(k));
+                // Whole groups up to `at_least` rows, never the last group.
+                if size < at_least && i + 1 < shuffled.len() {
+                    size = rows.len();
+                }
+            }
+            CvSplit {
+                test: rows[..size].to_vec(),
+                train: rows[size..].to_vec(),
+            }
+        };
+        let row_perm = |purpose, i| SplitMix64::stream(seed, purpose, i as u64).permutation(n);
+        Ok(Self {
+            data_permutations,
+            cv_splits: if cfg.cv_grid.len() > 1 {
+                (0..CV_SPLITS).map(cv_split).collect()
+            } else {
+                Vec::new()
+            },
+            x_permutation: (!conditional).then(|| row_perm(STREAM_X_PERM, 0)),
+            x_repermutations: if conditional {
+                Vec::new()
+            } else {
+                (0..folds).map(|i| row_perm(STREAM_X_REPERM, i)).collect()
+            },
+            test_sizes,
+        })
     }
 
     fn validate(&self, n: usize, conditional: bool, cfg: &FcitConfig) -> Result<(), FcitError> {
@@ -389,6 +486,14 @@ impl Draws {
         }
         if !self.data_permutations.iter().all(|p| is_perm(p)) {
             return err(format!("a data permutation is not a permutation of 0..{n}"));
+        }
+        if !self.test_sizes.is_empty()
+            && (self.test_sizes.len() != cfg.num_perm || self.test_sizes.iter().any(|&t| t < 2 || t + 2 > n))
+        {
+            return err(format!(
+                "test_sizes must give num_perm = {} sizes, each leaving 2 or more test and training rows of {n}",
+                cfg.num_perm
+            ));
         }
         if cfg.cv_grid.len() > 1 {
             if self.cv_splits.is_empty() {
@@ -452,6 +557,33 @@ pub fn test_detailed(
     let conditional = check_inputs(x, y, z, cfg)?;
     let draws = Draws::generate(x.rows, conditional, cfg);
     run(x, y, z, cfg, &draws)
+}
+
+/// [`test()`] on folds of whole groups of rows ([`Draws::grouped`];
+/// `groups[r]` is row `r`'s group, e.g. its trajectory): `min(groups,
+/// num_perm)` splits, each testing on one fold, and the t-test over them.
+pub fn test_grouped(
+    x: Matrix<'_>,
+    y: Matrix<'_>,
+    z: Option<Matrix<'_>>,
+    groups: &[u32],
+    cfg: &FcitConfig,
+) -> Result<f64, FcitError> {
+    let conditional = check_inputs(x, y, z, cfg)?;
+    if groups.len() != x.rows {
+        return Err(FcitError::RowMismatch {
+            name: "groups",
+            rows: groups.len(),
+            expected: x.rows,
+        });
+    }
+    let draws = Draws::grouped(groups, conditional, cfg)?;
+    let cfg = FcitConfig {
+        num_perm: draws.data_permutations.len(),
+        ..cfg.clone()
+    };
+    draws.validate(x.rows, conditional, &cfg)?;
+    run(x, y, z, &cfg, &draws).map(|o| o.p_value)
 }
 
 /// [`test_detailed`] with given draws instead of ones from `cfg.seed`.
@@ -683,14 +815,13 @@ fn run(
     };
 
     // The paired fits.
-    let n_test = cfg.n_test(n);
-    let n_train = n - n_test;
-    let mss = chosen.resolve(n_train);
     let mses: Vec<f64> = (0..2 * cfg.num_perm)
         .into_par_iter()
         .map(|t| {
             let (m, i) = (t / cfg.num_perm, t % cfg.num_perm);
             let perm = &draws.data_permutations[i];
+            let n_test = draws.test_sizes.get(i).copied().unwrap_or_else(|| cfg.n_test(n));
+            let mss = chosen.resolve(n - n_test);
             models[m].with(draws, i, |cols| split_mse(cols, &ys, k, perm, n_test, mss))
         })
         .collect();
