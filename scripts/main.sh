@@ -70,6 +70,14 @@ ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,icp
 results+=(results/kstudy/summary.md results/kstudy/results.csv)
 for task in CartPole-v1 Acrobot-v1; do
     for seed in 0 1; do
+        for variant in ibc+invariant-encoder ibc-inv+invariant-encoder; do
+            python3 scripts/oracle_encoder.py results/kstudy "$task" "$seed" "$variant" 5
+        done
+    done
+done > results/k5-encoder.jsonl
+results+=(results/k5-encoder.jsonl)
+for task in CartPole-v1 Acrobot-v1; do
+    for seed in 0 1; do
         for variant in ibc-inv ibc-inv+true-encoder ibc+true-encoder ibc-inv+invariant-encoder \
             ibc+invariant-encoder; do
             python3 scripts/oracle_encoder.py results/ibcinv-panel "$task" "$seed" "$variant"

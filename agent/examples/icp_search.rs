@@ -7,8 +7,10 @@
 //! distribution given the action is the same in every environment) and a
 //! spurious one, what the search chooses when it leaves the flagged dims
 //! out, and the false-positive rate that trajectory-level label
-//! permutations measure. One JSON line per (task, N, seed), then a summary
-//! line per (task, N).
+//! permutations measure; and how the choice rule's tie-break (the
+//! smallest accepted set within k standard errors of the best accuracy,
+//! k = 0, 0.5, 1, 2) fares against the truth. One JSON line per (task, N,
+//! seed), then a summary line per (task, N).
 //!
 //! ```text
 //! cargo run --release -p ibc-agent --example icp_search -- [SEEDS] [N,...]
@@ -84,6 +86,11 @@ impl MechanismCounts {
     }
 }
 
+/// The choice rules compared: the smallest accepted set whose accuracy is
+/// within `k` standard errors (of the best set's fold accuracies) of the
+/// best; `k = 0` is the most accurate set, 1 the search's own rule.
+const TIE_BREAKS: [f64; 4] = [0.0, 0.5, 1.0, 2.0];
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let seeds: u64 = args.first().and_then(|s| s.parse().ok()).unwrap_or(10);
@@ -99,6 +106,9 @@ fn main() {
         for &n in &ns {
             let (mut rejected_05, mut rejected_level, mut exact, mut within_truth) = (0, 0, 0, 0);
             let mut mech = MechanismCounts::default();
+            // Per rule of TIE_BREAKS: chosen exactly the true state, and
+            // only true state dims.
+            let mut tie_breaks = [(0usize, 0usize); TIE_BREAKS.len()];
             for seed in 0..seeds {
                 let mut expert = shipped::load(task).expect("shipped expert").policy();
                 let mut datasets: Vec<Dataset> = Vec::new();
@@ -115,6 +125,11 @@ fn main() {
                 config.bc.updates = 1;
                 config.search.mechanisms = MechanismRule::Report;
                 let report = icp::train(&demos, &config, true, &Silent).expect("search").report;
+                for (counts, &k) in tie_breaks.iter_mut().zip(&TIE_BREAKS) {
+                    let chosen = icp::choose(&report.candidates, k).unwrap_or_default();
+                    counts.0 += usize::from(chosen == truth);
+                    counts.1 += usize::from(!chosen.is_empty() && chosen.iter().all(|d| truth.contains(d)));
+                }
                 let flagged = |r: &icp::IcpReport| -> Vec<usize> {
                     r.mechanisms
                         .as_ref()
@@ -186,10 +201,18 @@ fn main() {
                 "{{\"task\": \"{task}\", \"n\": {n}, \"seeds\": {seeds}, \"true_set_rejected_at_0.05\": {rejected_05}, \
                  \"true_set_rejected_at_level\": {rejected_level}, \"chosen_exactly_true\": {exact}, \
                  \"chosen_within_true\": {within_truth}, \"true_dims\": {}, \"spurious_dims\": {}, \
-                 \"mechanism\": {}}}",
+                 \"mechanism\": {}, \"tie_breaks\": [{}]}}",
                 truth.len(),
                 task.obs_dim() + 3 - truth.len(),
-                mech.json()
+                mech.json(),
+                TIE_BREAKS
+                    .iter()
+                    .zip(&tie_breaks)
+                    .map(|(k, (exact, within))| format!(
+                        "{{\"standard_errors\": {k}, \"exactly_true\": {exact}, \"within_true\": {within}}}"
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
     }

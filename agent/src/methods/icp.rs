@@ -26,7 +26,7 @@
 //!    environment's rows (whole stretches of trajectories, so a test block
 //!    is not interleaved with its neighbours in the training blocks).
 //! 5. **Choice.** Among the accepted sets whose mean accuracy is within one
-//!    standard error (of the best set's fold accuracies) of the best, the
+//!    standard error (`tolerance`; of the best set's fold accuracies) of the best, the
 //!    smallest; ties go to the higher accuracy, then to the first set in
 //!    lexicographic order. Supersets of the causes predict as well as the
 //!    causes, so the rule prefers the causes; a set that drops a cause
@@ -139,10 +139,20 @@ pub struct InvarianceSearch {
     /// exchangeable across environments, as a true state dim's are.
     #[serde(skip_serializing_if = "is_zero")]
     pub mechanism_permutations: usize,
+    /// The choice's tolerance: the smallest accepted set whose accuracy is
+    /// within this many standard errors (of the best set's fold
+    /// accuracies) of the best is chosen (0: the most accurate set; left
+    /// out of the JSON at 1).
+    #[serde(skip_serializing_if = "is_one")]
+    pub tolerance: f64,
 }
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
 }
 
 /// How the invariance and mechanism tests split rows into FCIT's training
@@ -203,6 +213,7 @@ impl Default for InvarianceSearch {
             mechanisms: MechanismRule::Off,
             calibration: 0,
             mechanism_permutations: 0,
+            tolerance: 1.0,
         }
     }
 }
@@ -228,6 +239,12 @@ impl InvarianceSearch {
         }
         if self.max_set_size == Some(0) {
             return bad("max_set_size must be at least 1".into());
+        }
+        if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
+            return bad(format!(
+                "tolerance must be a finite number of standard errors >= 0, got {}",
+                self.tolerance
+            ));
         }
         if self.mechanism_permutations > 0 && self.mechanisms == MechanismRule::Off {
             return bad("mechanism_permutations needs the mechanism test: mechanisms \"report\" or \"exclude\"".into());
@@ -734,7 +751,7 @@ fn search(
         c.accuracy = Some(mean);
         c.accuracy_se = Some(se);
     });
-    let chosen = choose(&candidates);
+    let chosen = choose(&candidates, config.tolerance);
     let calibration = if config.calibration == 0 {
         None
     } else {
@@ -851,15 +868,16 @@ fn held_out_accuracy(
     (mean, (var / m).sqrt())
 }
 
-/// The smallest accepted set within one standard error of the best
-/// accuracy (ties: higher accuracy, then search order).
-fn choose(candidates: &[Candidate]) -> Option<Vec<usize>> {
+/// The smallest accepted set whose accuracy is within `tolerance` standard
+/// errors (of the best set's fold accuracies) of the best accuracy (ties:
+/// higher accuracy, then search order); `None` when no set is accepted.
+pub fn choose(candidates: &[Candidate], tolerance: f64) -> Option<Vec<usize>> {
     let accepted: Vec<&Candidate> = candidates.iter().filter(|c| c.accepted).collect();
     let best = accepted
         .iter()
         .copied()
         .max_by(|a, b| a.accuracy.unwrap_or(0.0).total_cmp(&b.accuracy.unwrap_or(0.0)))?;
-    let floor = best.accuracy? - best.accuracy_se.unwrap_or(0.0);
+    let floor = best.accuracy? - tolerance * best.accuracy_se.unwrap_or(0.0);
     accepted
         .into_iter()
         .filter(|c| c.accuracy.is_some_and(|a| a >= floor))
@@ -979,7 +997,13 @@ mod tests {
     #[test]
     fn new_settings_stay_out_of_the_json_at_their_defaults() {
         let json = serde_json::to_value(IcpConfig::default()).unwrap();
-        for key in ["splits", "mechanisms", "calibration", "mechanism_permutations"] {
+        for key in [
+            "splits",
+            "mechanisms",
+            "calibration",
+            "mechanism_permutations",
+            "tolerance",
+        ] {
             assert!(json.get(key).is_none(), "{key}");
         }
         let set: IcpConfig = serde_json::from_value(
@@ -1050,9 +1074,37 @@ mod tests {
             with(&|s| s.max_set_size = Some(0)),
             with(&|s| s.min_samples_split = 1),
             with(&|s| s.mechanism_permutations = 9),
+            with(&|s| s.tolerance = -1.0),
+            with(&|s| s.tolerance = f64::NAN),
         ] {
             assert!(matches!(bad.validate(), Err(LearnError::Config(_))));
         }
+    }
+
+    #[test]
+    fn the_tolerance_trades_accuracy_for_a_smaller_set() {
+        let set = |dims: &[usize], accuracy: f64, se: f64| Candidate {
+            dims: dims.to_vec(),
+            p_value: 0.5,
+            accepted: true,
+            accuracy: Some(accuracy),
+            accuracy_se: Some(se),
+        };
+        let rejected = Candidate {
+            accepted: false,
+            ..set(&[7], 0.99, 0.0)
+        };
+        let candidates = [
+            set(&[0], 0.80, 0.01),
+            set(&[0, 1], 0.87, 0.02),
+            set(&[0, 1, 2], 0.90, 0.02),
+            rejected,
+        ];
+        assert_eq!(choose(&candidates, 0.0), Some(vec![0, 1, 2]), "the most accurate");
+        assert_eq!(choose(&candidates, 1.0), Some(vec![0, 1, 2]), "0.87 < 0.90 - 0.02");
+        assert_eq!(choose(&candidates, 2.0), Some(vec![0, 1]));
+        assert_eq!(choose(&candidates, 10.0), Some(vec![0]));
+        assert_eq!(choose(&candidates[3..], 1.0), None, "none accepted");
     }
 
     #[test]
