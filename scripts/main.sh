@@ -76,6 +76,15 @@ for task in CartPole-v1 Acrobot-v1; do
     done
 done > results/k5-encoder.jsonl
 results+=(results/k5-encoder.jsonl)
+# ICP's choice at 2 standard errors on the same cells (RESULTS.md, "The tie-break, measured").
+for task in CartPole-v1 Acrobot-v1; do
+    for seed in 0 1; do
+        for overrides in '{}' '{"tolerance": 2}'; do
+            python3 scripts/icp_variant.py results/kstudy "$task" "$seed" "$overrides"
+        done
+    done
+done > results/icp-tolerance.jsonl
+results+=(results/icp-tolerance.jsonl)
 for task in CartPole-v1 Acrobot-v1; do
     for seed in 0 1; do
         for variant in ibc-inv ibc-inv+true-encoder ibc+true-encoder ibc-inv+invariant-encoder \
