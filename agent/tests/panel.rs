@@ -14,12 +14,12 @@ use ibc_agent::experiments::aggregate::{self, PanelStat};
 use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
-    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY, Job, JobOutcome, JobPolicy, JobRecord,
-    MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings,
-    distinct_demo_seed, extra_train_envs, method_config, plan, run_sweep,
+    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY, INVARIANT_ENCODER_SERIES, Job,
+    JobOutcome, JobPolicy, JobRecord, MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions,
+    TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, method_config, plan, run_sweep,
 };
 use ibc_agent::methods::MethodConfig;
-use ibc_agent::methods::ibc::Discovery;
+use ibc_agent::methods::ibc::{Discovery, EncoderInputs};
 use ibc_agent::policy::{Method, SOLVED_SHARE_AT};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -438,7 +438,8 @@ fn reproduce_dynamics(env: &EnvSettings) -> Option<String> {
 }
 
 /// The study over the number of training environments covers every method
-/// of the plan among BC, IBC, ICP and ibc-inv, and no other.
+/// of the plan among BC, IBC, ICP and ibc-inv (ibc-inv also with its
+/// encoder on ICP's dims), and no other.
 #[test]
 fn the_train_envs_study_covers_the_invariance_methods() {
     let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
@@ -452,7 +453,7 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         .collect();
     labels.sort_unstable();
     labels.dedup();
-    let expected: Vec<String> = ["bc", "ibc-inv", "icp"]
+    let mut expected: Vec<String> = ["bc", "ibc-inv", INVARIANT_ENCODER_SERIES, "icp"]
         .iter()
         .flat_map(|m| {
             settings
@@ -461,7 +462,28 @@ fn the_train_envs_study_covers_the_invariance_methods() {
                 .map(move |k| format!("{m}/train-envs-{k}"))
         })
         .collect();
+    expected.sort_unstable();
     assert_eq!(labels, expected);
+    // The invariant-encoder series is ibc-inv's configuration with the
+    // encoder's inputs chosen by ICP's search, and nothing else.
+    let config_of = |label: &str| {
+        let job = jobs
+            .iter()
+            .find(|j| j.label == label && j.task == Task::Acrobot && j.seed == 0)
+            .unwrap();
+        let JobPolicy::Learner {
+            config: MethodConfig::IbcInv(c),
+            ..
+        } = &job.policy
+        else {
+            panic!("{label} runs ibc-inv, got {}", job.describe())
+        };
+        c.0.clone()
+    };
+    let mut encoder = config_of(&format!("{INVARIANT_ENCODER_SERIES}/train-envs-5"));
+    assert!(matches!(encoder.encoder_inputs, EncoderInputs::Invariance(_)));
+    encoder.encoder_inputs = EncoderInputs::All;
+    assert_eq!(encoder, config_of("ibc-inv/train-envs-5"));
     // No IBC among the methods: no phases study.
     assert!(
         jobs.iter()

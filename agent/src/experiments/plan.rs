@@ -12,9 +12,10 @@ use thiserror::Error;
 use super::fingerprint::EnvSettings;
 use super::job::{Job, JobPolicy, MAX_TRAIN_ENVS, Study};
 use crate::methods::bc::{IrmConfig, PenaltyKind, PenaltySchedule};
-use crate::methods::ibc::IbcConfig;
 use crate::methods::ibc::nfivae::PriorKind;
 use crate::methods::ibc::parents::ParentRule;
+use crate::methods::ibc::{EncoderInputs, IbcConfig};
+use crate::methods::icp::InvarianceSearch;
 use crate::methods::{Method, MethodConfig};
 
 /// The size of a sweep.
@@ -372,7 +373,8 @@ fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
 }
 
 /// The study over the number of training environments (panel protocol):
-/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` on CartPole and Acrobot at
+/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv twice: as
+/// it is and as [`INVARIANT_ENCODER_SERIES`]) on CartPole and Acrobot at
 /// `settings.ablation_trajectories` trajectories per environment, trained
 /// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
 /// and scored on `panel`, for every seed. Study `train-envs`, labels
@@ -388,14 +390,25 @@ pub fn train_envs_study(
         return Ok(Vec::new());
     }
     let mut jobs = Vec::new();
+    let mut series: Vec<(String, MethodConfig)> = Vec::new();
     for method in TRAIN_ENVS_METHODS.into_iter().filter(|m| methods.contains(m)) {
         let config = method_config(method, settings.updates);
+        if let MethodConfig::IbcInv(inv) = &config {
+            let mut encoder = inv.clone();
+            encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+            series.push((method.name().to_string(), config.clone()));
+            series.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
+        } else {
+            series.push((method.name().to_string(), config));
+        }
+    }
+    for (name, config) in series {
         for &k in &settings.train_env_counts {
             let env = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
             for &seed in &settings.seeds {
                 let mut job = Job::learner_in(
                     env.clone(),
-                    &format!("{}/train-envs-{k}", method.name()),
+                    &format!("{name}/train-envs-{k}"),
                     config.clone(),
                     false,
                     settings.ablation_trajectories,
@@ -416,6 +429,11 @@ pub fn train_envs_study(
 
 /// The name of the study over the number of training environments.
 pub const TRAIN_ENVS_STUDY: &str = "train-envs";
+
+/// The study's series of ibc-inv whose phase-3 encoder reads only the
+/// observation dims of ICP's invariance search (`encoder_inputs`), beside
+/// ibc-inv's own: labels `ibc-inv+invariant-encoder/train-envs-K`.
+pub const INVARIANT_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder";
 
 /// The methods of the study over the number of training environments,
 /// those of a plan's methods among them: BC, IBC, and the two whose search
