@@ -10,29 +10,18 @@ demonstrations and scores it on the cell's panel. Prints one JSON line.
 
 from __future__ import annotations
 
-import glob
 import json
 import sys
 
 from ibc_gym import agents, benchmark
 
-N = 5
-
-
-def job_config(sweep: str, task: str, seed: int, train_envs: int | None) -> dict:
-    label = "icp" if train_envs is None else f"icp/train-envs-{train_envs}"
-    for path in glob.glob(f"{sweep}/jobs/*.json"):
-        job = json.load(open(path))["job"]
-        if (job["label"], job["task"], job["trajectories"], job["seed"]) == (label, task, N, seed) \
-                and (train_envs is not None or not job.get("study")):
-            return job["policy"]["config"]["config"]
-    raise SystemExit(f"no {label} job for {task}, N = {N}, seed {seed} in {sweep}")
+from oracle_encoder import N, job_config
 
 
 def main() -> None:
     sweep, task, seed, overrides = sys.argv[1], sys.argv[2], int(sys.argv[3]), json.loads(sys.argv[4])
     train_envs = int(sys.argv[5]) if len(sys.argv) > 5 else None
-    config = dict(job_config(sweep, task, seed, train_envs))
+    config = dict(job_config(sweep, "icp", task, seed, train_envs))
     config.update(overrides)
     cell = {"trajectories": N, "seed": seed, "profile": "quick", "train_envs": train_envs}
     demos = benchmark.demonstrations(task, "panel", **cell)

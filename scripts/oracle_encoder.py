@@ -30,8 +30,9 @@ TRUE_DIMS = {"CartPole-v1": [0, 1, 2, 3], "Acrobot-v1": [0, 1, 2, 3, 4, 5]}
 N = 5
 
 
-def job_config(sweep: str, task: str, seed: int, train_envs: int | None) -> dict:
-    label = "ibc-inv" if train_envs is None else f"ibc-inv/train-envs-{train_envs}"
+def job_config(sweep: str, method: str, task: str, seed: int, train_envs: int | None) -> dict:
+    """The configuration of the sweep's ``method`` job (``method/train-envs-K`` with K) at N, ``seed``."""
+    label = method if train_envs is None else f"{method}/train-envs-{train_envs}"
     for path in glob.glob(f"{sweep}/jobs/*.json"):
         job = json.load(open(path))["job"]
         if (job["label"], job["task"], job["trajectories"], job["seed"]) == (label, task, N, seed) \
@@ -43,7 +44,7 @@ def job_config(sweep: str, task: str, seed: int, train_envs: int | None) -> dict
 def main() -> None:
     sweep, task, seed, variant = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
     train_envs = int(sys.argv[5]) if len(sys.argv) > 5 else None
-    config = dict(job_config(sweep, task, seed, train_envs))
+    config = dict(job_config(sweep, "ibc-inv", task, seed, train_envs))
     method = "ibc-inv"
     if variant.startswith("ibc+"):
         method = "ibc"
