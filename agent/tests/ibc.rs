@@ -26,17 +26,14 @@ fn cartpole_demos(trajectories: usize) -> Demonstrations {
 /// Each training environment its own expert episodes (the panel
 /// protocol's demonstrations), reset with seeds from 1000.
 fn distinct_demos(task: Task, trajectories: usize) -> Demonstrations {
+    distinct_demos_in(task, &[0, 1], trajectories)
+}
+
+/// [`distinct_demos`] in the training environments `envs`.
+fn distinct_demos_in(task: Task, envs: &[u32], trajectories: usize) -> Demonstrations {
     let family = EnvSpec::new(task);
     let mut expert = shipped::load(task).unwrap().policy();
-    let datasets = demonstrations(
-        &family,
-        &[0, 1],
-        trajectories,
-        DEMO_SEED,
-        DemoMode::Distinct,
-        &mut expert,
-    )
-    .unwrap();
+    let datasets = demonstrations(&family, envs, trajectories, DEMO_SEED, DemoMode::Distinct, &mut expert).unwrap();
     let refs: Vec<&Dataset> = datasets.iter().collect();
     Demonstrations::from_datasets(&refs, Some(trajectories)).unwrap()
 }
@@ -236,49 +233,93 @@ fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
     assert!(ibc.get("discovery").is_none());
 }
 
-/// An encoder whose inputs an invariance search chose: the report names
-/// them, they never include the indicator (CartPole's dim 7), and the
-/// policy ignores every other dim.
+/// An encoder whose inputs an invariance search chose, against the action
+/// (`invariance`: IBC on the paper's two environments) or against the kept
+/// latents themselves (`latent_invariance`, `z_PA _||_ e | x_S`: ibc-inv on
+/// five, whose PA(A) is a few latents): the report names the inputs and
+/// carries the search, the inputs never include the indicator (CartPole's
+/// dim 7), and the policy ignores every other dim.
 #[test]
 fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
-    use ibc_agent::methods::ibc::EncoderInputs;
+    use ibc_agent::methods::ibc::{EncoderInputs, IbcInvConfig};
     use ibc_agent::methods::icp::InvarianceSearch;
     let family = EnvSpec::new(Task::CartPole);
-    let demos = distinct_demos(Task::CartPole, 2);
-    let mut config = small_config();
-    config.phase1.updates = 200;
-    config.policy.updates = 300;
-    config.encoder.updates = 300;
-    config.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
     let env = family.with_env_index(0);
-    let cp = train(
-        &demos,
-        &MethodConfig::Ibc(Box::new(config.clone())),
-        Some(&env),
-        None,
-        "test",
-    )
-    .unwrap();
-    let dims: Vec<usize> = serde_json::from_value(cp.report["encoder_dims"].clone()).unwrap();
-    assert!(!dims.is_empty() && dims.iter().all(|&d| d < 7), "{dims:?}");
-    assert_eq!(cp.config["config"]["encoder_inputs"]["rule"], "invariance");
-    let mut policy = cp.policy();
-    let mut act = |o: &[f32]| match policy.act(o) {
-        ibc_agent::envs::Action::Discrete(a) => a,
-        other => panic!("CartPole's actions are discrete, got {other:?}"),
-    };
-    for i in (0..demos.len()).step_by(97) {
-        let obs = demos.observation(i).to_vec();
-        let mut moved = obs.clone();
-        for d in (0..8).filter(|d| !dims.contains(d)) {
-            moved[d] += 2.5;
+    for rule in ["invariance", "latent_invariance"] {
+        let (demos, mut config) = if rule == "invariance" {
+            let mut c = small_config();
+            c.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+            (distinct_demos(Task::CartPole, 2), c)
+        } else {
+            let mut c = IbcInvConfig::default().0;
+            c.phase1 = small_config().phase1;
+            c.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
+            (distinct_demos_in(Task::CartPole, &[0, 1, 22, 23, 24], 2), c)
+        };
+        config.phase1.updates = 200;
+        config.policy.updates = 300;
+        config.encoder.updates = 300;
+        config.set_seed(5);
+        let method = if rule == "invariance" {
+            MethodConfig::Ibc(Box::new(config.clone()))
+        } else {
+            MethodConfig::IbcInv(Box::new(IbcInvConfig(config.clone())))
+        };
+        let trained = ibc_agent::train::train_with_progress(
+            &demos,
+            &method,
+            Some(&env),
+            None,
+            "test",
+            &ibc_agent::progress::Silent,
+        )
+        .unwrap();
+        let cp = trained.checkpoint;
+        let dims: Vec<usize> = serde_json::from_value(cp.report["encoder_dims"].clone())
+            .unwrap_or_else(|e| panic!("{rule}: {e}: {}", cp.report["encoder_search"]));
+        assert!(!dims.is_empty() && dims.iter().all(|&d| d < 7), "{rule}: {dims:?}");
+        // The sweep's headline names them too.
+        assert_eq!(trained.report.headline().dims.as_ref(), Some(&dims), "{rule}");
+        assert_eq!(cp.config["config"]["encoder_inputs"]["rule"], rule);
+        // The search over the 7 dims but the indicator, the chosen set
+        // among its accepted candidates.
+        let search = &cp.report["encoder_search"];
+        let candidates = search["candidates"].as_array().unwrap();
+        assert_eq!(candidates.len(), 128, "{rule}");
+        let chosen = candidates
+            .iter()
+            .find(|c| c["dims"] == cp.report["encoder_dims"])
+            .unwrap();
+        assert!(chosen["accepted"].as_bool().unwrap(), "{rule}: {chosen}");
+        let score = chosen["accuracy"].as_f64().unwrap();
+        assert!(score > 0.0 && score <= 1.0, "{rule}: held-out score {score}");
+        // Only the latent search takes the run's seed.
+        let seed = &cp.config["config"]["encoder_inputs"]["fcit"]["seed"];
+        assert_eq!(
+            seed.as_u64().unwrap(),
+            if rule == "invariance" { 0 } else { 5 },
+            "{rule}"
+        );
+        let back = PolicyCheckpoint::from_json(&cp.to_json().unwrap()).unwrap();
+        assert_eq!(back, cp);
+        let mut policy = cp.policy();
+        let mut act = |o: &[f32]| match policy.act(o) {
+            ibc_agent::envs::Action::Discrete(a) => a,
+            other => panic!("CartPole's actions are discrete, got {other:?}"),
+        };
+        for i in (0..demos.len()).step_by(97) {
+            let obs = demos.observation(i).to_vec();
+            let mut moved = obs.clone();
+            for d in (0..8).filter(|d| !dims.contains(d)) {
+                moved[d] += 2.5;
+            }
+            assert_eq!(act(&obs), act(&moved), "{rule}, row {i}: only {dims:?} are read");
         }
-        assert_eq!(act(&obs), act(&moved), "row {i}: only {dims:?} are read");
+        let mut both = config;
+        both.encoder_dims = Some(vec![0, 1]);
+        let err = train(&demos, &MethodConfig::Ibc(Box::new(both)), Some(&env), None, "test").unwrap_err();
+        assert!(err.to_string().contains("give one"), "{err}");
     }
-    let mut both = config;
-    both.encoder_dims = Some(vec![0, 1]);
-    let err = train(&demos, &MethodConfig::Ibc(Box::new(both)), Some(&env), None, "test").unwrap_err();
-    assert!(err.to_string().contains("give one"), "{err}");
 }
 
 /// Oracle parents: phase 2 keeps exactly the latents the identifiability
@@ -318,17 +359,81 @@ fn oracle_parents_are_the_latents_paired_with_the_true_state() {
     let again: MethodConfig = serde_json::from_value(cp.config.clone()).unwrap();
     assert_eq!(again, MethodConfig::Ibc(Box::new(config.clone())));
 
+    // On an entangled observation the true state is un-mixed first: the
+    // oracle is the assignment against it.
     let mut entangled = EnvSpec::new(Task::CartPole);
-    entangled.spurious.entangle = Some(EntangleConfig::default());
-    let err = train(
-        &demos,
-        &MethodConfig::Ibc(Box::new(config)),
-        Some(&entangled.with_env_index(0)),
-        None,
-        "test",
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("entangled"), "{err}");
+    entangled.spurious.entangle = Some(EntangleConfig { seed: 3 });
+    let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+    let datasets = demonstrations(&entangled, &[0, 1], 2, DEMO_SEED, DemoMode::Shared, &mut expert).unwrap();
+    let refs: Vec<&Dataset> = datasets.iter().collect();
+    let mixed = Demonstrations::from_datasets(&refs, Some(2)).unwrap();
+    let method = MethodConfig::Ibc(Box::new(config));
+    let cp = train(&mixed, &method, Some(&entangled.with_env_index(0)), None, "test").unwrap();
+    let r = &cp.report;
+    let mut assigned: Vec<usize> = serde_json::from_value(r["identifiability"]["assignment"].clone()).unwrap();
+    assigned.sort_unstable();
+    assert_eq!(
+        serde_json::from_value::<Vec<usize>>(r["kept"].clone()).unwrap(),
+        assigned
+    );
+    assert_eq!(assigned.len(), 4);
+    // Without the environments' family the true state is unknown.
+    let err = train(&demos, &method, None, None, "test").unwrap_err();
+    assert!(err.to_string().contains("need the true state"), "{err}");
+}
+
+/// The true state of an entangled observation is its un-entangled twin's
+/// first dims: the same episodes, un-mixed by the transpose of the one
+/// orthogonal matrix (to float rounding).
+#[test]
+fn the_true_state_of_an_entangled_observation_is_unmixed() {
+    use ibc_agent::envs::EntangleConfig;
+    use ibc_agent::envs::spurious::entangle_matrix;
+    use ibc_agent::methods::ibc::TrueState;
+    let plain_family = EnvSpec::new(Task::CartPole);
+    let mut family = plain_family.clone();
+    family.spurious.entangle = Some(EntangleConfig { seed: 9 });
+    let demos_of = |family: &EnvSpec| {
+        let mut expert = shipped::load(Task::CartPole).unwrap().policy();
+        let datasets = demonstrations(family, &[0, 1], 2, DEMO_SEED, DemoMode::Shared, &mut expert).unwrap();
+        let refs: Vec<&Dataset> = datasets.iter().collect();
+        Demonstrations::from_datasets(&refs, Some(2)).unwrap()
+    };
+    let (plain, mixed) = (demos_of(&plain_family), demos_of(&family));
+    assert_eq!(plain.len(), mixed.len());
+    let n = mixed.dim() - 1;
+    let truth = TrueState {
+        dims: 4,
+        entangle: Some((entangle_matrix(Task::CartPole.id(), 9, n), n)),
+    };
+    let unmixed = truth.of(&mixed).unwrap();
+    let direct = TrueState {
+        dims: 4,
+        entangle: None,
+    }
+    .of(&plain)
+    .unwrap();
+    assert_eq!(unmixed.len(), plain.len() * 4);
+    let worst = unmixed
+        .iter()
+        .zip(&direct)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-5, "largest difference {worst}");
+    // The mixed dims themselves are not the state.
+    let raw = TrueState {
+        dims: 4,
+        entangle: None,
+    }
+    .of(&mixed)
+    .unwrap();
+    assert!(raw.iter().zip(&direct).any(|(a, b)| (a - b).abs() > 0.1));
+    // A matrix that does not fit the observation gives no truth.
+    let bad = TrueState {
+        dims: 4,
+        entangle: Some((vec![1.0; 4], 2 * n)),
+    };
+    assert!(bad.of(&mixed).is_none());
 }
 
 /// Score regression of ibc-inv against BC on the same demonstrations

@@ -10,13 +10,15 @@ use std::path::PathBuf;
 
 use ibc_agent::data::DemoMode;
 use ibc_agent::envs::Task;
+use ibc_agent::envs::spurious::{EntangleConfig, entangle_matrix};
 use ibc_agent::experiments::aggregate::{self, PanelStat};
 use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
-    DEFAULT_PANEL, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY, INVARIANT_ENCODER_SERIES, Job,
-    JobOutcome, JobPolicy, JobRecord, MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions,
-    TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, method_config, plan, run_sweep,
+    DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
+    INVARIANT_ENCODER_SERIES, Job, JobOutcome, JobPolicy, JobRecord, LATENT_ENCODER_SERIES, MAX_TRAIN_ENVS, PlanError,
+    PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs,
+    job_demonstrations, method_config, plan, run_sweep,
 };
 use ibc_agent::methods::MethodConfig;
 use ibc_agent::methods::ibc::{Discovery, EncoderInputs};
@@ -108,7 +110,7 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
                 assert_eq!(replaced.to_vec(), expected, "{}", job.describe());
             }
             (JobPolicy::Learner { .. }, Some(study)) => {
-                assert_eq!(study.name, TRAIN_ENVS_STUDY);
+                assert!(study.name == TRAIN_ENVS_STUDY || study.name == ENTANGLED_STUDY);
                 assert!(matches!(job.task, Task::CartPole | Task::Acrobot));
                 let k = study.value as usize;
                 assert_eq!(job.env.train_envs, extra_train_envs(&default_panel, k).unwrap());
@@ -116,8 +118,22 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
                 assert!(job.env.train_envs.iter().all(|e| !default_panel.contains(e)));
                 assert_eq!(
                     job.label,
-                    format!("{}/train-envs-{k}", job.label.split('/').next().unwrap())
+                    format!("{}/{}-{k}", job.label.split('/').next().unwrap(), study.name)
                 );
+                // Entangled exactly in its study, with the job's seed as
+                // the matrix's; otherwise the environments of the study over K.
+                let entangle = job.env.family.spurious.entangle;
+                if study.name == ENTANGLED_STUDY {
+                    assert_eq!(entangle, Some(EntangleConfig { seed: job.seed }));
+                    let mut plain = job.env.clone();
+                    plain.family.spurious.entangle = None;
+                    assert_eq!(
+                        plain,
+                        EnvSettings::panel(job.task, job.env.train_envs.clone(), default_panel.clone())
+                    );
+                } else {
+                    assert_eq!(entangle, None);
+                }
             }
         }
     }
@@ -144,10 +160,15 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         2 * 2 * settings.train_env_counts.len() * settings.seeds.len()
     );
     assert_eq!(count(IBC_PHASES_STUDY), 2 * IBC_PHASES.len() * settings.seeds.len());
+    assert_eq!(count(ENTANGLED_STUDY), count(TRAIN_ENVS_STUDY));
     assert_eq!(
         panel.iter().filter(|j| j.study.is_some()).count(),
-        count(TRAIN_ENVS_STUDY) + count(IBC_PHASES_STUDY)
+        count(TRAIN_ENVS_STUDY) + count(ENTANGLED_STUDY) + count(IBC_PHASES_STUDY)
     );
+    // Outside the entangled study, no job is entangled.
+    assert!(panel.iter().all(|j| {
+        j.env.family.spurious.entangle.is_none() || j.study.as_ref().is_some_and(|s| s.name == ENTANGLED_STUDY)
+    }));
     // Every job once.
     let hashes: BTreeSet<String> = panel.iter().map(|j| j.hash().unwrap()).collect();
     assert_eq!(hashes.len(), panel.len());
@@ -453,7 +474,7 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         .collect();
     labels.sort_unstable();
     labels.dedup();
-    let mut expected: Vec<String> = ["bc", "ibc-inv", INVARIANT_ENCODER_SERIES, "icp"]
+    let mut expected: Vec<String> = ["bc", "ibc-inv", INVARIANT_ENCODER_SERIES, LATENT_ENCODER_SERIES, "icp"]
         .iter()
         .flat_map(|m| {
             settings
@@ -484,9 +505,73 @@ fn the_train_envs_study_covers_the_invariance_methods() {
     assert!(matches!(encoder.encoder_inputs, EncoderInputs::Invariance(_)));
     encoder.encoder_inputs = EncoderInputs::All;
     assert_eq!(encoder, config_of("ibc-inv/train-envs-5"));
+    // The latent-encoder series: the search against the kept latents, its
+    // FCIT seed the job's.
+    let mut latent = config_of(&format!("{LATENT_ENCODER_SERIES}/entangled-5"));
+    assert!(matches!(latent.encoder_inputs, EncoderInputs::LatentInvariance(_)));
+    latent.encoder_inputs = EncoderInputs::All;
+    assert_eq!(latent, config_of("ibc-inv/train-envs-5"));
+    let seed_of_search = |job: &Job| match &job.policy {
+        JobPolicy::Learner {
+            config: MethodConfig::IbcInv(c),
+            ..
+        } => match &c.0.encoder_inputs {
+            EncoderInputs::LatentInvariance(search) => search.fcit.seed,
+            other => panic!("{other:?}"),
+        },
+        _ => panic!("{}", job.describe()),
+    };
+    for job in jobs.iter().filter(|j| j.label.starts_with(LATENT_ENCODER_SERIES)) {
+        assert_eq!(seed_of_search(job), job.seed, "{}", job.describe());
+    }
     // No IBC among the methods: no phases study.
     assert!(
         jobs.iter()
             .all(|j| j.study.as_ref().is_none_or(|s| s.name != IBC_PHASES_STUDY))
     );
+}
+
+/// An entangled study job trains on its twin's episodes in the study over
+/// K (the same start states and actions, the same noise), each observation
+/// but the indicator mixed by the one matrix of the job's seed, in every
+/// training environment alike.
+#[test]
+fn entangled_jobs_train_on_their_twins_episodes_mixed_by_one_matrix() {
+    let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+    options.tasks = vec![Task::Acrobot];
+    options.methods = vec![Method::Bc];
+    let jobs = plan(&options).unwrap();
+    let find = |label: &str| jobs.iter().find(|j| j.label == label && j.seed == 1).unwrap();
+    let (entangled, twin) = (find("bc/entangled-5"), find("bc/train-envs-5"));
+    assert_ne!(entangled.hash().unwrap(), twin.hash().unwrap());
+    let (mixed, raw) = (
+        job_demonstrations(entangled).unwrap(),
+        job_demonstrations(twin).unwrap(),
+    );
+    assert_eq!(mixed.len(), 5);
+    assert_eq!(mixed.len(), raw.len());
+    let dim = raw[0].episodes()[0].obs_dim();
+    let n = dim - 1;
+    let a = entangle_matrix(Task::Acrobot.id(), 1, n);
+    let mut checked = 0;
+    for (m, r) in mixed.iter().zip(&raw) {
+        assert_eq!(m.episodes().len(), r.episodes().len());
+        for (me, re) in m.episodes().iter().zip(r.episodes()) {
+            assert_eq!((me.seed(), me.actions()), (re.seed(), re.actions()));
+            for (x_mixed, x) in me
+                .observations()
+                .chunks_exact(dim)
+                .zip(re.observations().chunks_exact(dim))
+            {
+                for (i, row) in a.chunks_exact(n).enumerate() {
+                    let v: f64 = row.iter().zip(&x[..n]).map(|(&aij, &xj)| aij * f64::from(xj)).sum();
+                    assert_eq!(x_mixed[i], v as f32);
+                }
+                // The indicator is left as it is.
+                assert_eq!(x_mixed[n], x[n]);
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 100, "{checked} observations");
 }

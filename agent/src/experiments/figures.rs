@@ -15,8 +15,9 @@
 //!   hides.
 //! - `<study>-<task>` for every ablation study (Table 2, Fig. 5): return in
 //!   the unseen env against the study's parameter, one line whose points are
-//!   the study's variants; the study over the number of training
-//!   environments has one line per method (worst environment dashed).
+//!   the study's variants; the studies over the number of training
+//!   environments (plain and entangled observations) have one line per
+//!   method (worst environment dashed).
 //!
 //! Every line is a series of [`aggregate::series`]: the mean over seeds with a
 //! band of ± one standard deviation over seeds; the lines are labeled with
@@ -31,7 +32,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::aggregate::{self, PanelStat, Point, SeriesKey};
-use super::plan::TRAIN_ENVS_STUDY;
+use super::plan::{ENTANGLED_STUDY, TRAIN_ENVS_STUDY};
 use super::{EnvRole, JobPolicy, JobRecord, ReproduceError};
 
 /// The font of the figures: DejaVu Sans reduced to ASCII (see
@@ -522,9 +523,9 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
             ));
         }
         for (study, parameter) in studies {
-            let lines = if study == TRAIN_ENVS_STUDY {
+            let lines = if study == TRAIN_ENVS_STUDY || study == ENTANGLED_STUDY {
                 // One line per method (the labels' prefix), over K.
-                train_envs_lines(records, task)
+                lines_over_k(records, task, &study)
             } else {
                 // One line over the parameter (the variants are its points;
                 // their labels are in summary.md's table).
@@ -548,12 +549,13 @@ pub fn plots(records: &[JobRecord]) -> (Vec<(String, Plot)>, Vec<String>) {
     (plots, notes)
 }
 
-/// The lines of the study over the number of training environments: one
-/// per method (the part of the variants' labels before `/`), each over K,
-/// with the worst panel environment dashed.
-fn train_envs_lines(records: &[JobRecord], task: Task) -> Vec<Line> {
+/// The lines of a study over the number of training environments
+/// (`study`: [`TRAIN_ENVS_STUDY`] or [`ENTANGLED_STUDY`]): one per method
+/// (the part of the variants' labels before `/`), each over K, with the
+/// worst panel environment dashed.
+fn lines_over_k(records: &[JobRecord], task: Task, study: &str) -> Vec<Line> {
     let mut methods: Vec<&str> = Vec::new();
-    for label in aggregate::study_labels(records, task, TRAIN_ENVS_STUDY) {
+    for label in aggregate::study_labels(records, task, study) {
         let method = label.split('/').next().unwrap_or(label);
         if !methods.contains(&method) {
             methods.push(method);
@@ -568,8 +570,8 @@ fn train_envs_lines(records: &[JobRecord], task: Task) -> Vec<Line> {
                 .filter(|r| r.job.label.starts_with(&prefix))
                 .cloned()
                 .collect();
-            let points = aggregate::study_series(&of_method, task, TRAIN_ENVS_STUDY, EnvRole::Unseen);
-            let worst = aggregate::study_panel_series(&of_method, task, TRAIN_ENVS_STUDY, PanelStat::Worst);
+            let points = aggregate::study_series(&of_method, task, study, EnvRole::Unseen);
+            let worst = aggregate::study_panel_series(&of_method, task, study, PanelStat::Worst);
             Line {
                 worst,
                 ..Line::new(method, points)

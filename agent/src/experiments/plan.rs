@@ -5,6 +5,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use ibc_envs::EntangleConfig;
 use ibc_envs::Task;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -373,8 +374,9 @@ fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
 }
 
 /// The study over the number of training environments (panel protocol):
-/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv twice: as
-/// it is and as [`INVARIANT_ENCODER_SERIES`]) on CartPole and Acrobot at
+/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv three
+/// times: as it is, as [`INVARIANT_ENCODER_SERIES`] and as
+/// [`LATENT_ENCODER_SERIES`]) on CartPole and Acrobot at
 /// `settings.ablation_trajectories` trajectories per environment, trained
 /// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
 /// and scored on `panel`, for every seed. Study `train-envs`, labels
@@ -386,9 +388,41 @@ pub fn train_envs_study(
     panel: &[u32],
     settings: &ProfileSettings,
 ) -> Result<Vec<Job>, PlanError> {
+    over_train_envs(task, methods, panel, settings, TRAIN_ENVS_STUDY)
+}
+
+/// The study on the entangled observation (panel protocol): the jobs of
+/// [`train_envs_study`], every one on the entangled mode
+/// ([`EntangleConfig`]), whose one orthogonal matrix mixes the true state
+/// and the spurious dims of every environment alike, so no observation dim
+/// is the true state and a method must recover it (IBC's phase 1) before
+/// any search over dims can help. The matrix's seed is the job's seed, so
+/// the seeds average over mixings rather than ranking the methods by one
+/// draw. Study `entangled`, labels `<method>/entangled-K`,
+/// the same training environments, panel and seeds as the study over K, so
+/// the two compare paired, cell by cell. Other tasks have none.
+pub fn entangled_study(
+    task: Task,
+    methods: &[Method],
+    panel: &[u32],
+    settings: &ProfileSettings,
+) -> Result<Vec<Job>, PlanError> {
+    over_train_envs(task, methods, panel, settings, ENTANGLED_STUDY)
+}
+
+/// The jobs of the studies over K, [`TRAIN_ENVS_STUDY`] or
+/// [`ENTANGLED_STUDY`] (entangled observations).
+fn over_train_envs(
+    task: Task,
+    methods: &[Method],
+    panel: &[u32],
+    settings: &ProfileSettings,
+    study: &str,
+) -> Result<Vec<Job>, PlanError> {
     if !matches!(task, Task::CartPole | Task::Acrobot) {
         return Ok(Vec::new());
     }
+    let entangled = study == ENTANGLED_STUDY;
     let mut jobs = Vec::new();
     let mut series: Vec<(String, MethodConfig)> = Vec::new();
     for method in TRAIN_ENVS_METHODS.into_iter().filter(|m| methods.contains(m)) {
@@ -396,19 +430,26 @@ pub fn train_envs_study(
         if let MethodConfig::IbcInv(inv) = &config {
             let mut encoder = inv.clone();
             encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+            let mut latent = inv.clone();
+            latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
             series.push((method.name().to_string(), config.clone()));
             series.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
+            series.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
         } else {
             series.push((method.name().to_string(), config));
         }
     }
     for (name, config) in series {
         for &k in &settings.train_env_counts {
-            let env = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
+            let base = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
             for &seed in &settings.seeds {
+                let mut env = base.clone();
+                if entangled {
+                    env.family.spurious.entangle = Some(EntangleConfig { seed });
+                }
                 let mut job = Job::learner_in(
-                    env.clone(),
-                    &format!("{name}/train-envs-{k}"),
+                    env,
+                    &format!("{name}/{study}-{k}"),
                     config.clone(),
                     false,
                     settings.ablation_trajectories,
@@ -416,7 +457,7 @@ pub fn train_envs_study(
                     settings.panel_episodes,
                 );
                 job.study = Some(Study {
-                    name: TRAIN_ENVS_STUDY.into(),
+                    name: study.into(),
                     parameter: "training environments (K)".into(),
                     value: k as f64,
                 });
@@ -427,6 +468,10 @@ pub fn train_envs_study(
     Ok(jobs)
 }
 
+/// The name of the study on the entangled observation
+/// ([`entangled_study`]).
+pub const ENTANGLED_STUDY: &str = "entangled";
+
 /// The name of the study over the number of training environments.
 pub const TRAIN_ENVS_STUDY: &str = "train-envs";
 
@@ -434,6 +479,12 @@ pub const TRAIN_ENVS_STUDY: &str = "train-envs";
 /// observation dims of ICP's invariance search (`encoder_inputs`), beside
 /// ibc-inv's own: labels `ibc-inv+invariant-encoder/train-envs-K`.
 pub const INVARIANT_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder";
+
+/// The studies' series of ibc-inv whose phase-3 encoder reads only the
+/// observation dims that relate to the kept latents alike in every training
+/// environment (`"encoder_inputs": {"rule": "latent_invariance"}`, the
+/// search of `z_PA _||_ e | x_S`): labels `ibc-inv+latent-encoder/...`.
+pub const LATENT_ENCODER_SERIES: &str = "ibc-inv+latent-encoder";
 
 /// The methods of the study over the number of training environments,
 /// those of a plan's methods among them: BC, IBC, and the two whose search
@@ -673,6 +724,7 @@ pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
             None => {}
             Some((unseen, train)) => {
                 jobs.extend(train_envs_study(task, &options.methods, unseen, &settings)?);
+                jobs.extend(entangled_study(task, &options.methods, unseen, &settings)?);
                 let env = EnvSettings::panel(task, train.clone(), unseen.clone());
                 jobs.extend(ibc_phases_study(task, &options.methods, &env, &settings));
             }

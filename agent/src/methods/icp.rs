@@ -273,13 +273,16 @@ impl IcpConfig {
 pub struct Candidate {
     /// The dims.
     pub dims: Vec<usize>,
-    /// FCIT's p-value of `a _||_ e | x_S`.
+    /// FCIT's p-value of `a _||_ e | x_S` (`y _||_ e | x_S` with a
+    /// continuous target).
     pub p_value: f64,
     /// Whether the set is accepted (p at or above the corrected level).
     pub accepted: bool,
-    /// Mean held-out accuracy (accepted sets only).
+    /// Mean held-out accuracy of the action (accepted sets only); R² of
+    /// the target in a search with a continuous one
+    /// ([`invariant_sets_of`]).
     pub accuracy: Option<f64>,
-    /// Standard error of the fold accuracies (accepted sets only).
+    /// Standard error of the fold scores (accepted sets only).
     pub accuracy_se: Option<f64>,
 }
 
@@ -467,7 +470,39 @@ pub fn invariant_sets(
 ) -> Result<Search, LearnError> {
     config.validate()?;
     let rows = thinned_rows(demos, config.max_rows);
-    search(demos, &rows, candidate_dims, config)
+    search(demos, &rows, candidate_dims, None, config)
+}
+
+/// The search with a continuous target `y` in place of the action: `target`
+/// is row-major, `width` values per row of `demos` (IBC's phase-3 encoder:
+/// the kept latents). A set S is accepted when FCIT does not reject
+/// `y _||_ e | x_S` (does `y` help predict the environment beyond `x_S`?);
+/// the accepted sets are ranked by their held-out R² of `y` from `x_S`
+/// (the mean over `y`'s columns, in [`Candidate::accuracy`]); the mechanism
+/// tests are `x_j _||_ e | y`. Everything else is [`invariant_sets`]'s.
+pub fn invariant_sets_of(
+    demos: &Demonstrations,
+    candidate_dims: &[usize],
+    target: &[f32],
+    width: usize,
+    config: &InvarianceSearch,
+) -> Result<Search, LearnError> {
+    config.validate()?;
+    if width == 0 || target.len() != demos.len() * width {
+        return Err(LearnError::Config(format!(
+            "icp: the target has {} values, expected {} rows x {width} columns (width at least 1)",
+            target.len(),
+            demos.len()
+        )));
+    }
+    if let Some(i) = target.iter().position(|v| !v.is_finite()) {
+        return Err(LearnError::Config(format!(
+            "icp: the target's value {i} (row {}) is not finite",
+            i / width
+        )));
+    }
+    let rows = thinned_rows(demos, config.max_rows);
+    search(demos, &rows, candidate_dims, Some((target, width)), config)
 }
 
 /// Every subset of `dims` with at most `max` elements, by size then
@@ -493,27 +528,36 @@ const STREAM_CALIBRATION: u128 = 0x6963_7063_616c;
 /// The search's columns on its rows.
 struct Table {
     n: usize,
-    k: usize,
     /// Every observation dim, one column each.
     x: Vec<Vec<f64>>,
     /// The environment label.
     env: Vec<f64>,
-    actions: Vec<i64>,
-    one_hot: Vec<f64>,
+    /// What the search predicts, row-major, `width` columns: the one-hot
+    /// action, or a continuous target.
+    target: Vec<f64>,
+    width: usize,
+    /// The action of every row (`None`: the target is continuous).
+    actions: Option<Vec<i64>>,
     /// The trajectory of every row (trajectory-level splits, calibration).
     groups: Option<Vec<u32>>,
 }
 
 impl Table {
-    fn new(demos: &Demonstrations, rows: &[u32], config: &InvarianceSearch) -> Result<Self, LearnError> {
+    /// The columns of `rows`; the target is the action unless `target`
+    /// gives a continuous one (row-major over every row of `demos`, with its
+    /// width).
+    fn new(
+        demos: &Demonstrations,
+        rows: &[u32],
+        target: Option<(&[f32], usize)>,
+        config: &InvarianceSearch,
+    ) -> Result<Self, LearnError> {
         let d = demos.dim();
-        let k = demos.n_actions();
         let column = |j: usize| -> Vec<f64> {
             rows.iter()
                 .map(|&r| f64::from(demos.observations()[r as usize * d + j]))
                 .collect()
         };
-        let actions: Vec<i64> = rows.iter().map(|&r| demos.actions()[r as usize]).collect();
         let needs_groups =
             config.splits == Splits::Trajectories || config.calibration > 0 || config.mechanism_permutations > 0;
         let groups = match demos.trajectory_ids() {
@@ -527,21 +571,45 @@ impl Table {
             }
             None => None,
         };
+        let (target, width, actions) = match target {
+            Some((values, width)) => {
+                let target = rows
+                    .iter()
+                    .flat_map(|&r| {
+                        values[r as usize * width..(r as usize + 1) * width]
+                            .iter()
+                            .map(|&v| f64::from(v))
+                    })
+                    .collect();
+                (target, width, None)
+            }
+            None => {
+                let k = demos.n_actions();
+                let actions: Vec<i64> = rows.iter().map(|&r| demos.actions()[r as usize]).collect();
+                let one_hot = actions
+                    .iter()
+                    .flat_map(|&a| (0..k).map(move |c| f64::from(u8::from(a as usize == c))))
+                    .collect();
+                (one_hot, k, Some(actions))
+            }
+        };
         Ok(Self {
             n: rows.len(),
-            k,
             x: (0..d).map(column).collect(),
             env: rows
                 .iter()
                 .map(|&r| f64::from(demos.env_labels()[r as usize]))
                 .collect(),
-            one_hot: actions
-                .iter()
-                .flat_map(|&a| (0..k).map(move |c| f64::from(u8::from(a as usize == c))))
-                .collect(),
+            target,
+            width,
             actions,
             groups,
         })
+    }
+
+    /// The target as FCIT's matrix.
+    fn target_matrix(&self) -> Result<Matrix<'_>, LearnError> {
+        Matrix::new(&self.target, self.n, self.width).map_err(|e| LearnError::Config(format!("icp: {e}")))
     }
 
     /// `count` copies of the labels, each giving every trajectory the label
@@ -588,13 +656,14 @@ impl Table {
         p.map_err(|e| LearnError::Config(format!("icp: {e}")))
     }
 
-    /// The p-value of `a _||_ e | x_S` (`env` the labels to test).
+    /// The p-value of `a _||_ e | x_S` (`env` the labels to test; `y`
+    /// in place of `a` with a continuous target).
     fn invariance(&self, env: &[f64], set: &[usize], config: &InvarianceSearch, seed: u64) -> Result<f64, LearnError> {
         let mut cfg = config.fcit.clone();
         cfg.seed = seed;
-        // Both are discrete; the environment label (one column) is the
-        // target: does the action help predict it beyond x_S?
-        cfg.discrete = [true, true];
+        // The environment label is FCIT's target: does the action (or y)
+        // help predict it beyond x_S?
+        cfg.discrete = [self.actions.is_some(), true];
         let n = self.n;
         let z: Vec<f64> = (0..n).flat_map(|r| set.iter().map(move |&j| self.x[j][r])).collect();
         let z = if set.is_empty() {
@@ -602,19 +671,20 @@ impl Table {
         } else {
             Some(Matrix::new(&z, n, set.len()).map_err(|e| LearnError::Config(format!("icp: {e}")))?)
         };
-        let a = Matrix::new(&self.one_hot, n, self.k).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        let a = self.target_matrix()?;
         let (labels, width) = label_columns(env);
         let e = Matrix::new(&labels, n, width).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
         self.fcit(a, e, z, config.splits, &cfg)
     }
 
-    /// The p-value of `x_j _||_ e | a` (`env` the labels to test).
+    /// The p-value of `x_j _||_ e | a` (`env` the labels to test; given
+    /// `y` with a continuous target).
     fn mechanism(&self, env: &[f64], j: usize, config: &InvarianceSearch, seed: u64) -> Result<f64, LearnError> {
         let mut cfg = config.fcit.clone();
         cfg.seed = seed;
         // The label is the target: does x_j help predict it beyond a?
         cfg.discrete = [false, true];
-        let a = Matrix::new(&self.one_hot, self.n, self.k).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
+        let a = self.target_matrix()?;
         let (labels, width) = label_columns(env);
         let e = Matrix::new(&labels, self.n, width).map_err(|e| LearnError::Config(format!("icp: {e}")))?;
         self.fcit(Matrix::column(&self.x[j]), e, Some(a), config.splits, &cfg)
@@ -698,6 +768,7 @@ fn search(
     demos: &Demonstrations,
     rows: &[u32],
     dims: &[usize],
+    target: Option<(&[f32], usize)>,
     config: &InvarianceSearch,
 ) -> Result<Search, LearnError> {
     if dims.len() > 16 {
@@ -706,7 +777,7 @@ fn search(
             dims.len()
         )));
     }
-    let table = Table::new(demos, rows, config)?;
+    let table = Table::new(demos, rows, target, config)?;
     let mechanisms = match config.mechanisms {
         MechanismRule::Off => None,
         MechanismRule::Report | MechanismRule::Exclude => Some(mechanism_tests(&table, dims, config)?),
@@ -739,15 +810,7 @@ fn search(
         })
         .collect();
     candidates.par_iter_mut().filter(|c| c.accepted).for_each(|c| {
-        let (mean, se) = held_out_accuracy(
-            &columns,
-            &c.dims,
-            &table.one_hot,
-            &table.actions,
-            table.k,
-            &blocks,
-            config,
-        );
+        let (mean, se) = held_out_score(&columns, &c.dims, &table, &blocks, config);
         c.accuracy = Some(mean);
         c.accuracy_se = Some(se);
     });
@@ -832,18 +895,20 @@ fn blocks(demos: &Demonstrations, rows: &[u32], folds: usize) -> Vec<usize> {
     fold
 }
 
-/// Mean and standard error over the folds of the accuracy of a tree on
-/// `dims` predicting the action.
-fn held_out_accuracy(
+/// Mean and standard error over the folds of a tree on `dims` predicting
+/// the target: its accuracy on the action (argmax of the one-hot
+/// prediction), or its R² on a continuous target (the mean over the
+/// target's columns of `1 - SSE / SST` on the held-out rows, columns
+/// constant there left out).
+fn held_out_score(
     columns: &[Column],
     dims: &[usize],
-    one_hot: &[f64],
-    actions: &[i64],
-    k: usize,
+    table: &Table,
     fold: &[usize],
     config: &InvarianceSearch,
 ) -> (f64, f64) {
     let used: Vec<&Column> = dims.iter().map(|&j| &columns[j]).collect();
+    let k = table.width;
     let accs: Vec<f64> = (0..config.folds)
         .map(|f| {
             let in_train: Vec<bool> = fold.iter().map(|&g| g != f).collect();
@@ -851,14 +916,19 @@ fn held_out_accuracy(
             if test.is_empty() {
                 return f64::NAN;
             }
-            let tree = Tree::fit(&used, one_hot, k, &in_train, config.min_samples_split);
+            let tree = Tree::fit(&used, &table.target, k, &in_train, config.min_samples_split);
             let pred = tree.predict(&used, &test);
-            let hits = test
-                .iter()
-                .zip(pred.chunks_exact(k))
-                .filter(|(i, p)| crate::nn::argmax(p) as i64 == actions[**i as usize])
-                .count();
-            hits as f64 / test.len() as f64
+            match &table.actions {
+                Some(actions) => {
+                    let hits = test
+                        .iter()
+                        .zip(pred.chunks_exact(k))
+                        .filter(|(i, p)| crate::nn::argmax(p) as i64 == actions[**i as usize])
+                        .count();
+                    hits as f64 / test.len() as f64
+                }
+                None => r_squared(&table.target, k, &test, &pred),
+            }
         })
         .filter(|a| a.is_finite())
         .collect();
@@ -866,6 +936,26 @@ fn held_out_accuracy(
     let mean = accs.iter().sum::<f64>() / m;
     let var = accs.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (m - 1.0).max(1.0);
     (mean, (var / m).sqrt())
+}
+
+/// The mean over the columns of `target` (row-major, `k` columns) of the R²
+/// of `pred` (row-major over `test`'s rows) on the rows `test`; NaN when
+/// every column is constant there.
+fn r_squared(target: &[f64], k: usize, test: &[u32], pred: &[f64]) -> f64 {
+    let m = test.len() as f64;
+    let (mut sum, mut columns) = (0.0, 0usize);
+    for c in 0..k {
+        let y = |i: usize| target[test[i] as usize * k + c];
+        let mean = (0..test.len()).map(y).sum::<f64>() / m;
+        let sst: f64 = (0..test.len()).map(|i| (y(i) - mean).powi(2)).sum();
+        if sst <= 0.0 {
+            continue;
+        }
+        let sse: f64 = (0..test.len()).map(|i| (y(i) - pred[i * k + c]).powi(2)).sum();
+        sum += 1.0 - sse / sst;
+        columns += 1;
+    }
+    if columns == 0 { f64::NAN } else { sum / columns as f64 }
 }
 
 /// The smallest accepted set whose accuracy is within `tolerance` standard
@@ -1131,5 +1221,83 @@ mod tests {
         assert_eq!(rows.len(), 50);
         assert_eq!(rows.iter().filter(|&&r| r < 100).count(), 25);
         assert_eq!(&rows[..3], &[0, 4, 8]);
+    }
+
+    /// A continuous target with a known answer: `y = s0 + s1 / 2 + noise`;
+    /// dim 2 is noise; dim 3 is `y` in environment 0 and `-y` in
+    /// environment 1 (its relation to `y` changes with e); dim 4 the
+    /// indicator. Returns the demonstrations (the action unused) and `y`.
+    fn synthetic_target(rows_per_env: usize, seed: u64) -> (Demonstrations, Vec<f32>) {
+        let mut rng = Pcg64::from_seed(seed);
+        let (mut obs, mut y, mut envs) = (Vec::new(), Vec::new(), Vec::new());
+        for e in 0..2u32 {
+            for _ in 0..rows_per_env {
+                let (s0, s1, noise) = (rng.standard_normal(), rng.standard_normal(), rng.standard_normal());
+                let target = s0 + 0.5 * s1 + 0.5 * rng.standard_normal();
+                let sign = if e == 0 { 1.0 } else { -1.0 };
+                let nuisance = sign * target + 0.1 * rng.standard_normal();
+                obs.extend([s0, s1, noise, nuisance, f64::from(e)].map(|v| v as f32));
+                y.push(target as f32);
+                envs.push(e);
+            }
+        }
+        let actions = vec![0; envs.len()];
+        (Demonstrations::from_parts(5, 2, obs, actions, envs).unwrap(), y)
+    }
+
+    #[test]
+    fn a_continuous_target_keeps_its_invariant_causes() {
+        let (demos, y) = synthetic_target(600, 7);
+        let mut config = InvarianceSearch {
+            mechanisms: MechanismRule::Report,
+            ..InvarianceSearch::default()
+        };
+        config.fcit.seed = 3;
+        let found = invariant_sets_of(&demos, &[0, 1, 2, 3], &y, 1, &config).unwrap();
+        assert_eq!(found.chosen, Some(vec![0, 1]), "{:?}", found.candidates);
+        // Given dim 3, y tells the environment (its sign): rejected in
+        // every set; without it, every set is invariant.
+        for c in &found.candidates {
+            assert_eq!(c.accepted, !c.dims.contains(&3), "{c:?}");
+        }
+        // The held-out R² of the causes is about 1.25 / 1.5; the empty
+        // set's about 0.
+        let r2 = |dims: &[usize]| {
+            found
+                .candidates
+                .iter()
+                .find(|c| c.dims == dims)
+                .unwrap()
+                .accuracy
+                .unwrap()
+        };
+        assert!(r2(&[0, 1]) > 0.7 && r2(&[0, 1]) < 0.9, "{}", r2(&[0, 1]));
+        assert!(r2(&[]).abs() < 0.05 && r2(&[0]) < r2(&[0, 1]) - 0.1);
+        // The mechanism test given y flags dim 3 alone.
+        let m = found.mechanisms.unwrap();
+        let flagged: Vec<usize> = m.tests.iter().filter(|t| t.changes).map(|t| t.dim).collect();
+        assert_eq!(flagged, [3]);
+        // The same data with the action as the target is another search.
+        let action = invariant_sets(&demos, &[0, 1, 2, 3], &config).unwrap();
+        assert_ne!(action.candidates, found.candidates);
+        // A target of the wrong size, or not finite, is refused.
+        let err = invariant_sets_of(&demos, &[0, 1], &y[1..], 1, &config).unwrap_err();
+        assert!(err.to_string().contains("expected 1200 rows x 1 columns"), "{err}");
+        let err = invariant_sets_of(&demos, &[0, 1], &y, 0, &config).unwrap_err();
+        assert!(err.to_string().contains("width at least 1"), "{err}");
+        let mut bad = y.clone();
+        bad[601] = f32::NAN;
+        let err = invariant_sets_of(&demos, &[0, 1], &bad, 1, &config).unwrap_err();
+        assert!(err.to_string().contains("value 601 (row 601) is not finite"), "{err}");
+    }
+
+    #[test]
+    fn r_squared_matches_hand_computed_values() {
+        // Column 0: y = 1, 2, 3 (mean 2, SST 2), predictions 1, 2, 4 (SSE
+        // 1): R² 0.5. Column 1 constant: left out.
+        let target = [1.0, 5.0, 2.0, 5.0, 3.0, 5.0, 9.0, 9.0];
+        let pred = [1.0, 0.0, 2.0, 0.0, 4.0, 0.0];
+        assert!((r_squared(&target, 2, &[0, 1, 2], &pred) - 0.5).abs() < 1e-15);
+        assert!(r_squared(&target, 2, &[3], &pred[..2]).is_nan());
     }
 }

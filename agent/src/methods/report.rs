@@ -56,7 +56,8 @@ pub struct Headline {
     /// CCIL: the environment episodes the selection used.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub selection_episodes: Option<usize>,
-    /// ICP: the observation dims the policy reads.
+    /// ICP: the observation dims the policy reads; IBC: those its phase-3
+    /// encoder reads, when not all (`encoder_dims`, `encoder_inputs`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dims: Option<Vec<usize>>,
     /// IBC: the latents the policy reads.
@@ -111,6 +112,7 @@ impl MethodReport {
                 headline.mcc = r.identifiability.as_ref().map(|m| m.mcc);
                 headline.parent_precision = r.parent_scores.as_ref().map(|s| s.precision);
                 headline.parent_recall = r.parent_scores.as_ref().map(|s| s.recall);
+                headline.dims = r.encoder_dims.clone();
             }
             MethodReport::Icp(r) => {
                 headline.dims = Some(r.dims.clone());

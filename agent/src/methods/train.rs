@@ -352,12 +352,12 @@ fn fit(
             Ok((trained.net, input, MethodReport::Ccil(trained.report)))
         }
         MethodConfig::Ibc(c) => {
-            let trained = ibc::train(demos, c, true_state_dims(env)?, has_indicator(env)?, progress)?;
+            let trained = ibc::train(demos, c, true_state(env)?.as_ref(), has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
         MethodConfig::IbcInv(c) => {
-            let trained = ibc::train(demos, &c.0, true_state_dims(env)?, has_indicator(env)?, progress)?;
+            let trained = ibc::train(demos, &c.0, true_state(env)?.as_ref(), has_indicator(env)?, progress)?;
             let input = trained.input();
             Ok((trained.net, input, MethodReport::Ibc(Box::new(trained.report))))
         }
@@ -371,13 +371,20 @@ fn fit(
     }
 }
 
-/// How many leading observation dims of `env`'s family are the true state:
-/// the task's state dims, unless the observation is entangled (then no
-/// dim is, and `None`, as when the family is unknown).
-fn true_state_dims(env: Option<&EnvSpec>) -> Result<Option<usize>, LearnError> {
+/// Where the observations of `env`'s family hold the true state: the
+/// task's state dims, un-mixed by the entangling matrix when the
+/// observation is entangled; `None` when the family is unknown.
+fn true_state(env: Option<&EnvSpec>) -> Result<Option<ibc::TrueState>, LearnError> {
     let Some(env) = env else { return Ok(None) };
-    let entangled = env.injection()?.is_some_and(|inj| inj.entangle_matrix().is_some());
-    Ok((!entangled).then(|| env.task.obs_dim()))
+    let injection = env.injection()?;
+    let entangle = injection.as_ref().and_then(|inj| {
+        inj.entangle_matrix()
+            .map(|a| (a.to_vec(), inj.obs_dim() - usize::from(inj.indicator)))
+    });
+    Ok(Some(ibc::TrueState {
+        dims: env.task.obs_dim(),
+        entangle,
+    }))
 }
 
 /// Whether the observations of `env`'s family end with the environment

@@ -32,8 +32,9 @@ pub struct ReproduceArgs {
     /// the unseen environment 3, shared demonstrations, the paper's
     /// ablations) or `panel` (every run scored on a panel of unseen
     /// environments, distinct demonstrations, CCIL's selection in each
-    /// scored environment, the study over the number of training
-    /// environments).
+    /// scored environment, the studies over the number of training
+    /// environments on plain and entangled observations, IBC phase by
+    /// phase).
     #[arg(long, value_name = "P", default_value = "paper")]
     protocol: Protocol,
     /// Panel protocol: the unseen environments, indices and inclusive

@@ -24,9 +24,10 @@
 //! code fitted its phase-3 encoder on all 2000 expert trajectories whatever
 //! `N` was (`docs/ibc.md`), which this does not repeat.
 //!
-//! When the true state is known (demonstrations of a task), the report
-//! carries the identifiability of phase 1: the MCC between the encoder
-//! means and the true state dims ([`crate::stats::mcc`]).
+//! When the true state is known (demonstrations of a task, [`TrueState`]),
+//! the report carries the identifiability of phase 1: the MCC between the
+//! encoder means and the true state ([`crate::stats::mcc`]), un-mixed from
+//! an entangled observation first.
 
 pub mod nfivae;
 pub mod parents;
@@ -99,7 +100,7 @@ pub enum Discovery {
     Invariance(InvarianceSearch),
     /// An oracle for studies: the latents the identifiability assignment
     /// pairs with the true state dims (needs the true state: demonstrations
-    /// of a task whose observation is not entangled).
+    /// of a task, entangled or not).
     Oracle,
 }
 
@@ -119,6 +120,14 @@ pub enum EncoderInputs {
     /// indicator): those whose relation to the action is the same in every
     /// training environment and that predict it best.
     Invariance(InvarianceSearch),
+    /// The dims of the same search with the encoder's own target, the kept
+    /// latents PA(A), in place of the action
+    /// ([`icp::invariant_sets_of`]): the sets S of observation dims with
+    /// `z_PA _||_ e | x_S` (the relation of the inputs to PA(A) the same in
+    /// every training environment), the one predicting PA(A) best
+    /// (held-out R²), the smallest within the tolerance. Its FCIT seed is
+    /// the run's.
+    LatentInvariance(InvarianceSearch),
 }
 
 impl EncoderInputs {
@@ -182,6 +191,11 @@ impl IbcConfig {
         if let Discovery::Invariance(search) = &mut self.discovery {
             search.fcit.seed = seed;
         }
+        // `Invariance`'s search keeps the seed it is given, as the job
+        // files written with it do.
+        if let EncoderInputs::LatentInvariance(search) = &mut self.encoder_inputs {
+            search.fcit.seed = seed;
+        }
         self.policy.seed = seed;
         self.encoder.seed = seed;
     }
@@ -204,7 +218,7 @@ impl IbcConfig {
                 crate::data::MAX_BATCH_SIZE
             )));
         }
-        if let EncoderInputs::Invariance(search) = &self.encoder_inputs {
+        if let EncoderInputs::Invariance(search) | EncoderInputs::LatentInvariance(search) = &self.encoder_inputs {
             search.validate()?;
             if self.encoder_dims.is_some() {
                 return Err(LearnError::Config(
@@ -282,6 +296,18 @@ pub struct InvarianceReport {
     /// The measured false-positive rates (when asked for).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<icp::Calibration>,
+}
+
+impl From<icp::Search> for InvarianceReport {
+    fn from(found: icp::Search) -> Self {
+        Self {
+            rows: found.rows,
+            level: found.level,
+            candidates: found.candidates,
+            mechanisms: found.mechanisms,
+            calibration: found.calibration,
+        }
+    }
 }
 
 /// One logged point of the phase-3 encoder's fit.
@@ -380,6 +406,11 @@ pub struct IbcReport {
     /// (`encoder_dims` or `encoder_inputs`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub encoder_dims: Option<Vec<usize>>,
+    /// The search that chose them (`encoder_inputs` not `all`): every
+    /// candidate set of observation dims with its p-value and held-out
+    /// score (accuracy of the action, or R² of PA(A)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder_search: Option<InvarianceReport>,
     /// Wall times.
     pub timings: Timings,
 }
@@ -404,17 +435,43 @@ impl Trained {
     }
 }
 
-/// The MCC between the encoder means `[n, d]` and the first `true_dims`
-/// observation dims, when those are the true state and fit.
-fn identifiability(demos: &Demonstrations, means: &[f64], d: usize, true_dims: Option<usize>) -> Option<Mcc> {
-    true_dims.filter(|&t| t <= d && t <= demos.dim()).and_then(|t| {
-        let truth: Vec<f64> = demos
-            .observations()
-            .chunks_exact(demos.dim())
-            .flat_map(|row| row[..t].iter().map(|&v| f64::from(v)))
-            .collect();
-        mcc::mcc(means, d, &truth, t)
-    })
+/// Where the demonstrations' observations hold the true state: the first
+/// `dims` dims of the un-entangled observation, which an entangled one
+/// mixes by its orthogonal matrix (`x'[..n] = A x[..n]`, so `x[..n] = A^T
+/// x'[..n]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueState {
+    /// The number of true state dims.
+    pub dims: usize,
+    /// The entangling matrix `A`, row-major `n x n`, and `n`; `None` when
+    /// the observation is not entangled.
+    pub entangle: Option<(Vec<f64>, usize)>,
+}
+
+impl TrueState {
+    /// The true state of every row of `demos`, row-major `rows x dims`;
+    /// `None` when the observation is too narrow for it (or the matrix).
+    pub fn of(&self, demos: &Demonstrations) -> Option<Vec<f64>> {
+        let (t, w) = (self.dims, demos.dim());
+        let rows = demos.observations().chunks_exact(w);
+        match &self.entangle {
+            None if t <= w => Some(rows.flat_map(|row| row[..t].iter().map(|&v| f64::from(v))).collect()),
+            Some((a, n)) if t <= *n && *n <= w && a.len() == n * n => Some(
+                rows.flat_map(|row| {
+                    (0..t).map(move |i| (0..*n).map(|j| a[j * n + i] * f64::from(row[j])).sum::<f64>())
+                })
+                .collect(),
+            ),
+            _ => None,
+        }
+    }
+}
+
+/// The MCC between the encoder means `[n, d]` and the true state, when it
+/// is known and has at most `d` dims.
+fn identifiability(demos: &Demonstrations, means: &[f64], d: usize, truth: Option<&TrueState>) -> Option<Mcc> {
+    let truth = truth.filter(|t| t.dims <= d)?;
+    mcc::mcc(means, d, &truth.of(demos)?, truth.dims)
 }
 
 /// The rows phase 2 tests: every row, or `phase2_rows` of them drawn from
@@ -432,8 +489,8 @@ fn phase2_rows(n: usize, config: &IbcConfig) -> Vec<usize> {
     rows
 }
 
-/// Runs IBC on `demos`. `true_dims`: the first that many observation dims
-/// are the true state (for the identifiability report), when known;
+/// Runs IBC on `demos`. `truth`: where the true state is (for the
+/// identifiability report and the oracle parents), when known;
 /// `indicator`: the last observation dim is the environment indicator
 /// (which an invariance search of the encoder's inputs leaves out).
 ///
@@ -443,12 +500,12 @@ fn phase2_rows(n: usize, config: &IbcConfig) -> Vec<usize> {
 pub fn train(
     demos: &Demonstrations,
     config: &IbcConfig,
-    true_dims: Option<usize>,
+    truth: Option<&TrueState>,
     indicator: bool,
     progress: &dyn Progress,
 ) -> Result<Trained, LearnError> {
     config.validate()?;
-    if config.discovery == Discovery::Oracle && true_dims.is_none() {
+    if config.discovery == Discovery::Oracle && truth.is_none() {
         return Err(no_true_state());
     }
     let start = Instant::now();
@@ -458,7 +515,7 @@ pub fn train(
     let (model, phase1) = nfivae::train(demos, &config.phase1, progress)?;
     let d = model.latent_dim();
     let means = model.means(demos)?;
-    let identifiability = identifiability(demos, &means, d, true_dims);
+    let identifiability = identifiability(demos, &means, d, truth);
     let phase1_seconds = start.elapsed().as_secs_f64();
 
     // Phase 2: the action's parents among the latents.
@@ -489,14 +546,9 @@ pub fn train(
             }
             let all: Vec<usize> = (0..d).collect();
             let found = icp::invariant_sets(&latents, &all, search)?;
-            let report = InvarianceReport {
-                rows: found.rows,
-                level: found.level,
-                candidates: found.candidates,
-                mechanisms: found.mechanisms,
-                calibration: found.calibration,
-            };
-            (found.chosen.unwrap_or_default(), report.rows, None, Some(report))
+            let chosen = found.chosen.clone().unwrap_or_default();
+            let report = InvarianceReport::from(found);
+            (chosen, report.rows, None, Some(report))
         }
         Discovery::Oracle => {
             let Some(m) = &identifiability else {
@@ -529,16 +581,21 @@ pub fn train(
         demos.env_labels().to_vec(),
     )?;
     let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
-    let encoder_dims = match (&config.encoder_dims, &config.encoder_inputs) {
-        (Some(dims), _) => Some(dims.clone()),
-        (None, EncoderInputs::All) => None,
-        (None, EncoderInputs::Invariance(search)) => {
-            let candidates: Vec<usize> = (0..demos.dim() - usize::from(indicator && demos.dim() > 1)).collect();
-            let found = icp::invariant_sets(demos, &candidates, search)?;
-            // No invariant set, or only the empty one: every dim, as IBC.
-            found.chosen.filter(|d| !d.is_empty())
+    let candidates: Vec<usize> = (0..demos.dim() - usize::from(indicator && demos.dim() > 1)).collect();
+    let encoder_search = match (&config.encoder_dims, &config.encoder_inputs) {
+        (Some(_), _) | (None, EncoderInputs::All) => None,
+        (None, EncoderInputs::Invariance(search)) => Some(icp::invariant_sets(demos, &candidates, search)?),
+        (None, EncoderInputs::LatentInvariance(search)) => {
+            Some(icp::invariant_sets_of(demos, &candidates, &targets, k, search)?)
         }
     };
+    let encoder_dims = match (&config.encoder_dims, &encoder_search) {
+        (Some(dims), _) => Some(dims.clone()),
+        // No invariant set, or only the empty one: every dim, as IBC.
+        (None, Some(found)) => found.chosen.clone().filter(|d| !d.is_empty()),
+        (None, None) => None,
+    };
+    let encoder_search = encoder_search.map(InvarianceReport::from);
     // The policy and the encoder do not depend on each other: one thread each.
     progress.begin(
         "IBC phase 3 (policy, encoder)",
@@ -571,6 +628,7 @@ pub fn train(
             policy: fitted.report,
             encoder: encoder_report,
             encoder_dims,
+            encoder_search,
             timings: Timings {
                 phase1: phase1_seconds,
                 phase2: phase2_seconds,
@@ -584,7 +642,7 @@ pub fn train(
 
 fn no_true_state() -> LearnError {
     LearnError::Config(
-        "oracle parents need the true state: demonstrations of a task whose observation is not entangled".into(),
+        "oracle parents need the true state: demonstrations of a known task whose latents can be matched to it".into(),
     )
 }
 
