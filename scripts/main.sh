@@ -4,8 +4,8 @@
 # scores beside Box2D's, the shipped experts' scores, the offline learners'
 # CartPole table of RESULTS.md ("Offline learners"), the quick `ibc reproduce`
 # sweeps (the paper's protocol and the panel protocol with IBC phase by phase,
-# ICP, the penalized baselines, ibc-inv, the oracle encoder, and ICP and ibc-inv
-# over the number of training environments) and the throughput
+# ICP, the penalized baselines, ibc-inv, the oracle encoder, and the methods
+# over the number of training environments, plain and entangled) and the throughput
 # tables of BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -62,10 +62,12 @@ results+=(results/penalty-panel/summary.md results/penalty-panel/results.csv)
 ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,ibc-inv --no-oracle \
     --out results/ibcinv-panel --quiet
 results+=(results/ibcinv-panel/summary.md results/ibcinv-panel/results.csv)
-# ICP and ibc-inv over the number of training environments (RESULTS.md, "More
-# training environments"); IBC phase by phase is in results/panel-quick (the
-# `ibc-phases` study).
-ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,icp,ibc-inv --trajectories 5 \
+# BC, IBC, ICP and ibc-inv (with its encoder on ICP's dims and on the dims
+# invariant to its latents) over the number of training environments, on the
+# plain and on the entangled observation (RESULTS.md, "More training
+# environments" and "The entangled observation"); IBC phase by phase is in
+# results/panel-quick (the `ibc-phases` study).
+ibc reproduce --quick --protocol panel --tasks cartpole,acrobot --methods bc,icp,ibc,ibc-inv --trajectories 5 \
     --out results/kstudy --quiet
 results+=(results/kstudy/summary.md results/kstudy/results.csv)
 for task in CartPole-v1 Acrobot-v1; do

@@ -35,6 +35,10 @@
 //! If no set is accepted, the policy reads every candidate dim (the report
 //! says so). The report carries every candidate's p-value and accuracy.
 //!
+//! [`invariant_sets_of`] runs the same search with a continuous target `y`
+//! in place of the action (IBC's phase-3 encoder, whose target is the kept
+//! latents): `y _||_ e | x_S`, ranked by held-out R².
+//!
 //! Trajectory rows are autocorrelated, which row-level tests read as
 //! evidence. Three settings, each off by default (and then absent from the
 //! JSON, so configurations and job hashes written before them stand):
