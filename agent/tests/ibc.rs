@@ -387,8 +387,7 @@ fn oracle_parents_are_the_latents_paired_with_the_true_state() {
 /// orthogonal matrix (to float rounding).
 #[test]
 fn the_true_state_of_an_entangled_observation_is_unmixed() {
-    use ibc_agent::envs::EntangleConfig;
-    use ibc_agent::envs::spurious::entangle_matrix;
+    use ibc_agent::envs::{EntangleConfig, EntangleInjection};
     use ibc_agent::methods::ibc::TrueState;
     let plain_family = EnvSpec::new(Task::CartPole);
     let mut family = plain_family.clone();
@@ -404,7 +403,7 @@ fn the_true_state_of_an_entangled_observation_is_unmixed() {
     let n = mixed.dim() - 1;
     let truth = TrueState {
         dims: 4,
-        entangle: Some((entangle_matrix(Task::CartPole.id(), 9, n), n)),
+        entangle: Some(EntangleInjection::new(Task::CartPole.id(), 9, n)),
     };
     let unmixed = truth.of(&mixed).unwrap();
     let direct = TrueState {
@@ -431,7 +430,11 @@ fn the_true_state_of_an_entangled_observation_is_unmixed() {
     // A matrix that does not fit the observation gives no truth.
     let bad = TrueState {
         dims: 4,
-        entangle: Some((vec![1.0; 4], 2 * n)),
+        entangle: Some(EntangleInjection {
+            seed: 9,
+            dim: 2 * n,
+            matrix: vec![1.0; 4],
+        }),
     };
     assert!(bad.of(&mixed).is_none());
 }

@@ -376,14 +376,9 @@ fn fit(
 /// observation is entangled; `None` when the family is unknown.
 fn true_state(env: Option<&EnvSpec>) -> Result<Option<ibc::TrueState>, LearnError> {
     let Some(env) = env else { return Ok(None) };
-    let injection = env.injection()?;
-    let entangle = injection.as_ref().and_then(|inj| {
-        inj.entangle_matrix()
-            .map(|a| (a.to_vec(), inj.obs_dim() - usize::from(inj.indicator)))
-    });
     Ok(Some(ibc::TrueState {
         dims: env.task.obs_dim(),
-        entangle,
+        entangle: env.injection()?.and_then(|inj| inj.entangle),
     }))
 }
 

@@ -37,6 +37,7 @@ use std::time::Instant;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
+use ibc_envs::EntangleInjection;
 use serde::{Deserialize, Serialize};
 
 use crate::data::{self, BatchSampler, Demonstrations, LearnError};
@@ -437,15 +438,14 @@ impl Trained {
 
 /// Where the demonstrations' observations hold the true state: the first
 /// `dims` dims of the un-entangled observation, which an entangled one
-/// mixes by its orthogonal matrix (`x'[..n] = A x[..n]`, so `x[..n] = A^T
-/// x'[..n]`).
+/// mixes by its orthogonal matrix (`x'[..n] = A x[..n]`, un-mixed by
+/// [`EntangleInjection::unmix`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrueState {
     /// The number of true state dims.
     pub dims: usize,
-    /// The entangling matrix `A`, row-major `n x n`, and `n`; `None` when
-    /// the observation is not entangled.
-    pub entangle: Option<(Vec<f64>, usize)>,
+    /// The entangling of the observation; `None` when not entangled.
+    pub entangle: Option<EntangleInjection>,
 }
 
 impl TrueState {
@@ -456,12 +456,15 @@ impl TrueState {
         let rows = demos.observations().chunks_exact(w);
         match &self.entangle {
             None if t <= w => Some(rows.flat_map(|row| row[..t].iter().map(|&v| f64::from(v))).collect()),
-            Some((a, n)) if t <= *n && *n <= w && a.len() == n * n => Some(
-                rows.flat_map(|row| {
-                    (0..t).map(move |i| (0..*n).map(|j| a[j * n + i] * f64::from(row[j])).sum::<f64>())
-                })
-                .collect(),
-            ),
+            Some(e) if t <= e.dim && e.dim <= w && e.matrix.len() == e.dim * e.dim => {
+                let mut raw = vec![0.0f32; e.dim];
+                let mut truth = Vec::with_capacity(demos.len() * t);
+                for row in rows {
+                    e.unmix(row, &mut raw);
+                    truth.extend(raw[..t].iter().map(|&v| f64::from(v)));
+                }
+                Some(truth)
+            }
             _ => None,
         }
     }
