@@ -13,6 +13,11 @@
 //! ```text
 //! y' = s'(h) h'        y'' = s''(h) (h')^2 + s'(h) h''
 //! ```
+//!
+//! The jet keeps each hidden layer's `s'(h)`, so one reverse pass built
+//! from the same ops ([`pullback`]) gives a vector-Jacobian product `J^T c`:
+//! a gradient costs one pass of width 1 instead of one direction per input
+//! dim.
 
 use burn::tensor::Tensor;
 
@@ -26,20 +31,26 @@ pub struct Jet {
     /// First directional derivatives along every direction, `[n, D, w]`.
     pub first: Tensor<3>,
     /// Second directional derivatives along the last `M` directions,
-    /// `[n, M, w]`.
-    pub second: Tensor<3>,
+    /// `[n, M, w]` (`None` while they are zero, as at the seed: the first
+    /// layer then skips their product).
+    pub second: Option<Tensor<3>>,
+    /// `M`.
+    pub second_order: usize,
+    /// `s'(h)` of every hidden layer passed, input side first, `[n,
+    /// w_layer]` each (empty for a seed).
+    pub slopes: Vec<Tensor<2>>,
 }
 
 impl Jet {
     /// The jet of the identity at `z` `[n, d]` along `directions` `[n, D,
     /// d]`, with second-order terms for the last `second_order` of them.
     pub fn seed(z: Tensor<2>, directions: Tensor<3>, second_order: usize) -> Self {
-        let [n, _, d] = directions.dims();
-        let second = Tensor::zeros([n, second_order, d], &z.device());
         Self {
             value: z,
             first: directions,
-            second,
+            second: None,
+            second_order,
+            slopes: Vec::new(),
         }
     }
 
@@ -50,7 +61,18 @@ impl Jet {
 
     /// Number of second-order directions.
     pub fn second_order(&self) -> usize {
-        self.second.dims()[1]
+        self.second_order
+    }
+
+    /// The second directional derivatives `[n, M, w]`, zeros included.
+    pub fn second(&self) -> Tensor<3> {
+        match &self.second {
+            Some(t) => t.clone(),
+            None => {
+                let [n, _, w] = self.first.dims();
+                Tensor::zeros([n, self.second_order, w], &self.value.device())
+            }
+        }
     }
 }
 
@@ -95,28 +117,55 @@ pub fn forward(net: &Mlp, mut jet: Jet) -> Jet {
         let w = layer.weight.val();
         let h = layer.forward(jet.value);
         let first = linear_tangent(jet.first, &w);
-        let second = linear_tangent(jet.second, &w);
+        let second = jet.second.map(|t| linear_tangent(t, &w));
         if i == last {
             jet = Jet {
                 value: h,
                 first,
                 second,
+                second_order: m,
+                slopes: jet.slopes,
             };
             break;
         }
         let y = net.activation().tensor(h.clone());
-        let (d1, d2) = derivatives(net.activation(), h, y.clone());
-        let d1 = d1.unsqueeze_dim::<3>(1);
+        let (slope, d2) = derivatives(net.activation(), h, y.clone());
+        let d1 = slope.clone().unsqueeze_dim::<3>(1);
         let d2 = d2.unsqueeze_dim::<3>(1);
         let k = first.dims()[1];
-        let tail = first.clone().narrow(1, k - m, m);
+        let second = (m > 0).then(|| {
+            let curved = d2 * first.clone().narrow(1, k - m, m).powi_scalar(2);
+            match second {
+                Some(second) => curved + d1.clone() * second,
+                None => curved,
+            }
+        });
+        let mut slopes = jet.slopes;
+        slopes.push(slope);
         jet = Jet {
             value: y,
-            second: d2.clone() * tail.powi_scalar(2) + d1.clone() * second,
+            second,
+            second_order: m,
             first: d1 * first,
+            slopes,
         };
     }
     jet
+}
+
+/// `J^T c` per row `[n, w_in]`: the cotangent `c` `[n, w_out]` pulled back
+/// through `net` at the point whose jet `jet` is (the output of
+/// [`forward`], which recorded every hidden layer's slope).
+pub fn pullback(net: &Mlp, jet: &Jet, cotangent: Tensor<2>) -> Tensor<2> {
+    let layers = net.layers();
+    let mut g = cotangent;
+    for (i, layer) in layers.iter().enumerate().rev() {
+        g = g.matmul(layer.weight.val().transpose());
+        if i > 0 {
+            g = g * jet.slopes[i - 1].clone();
+        }
+    }
+    g
 }
 
 #[cfg(test)]
@@ -164,16 +213,21 @@ mod tests {
         h
     }
 
+    /// A `3 -> 7 -> 5 -> 4` network with `activation`.
+    fn net_3_to_4(activation: Activation, rng: &mut Pcg64) -> Mlp {
+        let config = MlpConfig {
+            hidden: vec![7, 5],
+            activation,
+        };
+        Mlp::init(3, 4, &config, rng, &cpu()).unwrap()
+    }
+
     #[test]
     fn jets_match_central_differences() {
         let device = cpu();
         let mut rng = Pcg64::from_seed(3);
         for activation in [Activation::Tanh, Activation::Elu] {
-            let config = MlpConfig {
-                hidden: vec![7, 5],
-                activation,
-            };
-            let net = Mlp::init(3, 4, &config, &mut rng, &device).unwrap();
+            let net = net_3_to_4(activation, &mut rng);
             let n = 6;
             let (dirs, m) = (3, 2);
             let z: Vec<f32> = (0..n * 3).map(|_| rng.uniform(-1.5, 1.5) as f32).collect();
@@ -186,8 +240,8 @@ mod tests {
                     m,
                 ),
             );
+            let second = read3(jet.second());
             let first = read3(jet.first);
-            let second = read3(jet.second);
             let eps = 1e-4;
             for i in 0..n {
                 for k in 0..dirs {
@@ -213,6 +267,53 @@ mod tests {
                             );
                         }
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pullback_is_the_gradient_of_the_cotangent_product() {
+        // J^T c per row against central differences of <f(z), c> in f64.
+        let device = cpu();
+        let mut rng = Pcg64::from_seed(5);
+        for activation in [Activation::Tanh, Activation::Elu] {
+            let net = net_3_to_4(activation, &mut rng);
+            let n = 6;
+            let z: Vec<f32> = (0..n * 3).map(|_| rng.uniform(-1.5, 1.5) as f32).collect();
+            let c: Vec<f32> = (0..n * 4).map(|_| rng.standard_normal() as f32).collect();
+            let jet = forward(
+                &net,
+                Jet::seed(
+                    Tensor::from_data(TensorData::new(z.clone(), [n, 3]), &device),
+                    Tensor::zeros([n, 1, 3], &device),
+                    0,
+                ),
+            );
+            assert_eq!(jet.slopes.len(), 2);
+            let cotangent = Tensor::from_data(TensorData::new(c.clone(), [n, 4]), &device);
+            let got = pullback(&net, &jet, cotangent).into_data().try_to_vec::<f32>().unwrap();
+            let eps = 1e-4;
+            for i in 0..n {
+                let dot = |p: &[f64]| -> f64 {
+                    f64_forward(&net, p)
+                        .iter()
+                        .zip(&c[i * 4..(i + 1) * 4])
+                        .map(|(f, &ci)| f * f64::from(ci))
+                        .sum()
+                };
+                for j in 0..3 {
+                    let mut p: Vec<f64> = z[i * 3..(i + 1) * 3].iter().map(|&v| f64::from(v)).collect();
+                    p[j] += eps;
+                    let plus = dot(&p);
+                    p[j] -= 2.0 * eps;
+                    let minus = dot(&p);
+                    let want = (plus - minus) / (2.0 * eps);
+                    let g = f64::from(got[i * 3 + j]);
+                    assert!(
+                        (g - want).abs() < 1e-4 * (1.0 + want.abs()),
+                        "{activation:?} J^T c: {g} vs {want}"
+                    );
                 }
             }
         }

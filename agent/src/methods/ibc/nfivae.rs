@@ -44,14 +44,14 @@
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData, activation};
 use ibc_envs::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::data::{self, BatchSampler, Demonstrations, LearnError};
 use crate::nn::jet::{self, Jet};
-use crate::nn::{self, Activation, Mlp, MlpConfig, scalar};
+use crate::nn::{self, Activation, Mlp, MlpConfig, NnError, scalar};
 use crate::progress::Progress;
 
 /// Seed stream of the initial weights.
@@ -278,7 +278,7 @@ impl Prior {
     /// The score `s = grad_z log p~(z | u)` `[n, d]` and `v^T (d s / d z) v`
     /// for every projection `v` of `projections` `[n, M, d]`, as `[n, M]`.
     pub fn score(&self, z: Tensor<2>, u: Tensor<2>, projections: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
-        let [n, d] = z.dims();
+        let [n, _] = z.dims();
         let m = projections.dims()[1];
         let (eta1, eta2) = self.natural(u.clone());
         // The quadratic term: s = eta1 + 2 eta2 z, Hessian diag(2 eta2).
@@ -288,20 +288,13 @@ impl Prior {
             .reshape([n, m])
             .mul_scalar(2.0);
         if let (Some(t), Some(l)) = (&self.t_net, &self.lambda_net) {
-            // Directions: the d basis vectors (the gradient), then the M
-            // projections (first order for propagation, second order for
-            // v^T H v).
-            let mut eye = vec![0.0f32; d * d];
-            for i in 0..d {
-                eye[i * d + i] = 1.0;
-            }
-            let basis = Tensor::<3>::from_data(TensorData::new(eye, [1, d, d]), &z.device()).expand([n, d, d]);
-            let directions = Tensor::cat(vec![basis, projections], 1);
-            let jet = jet::forward(t, Jet::seed(z, directions, m));
-            let lambda = l.forward(u).unsqueeze_dim::<3>(1);
-            let first = (jet.first * lambda.clone()).sum_dim(2).reshape([n, d + m]);
-            score = score + first.narrow(1, 0, d);
-            curvature = curvature + (jet.second * lambda).sum_dim(2).reshape([n, m]);
+            // The projections' jets give v^T H v; the gradient of
+            // <T_NN(z), lambda> is one pullback of lambda through the same
+            // pass.
+            let jet = jet::forward(t, Jet::seed(z, projections, m));
+            let lambda = l.forward(u);
+            score = score + jet::pullback(t, &jet, lambda.clone());
+            curvature = curvature + (jet.second() * lambda.unsqueeze_dim::<3>(1)).sum_dim(2).reshape([n, m]);
         }
         (score, curvature)
     }
@@ -357,11 +350,19 @@ struct Terms {
     ssm: Tensor<1>,
 }
 
-/// The loss terms: `elbo_prior` is the prior the ELBO sees (a frozen copy
-/// for the NF-iVAE), `ssm_prior` the one SSM-VR trains.
-fn terms(vae: &Vae, elbo_prior: &Prior, ssm_prior: &Prior, batch: &Batch, variance: f64) -> Terms {
-    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
-    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
+/// `(-ELBO, MSE, SSM-VR)` of one batch, as read back.
+type Losses = (Result<f64, NnError>, Result<f64, NnError>, Result<f64, NnError>);
+
+/// `-ELBO` and the reconstruction MSE of `batch` at the reparameterized
+/// `z` (with its `logvar`), the prior `prior` seeing it.
+fn neg_elbo(
+    vae: &Vae,
+    prior: &Prior,
+    batch: &Batch,
+    z: Tensor<2>,
+    logvar: Tensor<2>,
+    variance: f64,
+) -> (Tensor<1>, Tensor<1>) {
     let x_hat = vae.decode(z.clone());
     let [_, dx] = batch.x.dims();
     let squared = (batch.x.clone() - x_hat).powi_scalar(2);
@@ -374,12 +375,20 @@ fn terms(vae: &Vae, elbo_prior: &Prior, ssm_prior: &Prior, batch: &Batch, varian
         .add_scalar(LN_2PI)
         .sum_dim(1)
         .mul_scalar(-0.5);
-    let log_p = elbo_prior.log_density(z.clone(), batch.u.clone());
-    let neg_elbo = (neg_log_lik + log_q - log_p).mean().reshape([1]);
+    let log_p = prior.log_density(z, batch.u.clone());
+    ((neg_log_lik + log_q - log_p).mean().reshape([1]), mse)
+}
+
+/// The loss terms: `elbo_prior` is the prior the ELBO sees (a frozen copy
+/// for the NF-iVAE), `ssm_prior` the one SSM-VR trains.
+fn terms(vae: &Vae, elbo_prior: &Prior, ssm_prior: &Prior, batch: &Batch, variance: f64) -> Terms {
+    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
+    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
     let ssm = match ssm_prior.kind() {
-        PriorKind::NonFactorized => ssm_prior.ssm_vr(z.detach(), batch.u.clone(), batch.projections.clone()),
+        PriorKind::NonFactorized => ssm_prior.ssm_vr(z.clone().detach(), batch.u.clone(), batch.projections.clone()),
         PriorKind::Factorized => Tensor::zeros([1], &z.device()),
     };
+    let (neg_elbo, mse) = neg_elbo(vae, elbo_prior, batch, z, logvar, variance);
     Terms { neg_elbo, mse, ssm }
 }
 
@@ -699,6 +708,43 @@ impl Log {
     }
 }
 
+/// One NF-iVAE update: an Adam step of the encoder and decoder on `-ELBO`
+/// (the prior frozen in it) and one of the prior on SSM-VR (at `z`
+/// detached). The two losses share no tracked tensor, so their gradients
+/// are those of their sum, and the two steps run on two threads; each is
+/// single-threaded, so the weights are the same bits as one backward pass
+/// of the sum would give (tested). Returns the new weights and the
+/// `(-ELBO, MSE, SSM-VR)` of the batch.
+fn nonfactorized_step(
+    (vae, vae_opt): (Vae, &mut ModuleOptimizer),
+    (prior, prior_opt): (Prior, &mut ModuleOptimizer),
+    batch: &Batch,
+    variance: f64,
+    learning_rate: f64,
+) -> (Vae, Prior, Losses) {
+    let frozen = prior.clone().no_grad();
+    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
+    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
+    let z_fixed = z.clone().detach();
+    let ((vae, elbo, mse), (prior, ssm)) = rayon::join(
+        || {
+            let (neg_elbo, mse) = neg_elbo(&vae, &frozen, batch, z, logvar, variance);
+            let losses = (scalar(neg_elbo.clone().detach()), scalar(mse));
+            let mut grads = neg_elbo.backward();
+            let grads = GradientsParams::from_module(&mut grads, &vae);
+            (vae_opt.step(learning_rate, vae, grads), losses.0, losses.1)
+        },
+        || {
+            let ssm = prior.ssm_vr(z_fixed, batch.u.clone(), batch.projections.clone());
+            let value = scalar(ssm.clone().detach());
+            let mut grads = ssm.backward();
+            let grads = GradientsParams::from_module(&mut grads, &prior);
+            (prior_opt.step(learning_rate, prior, grads), value)
+        },
+    );
+    (vae, prior, (elbo, mse, ssm))
+}
+
 /// Trains phase 1 on `demos` (module docs); each Adam update advances
 /// `progress` by one (the caller announces the stage).
 pub fn train(
@@ -748,24 +794,30 @@ pub fn train(
         normals(&mut noise_rng, b * w.m * d, &mut proj);
         let rows = idx.iter().map(|&i| i as usize);
         let batch = batch_of(rows, table, eps.clone(), proj.clone(), w, &device);
-        // The non-factorized prior learns by SSM-VR, and the ELBO sees a
-        // copy of it without gradients; the factorized one learns by the
-        // ELBO alone.
-        let frozen = nonfactorized.then(|| prior.clone().no_grad());
-        let t = terms(&vae, frozen.as_ref().unwrap_or(&prior), &prior, &batch, variance);
-        log.sum_elbo += scalar(t.neg_elbo.clone().detach())?;
-        log.sum_mse += scalar(t.mse.detach())?;
-        let loss = if nonfactorized {
-            log.sum_ssm += scalar(t.ssm.clone().detach())?;
-            t.neg_elbo + t.ssm
+        let losses = if nonfactorized {
+            let (vae_next, prior_next, losses) = nonfactorized_step(
+                (vae, &mut vae_opt),
+                (prior, &mut prior_opt),
+                &batch,
+                variance,
+                config.learning_rate,
+            );
+            (vae, prior) = (vae_next, prior_next);
+            losses
         } else {
-            t.neg_elbo
+            // The factorized prior learns by the ELBO alone, with the VAE.
+            let t = terms(&vae, &prior, &prior, &batch, variance);
+            let losses = (scalar(t.neg_elbo.clone().detach()), scalar(t.mse.detach()), Ok(0.0));
+            let mut grads = t.neg_elbo.backward();
+            let vae_grads = GradientsParams::from_module(&mut grads, &vae);
+            let prior_grads = GradientsParams::from_module(&mut grads, &prior);
+            vae = vae_opt.step(config.learning_rate, vae, vae_grads);
+            prior = prior_opt.step(config.learning_rate, prior, prior_grads);
+            losses
         };
-        let mut grads = loss.backward();
-        let vae_grads = GradientsParams::from_module(&mut grads, &vae);
-        let prior_grads = GradientsParams::from_module(&mut grads, &prior);
-        vae = vae_opt.step(config.learning_rate, vae, vae_grads);
-        prior = prior_opt.step(config.learning_rate, prior, prior_grads);
+        log.sum_elbo += losses.0?;
+        log.sum_mse += losses.1?;
+        log.sum_ssm += losses.2?;
         progress.advance(1);
         LearnError::check_interrupted(progress)?;
 
@@ -986,5 +1038,77 @@ mod tests {
         let mut grads = t.ssm.backward();
         assert!(GradientsParams::from_module(&mut grads, &vae).is_empty());
         assert!(!GradientsParams::from_module(&mut grads, &prior).is_empty());
+    }
+
+    #[test]
+    fn the_two_thread_step_is_one_backward_of_the_sum() {
+        // nonfactorized_step's weights must be the bits that one Adam step
+        // per module on the gradient of -ELBO + SSM-VR gives, over several
+        // updates (Adam's moments included).
+        let device = nn::cpu().autodiff();
+        let config = Phase1Config::default();
+        let mut rng = Pcg64::from_seed(11);
+        let (dx, d, du, b, m) = (4, 3, 5, 16, 10);
+        let vae = Vae {
+            encoder: Mlp::init(dx + du, 2 * d, &config.encoder, &mut rng, &device).unwrap(),
+            decoder: Mlp::init(d, dx, &config.decoder, &mut rng, &device).unwrap(),
+            latent_dim: d,
+        };
+        let prior = Prior::init(&config, d, du, &mut rng, &device).unwrap();
+        let batches: Vec<Batch> = (0..4)
+            .map(|_| {
+                let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.standard_normal() as f32).collect() };
+                Batch {
+                    x: Tensor::from_data(TensorData::new(draw(b * dx), [b, dx]), &device),
+                    u: Tensor::from_data(TensorData::new(draw(b * du), [b, du]), &device),
+                    eps: Tensor::from_data(TensorData::new(draw(b * d), [b, d]), &device),
+                    projections: Tensor::from_data(TensorData::new(draw(b * m * d), [b, m, d]), &device),
+                }
+            })
+            .collect();
+        let lr = 1e-2;
+        let (mut v1, mut p1) = (vae.clone(), prior.clone());
+        let (mut o1, mut q1) = (AdamConfig::new().init(), AdamConfig::new().init());
+        let (mut v2, mut p2) = (vae, prior);
+        let (mut o2, mut q2) = (AdamConfig::new().init(), AdamConfig::new().init());
+        for batch in &batches {
+            let losses;
+            (v1, p1, losses) = nonfactorized_step((v1, &mut o1), (p1, &mut q1), batch, 0.01, lr);
+            let frozen = p2.clone().no_grad();
+            let t = terms(&v2, &frozen, &p2, batch, 0.01);
+            assert_eq!(
+                losses.0.unwrap().to_bits(),
+                scalar(t.neg_elbo.clone().detach()).unwrap().to_bits()
+            );
+            assert_eq!(
+                losses.2.unwrap().to_bits(),
+                scalar(t.ssm.clone().detach()).unwrap().to_bits()
+            );
+            let mut grads = (t.neg_elbo + t.ssm).backward();
+            let vae_grads = GradientsParams::from_module(&mut grads, &v2);
+            let prior_grads = GradientsParams::from_module(&mut grads, &p2);
+            v2 = o2.step(lr, v2, vae_grads);
+            p2 = q2.step(lr, p2, prior_grads);
+        }
+        let bits = |net: &Mlp| -> Vec<u32> {
+            let dense = net.to_dense().unwrap();
+            dense
+                .layers()
+                .iter()
+                .flat_map(|l| l.weights.iter().chain(&l.bias).map(|w| w.to_bits()))
+                .collect()
+        };
+        assert_eq!(bits(&v1.encoder), bits(&v2.encoder));
+        assert_eq!(bits(&v1.decoder), bits(&v2.decoder));
+        assert_eq!(bits(&p1.lambda_f), bits(&p2.lambda_f));
+        assert_eq!(bits(p1.t_net.as_ref().unwrap()), bits(p2.t_net.as_ref().unwrap()));
+        assert_eq!(
+            bits(p1.lambda_net.as_ref().unwrap()),
+            bits(p2.lambda_net.as_ref().unwrap())
+        );
+        // The steps moved the weights (so the comparison is not of the
+        // initial ones).
+        let init = Mlp::init(dx + du, 2 * d, &config.encoder, &mut Pcg64::from_seed(11), &device).unwrap();
+        assert_ne!(bits(&v1.encoder), bits(&init));
     }
 }
