@@ -30,10 +30,11 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// The paper protocol's plans, digested without the two fingerprints
-/// (`expert`, `dynamics`: the shipped expert files and the simulated
-/// worlds, which change legitimately with a retrained expert or a physics
-/// change): every job's canonical JSON in plan order, FNV-1a 64.
+/// The paper protocol's plans, digested without the three fingerprints
+/// (`expert`, `dynamics`, `learner`: the shipped expert files, the
+/// simulated worlds and the learners' arithmetic, which change
+/// legitimately with a retrained expert, a physics change or a faster
+/// learner): every job's canonical JSON in plan order, FNV-1a 64.
 fn paper_plan_digest(profile: Profile) -> String {
     let jobs = plan(&PlanOptions::new(profile)).unwrap();
     let mut text = String::new();
@@ -42,6 +43,7 @@ fn paper_plan_digest(profile: Profile) -> String {
         let object = value.as_object_mut().unwrap();
         object.remove("expert");
         object.remove("dynamics");
+        object.remove("learner");
         text.push_str(&canonical_json(&value));
         text.push('\n');
     }
@@ -54,7 +56,7 @@ fn the_paper_protocol_plan_is_unchanged() {
     // paper's jobs as before: every one of the 1,346 job hashes of its full
     // plan is a hash of docs/reproduce-full/results.csv, written by the
     // build before it. The digest covers the jobs, their order and every
-    // field but the two fingerprints.
+    // field but the fingerprints.
     assert_eq!(paper_plan_digest(Profile::Full), "7d002590132f21a1 1346");
     assert_eq!(paper_plan_digest(Profile::Quick), "f3adf6e71da07b4f 110");
     // The paper's jobs carry none of the panel protocol's fields.

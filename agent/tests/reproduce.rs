@@ -75,10 +75,12 @@ fn job_hash_is_stable() {
     // that platform. It changes, legitimately, when a field or a default of
     // Job, EnvSpec or BcConfig changes, when experts/cartpole.json does, or
     // when CartPole's simulated bits do (the dynamics fingerprint: a physics
-    // or injection change, or a maths library that rounds differently); then
-    // every cached job reruns and this value is updated.
+    // or injection change, or a maths library that rounds differently), or
+    // when the learners' arithmetic does (the learner fingerprint: a change
+    // that rounds differently, or matrix kernels that do); then every cached
+    // job reruns and this value is updated.
     let job = Job::learner(Task::CartPole, "bc", method_config(Method::Bc, None), false, 5, 3, 100);
-    assert_eq!(job.hash().unwrap(), "baa4813ce3427fb9");
+    assert_eq!(job.hash().unwrap(), "864f34b6d74980b4");
     // Any change to the job changes the hash; its own clone does not.
     assert_eq!(job.clone().hash().unwrap(), job.hash().unwrap());
     let mut other = job.clone();
@@ -122,6 +124,32 @@ fn job_hash_is_stable() {
             err.contains(named) && err.contains(&simulated) && err.contains("plan the sweep again"),
             "{err}"
         );
+    }
+    // The job names how this build trains networks: a learner job planned
+    // by a build whose arithmetic differs (a forged fingerprint, or none, as
+    // in plans made before the field) is another job, and this build
+    // refuses it. The reference policies train nothing and carry none.
+    let trains = reproduce::learner_fingerprint().unwrap();
+    println!("learner fingerprint {trains}");
+    assert_eq!(job.learner.as_deref(), Some(trains.as_str()));
+    assert_eq!(trains.len(), 16);
+    assert_eq!(reproduce::learner_fingerprint().unwrap(), trains);
+    for forged in [Some("fedcba9876543210".to_string()), None] {
+        let mut other = job.clone();
+        other.learner = forged.clone();
+        assert_ne!(other.hash().unwrap(), job.hash().unwrap());
+        let err = other.validate().unwrap_err().to_string();
+        let named = forged.as_deref().unwrap_or("none");
+        assert!(
+            err.contains(named) && err.contains(&trains) && err.contains("plan the sweep again"),
+            "{err}"
+        );
+    }
+    for policy in [JobPolicy::Random, JobPolicy::Expert] {
+        let reference = Job::reference(Task::CartPole, policy, 10);
+        assert!(reference.learner.is_none());
+        assert!(reference.to_value().unwrap().get("learner").is_none());
+        assert!(reference.validate().is_ok());
     }
     // The plans hash every job differently.
     let jobs = plan(&PlanOptions::new(Profile::Full)).unwrap();

@@ -1,7 +1,7 @@
 //! What a job depends on beyond its configuration, as fingerprints: the
-//! shipped expert file ([`expert_fingerprint`]) and how this build
+//! shipped expert file ([`expert_fingerprint`]), how this build
 //! simulates the job's environments ([`dynamics_fingerprint`] of its
-//! [`EnvSettings`]).
+//! [`EnvSettings`]) and how it trains networks ([`learner_fingerprint`]).
 
 use std::hash::Hasher;
 use std::sync::{Mutex, OnceLock, PoisonError};
@@ -185,4 +185,75 @@ fn fingerprint_rollout(spec: &EnvSpec, h: &mut hash::Fnv1a64) -> Result<(), EnvE
         }
     }
     Ok(())
+}
+
+/// Rows of the synthetic table [`learner_fingerprint`] trains on (two
+/// environments of 32, four dims, two actions).
+const LEARNER_ROWS: usize = 64;
+/// Adam updates of each training run of [`learner_fingerprint`].
+const LEARNER_UPDATES: usize = 20;
+
+/// How this build trains networks, as FNV-1a 64 (16 hex digits): two short
+/// runs on a fixed synthetic table of 64 rows, BC+IRMv1 (the
+/// policy network, its loss, the penalty, Adam) and IBC's phase 1 (the
+/// NF-iVAE's ELBO, the SSM-VR jets and pullback, checkpoint selection),
+/// each of 20 updates, whose weights, latent means and
+/// held-out losses are hashed bit for bit.
+///
+/// A job's configuration names a learner's settings, not the arithmetic
+/// that runs them; this names the arithmetic. A change that rounds
+/// differently (a reordered sum, another way to the same gradient) moves
+/// these bits as it moves every run's, so a sweep does not mix runs of two
+/// builds. Like [`dynamics_fingerprint`] it is a platform's: the matrix
+/// products pick their SIMD kernels by CPU, and a CPU that rounds
+/// differently trains other weights and gets another fingerprint.
+/// Computed once per process.
+pub fn learner_fingerprint() -> Result<String, ReproduceError> {
+    static MEMO: OnceLock<Result<String, String>> = OnceLock::new();
+    MEMO.get_or_init(|| compute_learner_fingerprint().map_err(|e| e.to_string()))
+        .clone()
+        .map_err(|e| ReproduceError::Output(format!("the learner fingerprint failed: {e}")))
+}
+
+fn compute_learner_fingerprint() -> Result<String, crate::data::LearnError> {
+    use crate::methods::bc::{self, BcConfig};
+    use crate::methods::ibc::nfivae::{self, Phase1Config};
+    use crate::progress::Silent;
+
+    let dim = 4;
+    let mut rng = Pcg64::from_seed(0);
+    let obs: Vec<f32> = (0..LEARNER_ROWS * dim).map(|_| rng.standard_normal() as f32).collect();
+    // The action follows dim 0; the environment is the row's half.
+    let actions: Vec<i64> = (0..LEARNER_ROWS).map(|r| i64::from(obs[r * dim] > 0.0)).collect();
+    let envs: Vec<u32> = (0..LEARNER_ROWS).map(|r| (2 * r / LEARNER_ROWS) as u32).collect();
+    let demos = crate::data::Demonstrations::from_parts(dim, 2, obs, actions, envs)?;
+
+    fn write(h: &mut hash::Fnv1a64, values: impl Iterator<Item = f64>) {
+        for v in values {
+            h.write(&v.to_bits().to_le_bytes());
+        }
+    }
+    let mut h = hash::Fnv1a64::new();
+    let bc = BcConfig {
+        updates: LEARNER_UPDATES,
+        batch_size: 16,
+        ..BcConfig::irm()
+    }
+    .into_optional();
+    let fitted = bc::fit(&demos, &bc, &mut bc::Identity, &Silent)?;
+    for net in [&fitted.net.encoder, &fitted.net.head] {
+        for layer in net.layers() {
+            write(&mut h, layer.weights.iter().chain(&layer.bias).map(|&w| f64::from(w)));
+        }
+    }
+    let phase1 = Phase1Config {
+        updates: LEARNER_UPDATES,
+        batch_size: 16,
+        eval_every: LEARNER_UPDATES / 2,
+        ..Phase1Config::default()
+    };
+    let (model, report) = nfivae::train(&demos, &phase1, &Silent)?;
+    write(&mut h, model.means(&demos)?.into_iter());
+    write(&mut h, report.log.iter().map(|p| p.holdout));
+    Ok(format!("{:016x}", h.finish()))
 }

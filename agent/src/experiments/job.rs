@@ -6,7 +6,7 @@ use ibc_envs::Task;
 use serde::{Deserialize, Serialize};
 
 use super::error::ReproduceError;
-use super::fingerprint::{EnvSettings, dynamics_fingerprint, expert_fingerprint};
+use super::fingerprint::{EnvSettings, dynamics_fingerprint, expert_fingerprint, learner_fingerprint};
 use super::hash;
 use crate::methods::MethodConfig;
 
@@ -112,6 +112,13 @@ pub struct Job {
     /// that no configuration field shows) makes new jobs instead of reusing
     /// results of the old one, and refuses jobs planned by the other build.
     pub dynamics: Option<String>,
+    /// [`learner_fingerprint`] of the build that planned a learner job
+    /// (`None`, and absent from the JSON, for the reference policies). Part
+    /// of the hash: a build whose learners round differently makes new jobs
+    /// instead of reusing results of the old one, and refuses jobs planned
+    /// by the other build.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<String>,
 }
 
 impl Job {
@@ -155,6 +162,7 @@ impl Job {
             env,
             study: None,
             expert: expert_fingerprint(task),
+            learner: learner_fingerprint().ok(),
         }
     }
 
@@ -176,6 +184,7 @@ impl Job {
             env,
             study: None,
             expert,
+            learner: None,
         }
     }
 
@@ -255,6 +264,14 @@ impl Job {
             )));
         }
         if let JobPolicy::Learner { plain, .. } = &self.policy {
+            let trains = learner_fingerprint()?;
+            if self.learner.as_deref() != Some(trains.as_str()) {
+                return Err(bad(format!(
+                    "planned by a build whose learners have the fingerprint {}, but this binary's have {trains} \
+                     (other arithmetic; plan the sweep again with this binary)",
+                    self.learner.as_deref().unwrap_or("none"),
+                )));
+            }
             if self.trajectories == 0 || self.trajectories as u64 > DEMO_SEED_STRIDE {
                 return Err(bad(format!("N must be 1..={DEMO_SEED_STRIDE}")));
             }

@@ -8,7 +8,8 @@
 //!   seed, the evaluation episodes, the environment settings, the
 //!   [`expert_fingerprint`] of the expert it depends on and the
 //!   [`dynamics_fingerprint`] of its environments as the build simulates
-//!   them. Its
+//!   them and, for a learner, the [`learner_fingerprint`] of how the build
+//!   trains networks. Its
 //!   [`Job::hash`] is [`hash::content_hash`] of its JSON (FNV-1a 64 of the
 //!   canonical text, 16 hex digits).
 //! - A [`Profile`] is a plan's size: [`Profile::Quick`] (CI-sized, what
@@ -59,7 +60,7 @@ pub mod report;
 mod run;
 
 pub use error::ReproduceError;
-pub use fingerprint::{EnvSettings, FINGERPRINT_STEPS, dynamics_fingerprint, expert_fingerprint};
+pub use fingerprint::{EnvSettings, FINGERPRINT_STEPS, dynamics_fingerprint, expert_fingerprint, learner_fingerprint};
 pub use job::{
     DEMO_SEED_BASE, DEMO_SEED_STRIDE, DISTINCT_DEMO_SEED_BASE, Job, JobPolicy, MAX_SEED, MAX_TRAIN_ENVS, Study,
     demo_seed, distinct_demo_seed,
