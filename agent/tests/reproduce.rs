@@ -543,8 +543,11 @@ fn score_regressions() {
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // -56.85 / 56.22 in training and -260.99 in env 3, far below BC's
-    // -23.86 (on the previous lander -161.27 against 117.03; with an earlier
+    // -64.57 / 64.52 in training and -255.17 in env 3, far below BC's
+    // -23.86 (-56.85 / 56.22 / -260.99 before phase 1's score became a
+    // pullback, which rounds differently and left the CartPole and Acrobot
+    // returns as they were; on the previous lander -161.27 against 117.03;
+    // with an earlier
     // expert's demonstrations IBC was far above BC there, 212.10 against
     // -57.09). The orderings asserted are those two wide gaps.
     assert!(get(cp, "ibc", training) >= 450.0);
