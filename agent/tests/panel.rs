@@ -162,7 +162,20 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         2 * 2 * settings.train_env_counts.len() * settings.seeds.len()
     );
     assert_eq!(count(IBC_PHASES_STUDY), 2 * IBC_PHASES.len() * settings.seeds.len());
-    assert_eq!(count(ENTANGLED_STUDY), count(TRAIN_ENVS_STUDY));
+    // The entangled study: the study over K's series (BC, IBC) and the other
+    // learners of the main series (BC+IRMv1, CCIL), on the same cells.
+    assert_eq!(count(ENTANGLED_STUDY), 2 * count(TRAIN_ENVS_STUDY));
+    for label in ["bc", "bc-irm", "ccil", "ibc"] {
+        let entangled = panel
+            .iter()
+            .filter(|j| j.label.starts_with(&format!("{label}/entangled-")))
+            .count();
+        assert_eq!(
+            entangled,
+            2 * settings.train_env_counts.len() * settings.seeds.len(),
+            "{label}"
+        );
+    }
     assert_eq!(
         panel.iter().filter(|j| j.study.is_some()).count(),
         count(TRAIN_ENVS_STUDY) + count(ENTANGLED_STUDY) + count(IBC_PHASES_STUDY)
@@ -531,6 +544,69 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         jobs.iter()
             .all(|j| j.study.as_ref().is_none_or(|s| s.name != IBC_PHASES_STUDY))
     );
+}
+
+/// The entangled study runs every learner series of the main series, each
+/// schedule of the penalized methods included, with the main series'
+/// configuration: the penalized methods and CCIL face the entangled mode
+/// beside the methods of the study over K.
+#[test]
+fn the_entangled_study_runs_every_learner_of_the_main_series() {
+    use ibc_agent::methods::bc::PenaltySchedule;
+    let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+    options.methods = vec![Method::Bc, Method::BcIrm, Method::Vrex, Method::Ccil, Method::Icp];
+    options.penalty_schedules = vec![PenaltySchedule::Reference, PenaltySchedule::DomainBed];
+    let jobs = plan(&options).unwrap();
+    let settings = Profile::Quick.settings();
+    let main: Vec<&Job> = jobs
+        .iter()
+        .filter(|j| j.study.is_none() && !j.on_plain_task())
+        .collect();
+    let series: BTreeSet<&str> = main.iter().map(|j| j.label.as_str()).collect();
+    assert_eq!(
+        series,
+        [
+            "bc",
+            "bc-irm",
+            "bc-irm-domainbed",
+            "ccil",
+            "icp",
+            "vrex",
+            "vrex-domainbed"
+        ]
+        .into()
+    );
+    for label in &series {
+        let entangled: Vec<&Job> = jobs
+            .iter()
+            .filter(|j| j.study.as_ref().is_some_and(|s| s.name == ENTANGLED_STUDY))
+            .filter(|j| j.label.split('/').next() == Some(label))
+            .collect();
+        assert_eq!(
+            entangled.len(),
+            2 * settings.train_env_counts.len() * settings.seeds.len(),
+            "{label}"
+        );
+        let twin = main.iter().find(|j| j.label == *label).unwrap();
+        for job in entangled {
+            let (
+                JobPolicy::Learner { config, .. },
+                JobPolicy::Learner {
+                    config: main_config, ..
+                },
+            ) = (&job.policy, &twin.policy)
+            else {
+                panic!("{} is a learner", job.describe())
+            };
+            let mut seeded = main_config.clone();
+            seeded.set_seed(job.seed);
+            assert_eq!(config, &seeded, "{}", job.describe());
+            assert_eq!(
+                job.env.family.spurious.entangle,
+                Some(EntangleConfig { seed: job.seed })
+            );
+        }
+    }
 }
 
 /// An entangled study job trains on its twin's episodes in the study over

@@ -388,33 +388,68 @@ pub fn train_envs_study(
     panel: &[u32],
     settings: &ProfileSettings,
 ) -> Result<Vec<Job>, PlanError> {
-    over_train_envs(task, methods, panel, settings, TRAIN_ENVS_STUDY)
+    let series = TRAIN_ENVS_METHODS
+        .into_iter()
+        .filter(|m| methods.contains(m))
+        .map(|m| (m.name().to_string(), method_config(m, settings.updates)));
+    over_train_envs(task, with_encoder_series(series), panel, settings, TRAIN_ENVS_STUDY)
 }
 
-/// The study on the entangled observation (panel protocol): the jobs of
-/// [`train_envs_study`], every one on the entangled mode
-/// ([`EntangleConfig`]), whose one orthogonal matrix mixes the true state
-/// and the spurious dims of every environment alike, so no observation dim
-/// is the true state and a method must recover it (IBC's phase 1) before
-/// any search over dims can help. The matrix's seed is the job's seed, so
-/// the seeds average over mixings rather than ranking the methods by one
-/// draw. Study `entangled`, labels `<method>/entangled-K`,
-/// the same training environments, panel and seeds as the study over K, so
-/// the two compare paired, cell by cell. Other tasks have none.
+/// The study on the entangled observation (panel protocol): every learner
+/// series of the main series ([`main_series`] of `methods` and
+/// `schedules`: the penalized methods and CCIL too), ibc-inv with its two
+/// encoder series as in [`train_envs_study`], trained on each count K of
+/// `settings.train_env_counts` and scored on `panel`, every job on the
+/// entangled mode ([`EntangleConfig`]), whose one orthogonal matrix mixes
+/// the true state and the spurious dims of every environment alike, so no
+/// observation dim is the true state and a method must recover it (IBC's
+/// phase 1) before any search over dims can help. The matrix's seed is the
+/// job's seed, so the seeds average over mixings rather than ranking the
+/// methods by one draw. Study `entangled`, labels `<series>/entangled-K`;
+/// the series of the study over K have the same training environments,
+/// panel and seeds there, so the two compare paired, cell by cell. Other
+/// tasks have none.
 pub fn entangled_study(
     task: Task,
     methods: &[Method],
+    schedules: &[PenaltySchedule],
     panel: &[u32],
     settings: &ProfileSettings,
 ) -> Result<Vec<Job>, PlanError> {
-    over_train_envs(task, methods, panel, settings, ENTANGLED_STUDY)
+    let series = main_series(methods, schedules, settings.updates)
+        .into_iter()
+        .filter(|(_, _, plain)| !plain)
+        .map(|(label, config, _)| (label, config));
+    over_train_envs(task, with_encoder_series(series), panel, settings, ENTANGLED_STUDY)
+}
+
+/// `series` with ibc-inv's two encoder variants after ibc-inv:
+/// [`INVARIANT_ENCODER_SERIES`] and [`LATENT_ENCODER_SERIES`].
+fn with_encoder_series(series: impl Iterator<Item = (String, MethodConfig)>) -> Vec<(String, MethodConfig)> {
+    let mut out = Vec::new();
+    for (name, config) in series {
+        let inv = match &config {
+            MethodConfig::IbcInv(inv) => Some(inv.clone()),
+            _ => None,
+        };
+        out.push((name, config));
+        if let Some(inv) = inv {
+            let mut encoder = inv.clone();
+            encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+            let mut latent = inv;
+            latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
+            out.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
+            out.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
+        }
+    }
+    out
 }
 
 /// The jobs of the studies over K, [`TRAIN_ENVS_STUDY`] or
 /// [`ENTANGLED_STUDY`] (entangled observations).
 fn over_train_envs(
     task: Task,
-    methods: &[Method],
+    series: Vec<(String, MethodConfig)>,
     panel: &[u32],
     settings: &ProfileSettings,
     study: &str,
@@ -424,21 +459,6 @@ fn over_train_envs(
     }
     let entangled = study == ENTANGLED_STUDY;
     let mut jobs = Vec::new();
-    let mut series: Vec<(String, MethodConfig)> = Vec::new();
-    for method in TRAIN_ENVS_METHODS.into_iter().filter(|m| methods.contains(m)) {
-        let config = method_config(method, settings.updates);
-        if let MethodConfig::IbcInv(inv) = &config {
-            let mut encoder = inv.clone();
-            encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-            let mut latent = inv.clone();
-            latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
-            series.push((method.name().to_string(), config.clone()));
-            series.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
-            series.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
-        } else {
-            series.push((method.name().to_string(), config));
-        }
-    }
     for (name, config) in series {
         for &k in &settings.train_env_counts {
             let base = EnvSettings::panel(task, extra_train_envs(panel, k)?, panel.to_vec());
@@ -724,7 +744,13 @@ pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
             None => {}
             Some((unseen, train)) => {
                 jobs.extend(train_envs_study(task, &options.methods, unseen, &settings)?);
-                jobs.extend(entangled_study(task, &options.methods, unseen, &settings)?);
+                jobs.extend(entangled_study(
+                    task,
+                    &options.methods,
+                    &options.penalty_schedules,
+                    unseen,
+                    &settings,
+                )?);
                 let env = EnvSettings::panel(task, train.clone(), unseen.clone());
                 jobs.extend(ibc_phases_study(task, &options.methods, &env, &settings));
             }
