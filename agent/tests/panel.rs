@@ -16,9 +16,10 @@ use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
     DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
-    INVARIANT_ENCODER_SERIES, Job, JobOutcome, JobPolicy, JobRecord, LATENT_ENCODER_SERIES, MAX_TRAIN_ENVS, PlanError,
-    PlanOptions, Profile, Protocol, SweepOptions, TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs,
-    job_demonstrations, method_config, plan, run_sweep,
+    INVARIANT_ENCODER_SERIES, Job, JobOutcome, JobPolicy, JobRecord, LATENT_ENCODER_SERIES,
+    LUNAR_LANDER_PHASES_TRAJECTORIES, MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions,
+    TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, job_demonstrations, method_config, plan,
+    run_sweep,
 };
 use ibc_agent::methods::MethodConfig;
 use ibc_agent::methods::ibc::{Discovery, EncoderInputs};
@@ -90,9 +91,14 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
                 assert!(job.validate().is_ok());
             }
             (JobPolicy::Learner { .. }, Some(study)) if study.name == IBC_PHASES_STUDY => {
-                assert!(matches!(job.task, Task::CartPole | Task::Acrobot));
                 assert_eq!(job.env, EnvSettings::panel(job.task, vec![0, 1], default_panel.clone()));
-                assert_eq!(job.trajectories, settings.ablation_trajectories);
+                // LunarLander at an N of the main series where BC on the
+                // plain task is near the expert.
+                let n = match job.task {
+                    Task::LunarLander => LUNAR_LANDER_PHASES_TRAJECTORIES,
+                    _ => settings.ablation_trajectories,
+                };
+                assert_eq!(job.trajectories, n);
                 let (_, label) = IBC_PHASES.iter().find(|(v, _)| *v == study.value).unwrap();
                 assert_eq!(job.label, *label);
                 let JobPolicy::Learner {
@@ -150,7 +156,7 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         }
     }
     // The studies: BC and IBC, every count, every seed, CartPole and
-    // Acrobot; IBC's four phase variants, every seed, the same two tasks.
+    // Acrobot; IBC's four phase variants, every seed, every task.
     let count = |name: &str| {
         panel
             .iter()
@@ -161,7 +167,7 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         count(TRAIN_ENVS_STUDY),
         2 * 2 * settings.train_env_counts.len() * settings.seeds.len()
     );
-    assert_eq!(count(IBC_PHASES_STUDY), 2 * IBC_PHASES.len() * settings.seeds.len());
+    assert_eq!(count(IBC_PHASES_STUDY), 3 * IBC_PHASES.len() * settings.seeds.len());
     // The entangled study: the study over K's series (BC, IBC) and the other
     // learners of the main series (BC+IRMv1, CCIL), on the same cells.
     assert_eq!(count(ENTANGLED_STUDY), 2 * count(TRAIN_ENVS_STUDY));
@@ -197,16 +203,21 @@ fn the_panel_plan_scores_every_learner_on_the_whole_panel() {
         .find(|j| j.label == "bc/train-envs-2" && j.task == Task::CartPole && j.seed == 0);
     assert_eq!(k2.unwrap().run_hash().unwrap(), main.run_hash().unwrap());
     // The phases study's IBC is the main series' IBC at that N.
-    let ibc = |label: &str| {
-        panel
-            .iter()
-            .find(|j| j.task == Task::Acrobot && j.label == label && j.trajectories == 5 && j.seed == 1)
-            .unwrap()
-            .run_hash()
-            .unwrap()
-    };
-    assert_eq!(ibc("ibc/phases-ibc"), ibc("ibc"));
-    assert_ne!(ibc("ibc/oracle-parents"), ibc("ibc"));
+    for (task, n) in [
+        (Task::Acrobot, 5),
+        (Task::LunarLander, LUNAR_LANDER_PHASES_TRAJECTORIES),
+    ] {
+        let ibc = |label: &str| {
+            panel
+                .iter()
+                .find(|j| j.task == task && j.label == label && j.trajectories == n && j.seed == 1)
+                .unwrap()
+                .run_hash()
+                .unwrap()
+        };
+        assert_eq!(ibc("ibc/phases-ibc"), ibc("ibc"));
+        assert_ne!(ibc("ibc/oracle-parents"), ibc("ibc"));
+    }
 }
 
 #[test]

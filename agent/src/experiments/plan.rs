@@ -515,6 +515,13 @@ pub const TRAIN_ENVS_METHODS: [Method; 4] = [Method::Bc, Method::Ibc, Method::Ic
 /// The name of the study of IBC phase by phase.
 pub const IBC_PHASES_STUDY: &str = "ibc-phases";
 
+/// Trajectories per environment of the study of IBC phase by phase on
+/// LunarLander: an N of both profiles' main series (so the study's IBC
+/// itself is the main series' run) at which the ceiling, BC on the plain
+/// task, is near the expert (0.98 normalized in the quick panel plan; at
+/// N = 5 the ceiling itself would be low).
+pub const LUNAR_LANDER_PHASES_TRAJECTORIES: usize = 16;
+
 /// The variants of the study of IBC phase by phase: `(value, label)`,
 /// value 0 IBC itself.
 pub const IBC_PHASES: [(f64, &str); 4] = [
@@ -535,12 +542,18 @@ pub const IBC_PHASES: [(f64, &str); 4] = [
 /// the true state, is the oracle line `bc-plain`: the true state dims of an
 /// injected environment are the plain task's observation, so a policy on
 /// them scores in every panel environment what it scores on the plain
-/// task. CartPole and Acrobot, at `settings.ablation_trajectories`
-/// trajectories per environment, every seed; only when `methods` has IBC.
+/// task. Every task: CartPole and Acrobot at
+/// `settings.ablation_trajectories` trajectories per environment,
+/// LunarLander at [`LUNAR_LANDER_PHASES_TRAJECTORIES`]; every seed; only
+/// when `methods` has IBC.
 pub fn ibc_phases_study(task: Task, methods: &[Method], env: &EnvSettings, settings: &ProfileSettings) -> Vec<Job> {
-    if !matches!(task, Task::CartPole | Task::Acrobot) || !methods.contains(&Method::Ibc) {
+    if !methods.contains(&Method::Ibc) {
         return Vec::new();
     }
+    let trajectories = match task {
+        Task::LunarLander => LUNAR_LANDER_PHASES_TRAJECTORIES,
+        _ => settings.ablation_trajectories,
+    };
     let MethodConfig::Ibc(base) = method_config(Method::Ibc, settings.updates) else {
         return Vec::new();
     };
@@ -559,7 +572,7 @@ pub fn ibc_phases_study(task: Task, methods: &[Method], env: &EnvSettings, setti
                 label,
                 MethodConfig::Ibc(Box::new(config.clone())),
                 false,
-                settings.ablation_trajectories,
+                trajectories,
                 seed,
                 settings.panel_episodes,
             );
