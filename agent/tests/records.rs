@@ -34,13 +34,15 @@ fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
     for entry in std::fs::read_dir(records_dir()).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        let hash = name.strip_suffix(".json").unwrap_or_else(|| panic!("{name}: not a job record"));
+        let hash = name
+            .strip_suffix(".json")
+            .unwrap_or_else(|| panic!("{name}: not a job record"));
         let text = std::fs::read_to_string(&path).unwrap();
         let record: JobRecord = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(record.hash, hash, "{name}: the file is named after its job's hash");
-        let job = planned
-            .get(hash)
-            .unwrap_or_else(|| panic!("{name}: not a job of this build's full panel plan (stale: re-measure or remove it)"));
+        let job = planned.get(hash).unwrap_or_else(|| {
+            panic!("{name}: not a job of this build's full panel plan (stale: re-measure or remove it)")
+        });
         assert_eq!(&record.job, *job, "{name}: the record's job is the plan's");
         // Every environment the job scores, each with its episodes.
         let envs = &job.env;
