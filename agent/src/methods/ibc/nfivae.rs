@@ -379,11 +379,18 @@ fn neg_elbo(
     ((neg_log_lik + log_q - log_p).mean().reshape([1]), mse)
 }
 
+/// The encoder's `z = mu + exp(logvar / 2) eps` of `batch`, with its
+/// `logvar`.
+fn reparameterized(vae: &Vae, batch: &Batch) -> (Tensor<2>, Tensor<2>) {
+    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
+    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
+    (z, logvar)
+}
+
 /// The loss terms: `elbo_prior` is the prior the ELBO sees (a frozen copy
 /// for the NF-iVAE), `ssm_prior` the one SSM-VR trains.
 fn terms(vae: &Vae, elbo_prior: &Prior, ssm_prior: &Prior, batch: &Batch, variance: f64) -> Terms {
-    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
-    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
+    let (z, logvar) = reparameterized(vae, batch);
     let ssm = match ssm_prior.kind() {
         PriorKind::NonFactorized => ssm_prior.ssm_vr(z.clone().detach(), batch.u.clone(), batch.projections.clone()),
         PriorKind::Factorized => Tensor::zeros([1], &z.device()),
@@ -723,8 +730,7 @@ fn nonfactorized_step(
     learning_rate: f64,
 ) -> (Vae, Prior, Losses) {
     let frozen = prior.clone().no_grad();
-    let (mu, logvar) = vae.encode(batch.x.clone(), batch.u.clone());
-    let z = mu + logvar.clone().mul_scalar(0.5).exp() * batch.eps.clone();
+    let (z, logvar) = reparameterized(&vae, batch);
     let z_fixed = z.clone().detach();
     let ((vae, elbo, mse), (prior, ssm)) = rayon::join(
         || {
