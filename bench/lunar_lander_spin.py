@@ -8,7 +8,10 @@ from ``numpy.random.default_rng(i).integers(4)``; both implementations see
 the same actions (and ``cargo test -p ibc-envs --test lunar_lander --
 --ignored fidelity_survey --nocapture`` draws the same ones in Rust, where
 our mechanical energy is readable). Counts: episodes with an observation
-outside ``observation_space``, steps with ``|angle| > 2 pi``, how episodes
+outside ``observation_space``, steps with ``|angle| > 2 pi``, steps in
+which the lander spins faster than ``SPIN`` rad/s and the episode goes on
+(read from the observation's angular velocity, ``20 w / FPS``) and the
+longest run of them, how episodes
 end (at rest +100, crash or off screen -100, the 1000-step time limit), and
 on Box2D the largest one-step gain of mechanical energy (the three bodies'
 kinetic energy plus their potential energy in gravity). gymnasium's
@@ -28,6 +31,9 @@ from gymnasium.envs.box2d.lunar_lander import heuristic
 import ibc_gym  # noqa: F401  (registers the ids)
 
 IDS = ("LunarLander-v3", "ibc_gym/LunarLander-v3")
+# Angular speed (rad/s) above which a lander that has not crashed counts as
+# spinning: a full turn in about 20 steps, which only a hard impact gives.
+SPIN = 6.0
 
 
 def make(env_id: str):
@@ -60,10 +66,11 @@ def random_episodes(env_id: str, episodes: int) -> dict:
     env = make(env_id)
     space = env.observation_space
     lengths, steps_past, out_eps, ends, gain = [], 0, [], [], None
+    spinning, longest_spin = 0, 0
     for seed in range(episodes):
         env.reset(seed=seed)
         rng = np.random.default_rng(seed)
-        t, out, before = 0, False, box2d_energy(env)
+        t, out, before, run = 0, False, box2d_energy(env), 0
         while True:
             obs, reward, terminated, _, _ = env.step(int(rng.integers(4)))
             t += 1
@@ -73,6 +80,12 @@ def random_episodes(env_id: str, episodes: int) -> dict:
             before = after
             out |= not space.contains(obs)
             steps_past += int(abs(obs[4]) > 2 * np.pi)
+            if abs(obs[5]) * 50.0 / 20.0 > SPIN and not terminated:
+                spinning += 1
+                run += 1
+                longest_spin = max(longest_spin, run)
+            else:
+                run = 0
             if terminated or t >= 1000:
                 break
         lengths.append(t)
@@ -86,6 +99,8 @@ def random_episodes(env_id: str, episodes: int) -> dict:
         "episodes out of space": len(out_eps),
         "seeds out of space": out_eps,
         "rest/crash/timeout": [ends.count(k) for k in ("rest", "crash", "timeout")],
+        "steps spinning": spinning,
+        "longest spin": longest_spin,
         "largest one-step energy gain (J)": gain,
     }
 
@@ -155,6 +170,10 @@ def main() -> None:
             ("no-op crash step (seeds 0-9)", lambda r: ", ".join(map(str, r["noop"]))),
             (f"random: episodes out of observation_space (of {args.episodes})", lambda r: str(r["random"]["episodes out of space"])),
             ("random: steps with abs(angle) > 2 pi", lambda r: f"{r['random']['steps past 2 pi']} of {r['random']['steps']:,}"),
+            (
+                f"random: steps spinning > {SPIN:g} rad/s before the end (longest run)",
+                lambda r: f"{r['random']['steps spinning']:,} ({r['random']['longest spin']})",
+            ),
             ("random: mean length", lambda r: f"{r['random']['mean length']:.1f}"),
             ("random: rest / crash / timeout", lambda r: " / ".join(map(str, r["random"]["rest/crash/timeout"]))),
             (
