@@ -11,6 +11,7 @@ import _thread
 import json
 import pickle
 import subprocess
+import signal
 import threading
 import time
 from pathlib import Path
@@ -324,6 +325,10 @@ def test_ctrl_c_stops_training_cleanly_and_the_gil_is_free_meanwhile(tmp_path):
             ticks.append(1)
             time.sleep(0.001)
 
+    # A process started in the background without job control inherits
+    # SIGINT ignored, and then interrupt_main does nothing: install Python's
+    # own handler so Ctrl-C is what it is in a terminal.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     counter = threading.Thread(target=count)
     counter.start()
     timer = threading.Timer(1.0, _thread.interrupt_main)
@@ -336,6 +341,7 @@ def test_ctrl_c_stops_training_cleanly_and_the_gil_is_free_meanwhile(tmp_path):
         stop.set()
         counter.join()
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - start < 30
     assert not out.exists()
     # Another Python thread ran while the learner trained.
