@@ -34,6 +34,8 @@ IDS = ("LunarLander-v3", "ibc_gym/LunarLander-v3")
 # Angular speed (rad/s) above which a lander that has not crashed counts as
 # spinning: a full turn in about 20 steps, which only a hard impact gives.
 SPIN = 6.0
+# The observation's angular velocity is gymnasium's `20 w / FPS` (FPS 50).
+OBS_TO_ANGULAR_SPEED = 50.0 / 20.0
 
 
 def make(env_id: str):
@@ -80,7 +82,7 @@ def random_episodes(env_id: str, episodes: int) -> dict:
             before = after
             out |= not space.contains(obs)
             steps_past += int(abs(obs[4]) > 2 * np.pi)
-            if abs(obs[5]) * 50.0 / 20.0 > SPIN and not terminated:
+            if abs(obs[5]) * OBS_TO_ANGULAR_SPEED > SPIN and not terminated:
                 spinning += 1
                 run += 1
                 longest_spin = max(longest_spin, run)

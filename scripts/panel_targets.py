@@ -30,7 +30,12 @@ TRUE_DIMS = {"CartPole-v1": set(range(4)), "Acrobot-v1": set(range(6)), "LunarLa
 
 
 def load(folder: str) -> list[dict]:
-    return [json.load(open(os.path.join(folder, f))) for f in sorted(os.listdir(folder)) if f.endswith(".json")]
+    records = []
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".json"):
+            with open(os.path.join(folder, name)) as f:
+                records.append(json.load(f))
+    return records
 
 
 def references(records: list[dict]) -> dict:
