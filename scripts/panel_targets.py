@@ -58,9 +58,15 @@ def cells(records: list[dict], methods: list[str], tasks: list[str]) -> dict:
         if j["label"] not in methods or j["task"] not in tasks:
             continue
         scores = r["outcome"]["scores"]
-        unseen = [s["mean"] for s in scores if s["role"] == "unseen"]
-        training = [s["mean"] for s in scores if s["role"] == "training"]
-        env3 = next(s["mean"] for s in scores if s["env_index"] == 3)
+        if any(s["role"] == "plain" for s in scores):
+            # BC on the plain task (the ceiling) has one environment, the
+            # true state alone: its return stands in every column.
+            unseen = training = [s["mean"] for s in scores]
+            env3 = unseen[0]
+        else:
+            unseen = [s["mean"] for s in scores if s["role"] == "unseen"]
+            training = [s["mean"] for s in scores if s["role"] == "training"]
+            env3 = next(s["mean"] for s in scores if s["env_index"] == 3)
         dims = r["outcome"].get("train", {}).get("dims")
         only_true = None if dims is None else set(dims) <= TRUE_DIMS[j["task"]]
         out[(j["task"], j["trajectories"], j["label"])].append(
