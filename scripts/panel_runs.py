@@ -20,7 +20,7 @@ from __future__ import annotations
 import statistics as st
 import sys
 
-from panel_targets import load, references
+from panel_targets import load, normalizer, references, returns
 
 
 def fmt_list(xs) -> str:
@@ -39,9 +39,7 @@ def main() -> None:
         j = r["job"]
         if j["label"] not in labels or j["task"] not in tasks:
             continue
-        scores = r["outcome"]["scores"]
-        unseen = [s["mean"] for s in scores if s["role"] == "unseen"]
-        training = [s["mean"] for s in scores if s["role"] == "training"]
+        training, unseen = returns(r)
         rows.append((tasks.index(j["task"]), labels.index(j["label"]), j["trajectories"], j["seed"], j, r, training, unseen))
     print(
         "| task | label | N | seed | training envs | panel mean | worst env | normalized mean | normalized worst "
@@ -49,11 +47,7 @@ def main() -> None:
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---|---|")
     for _, _, n, seed, j, r, training, unseen in sorted(rows, key=lambda x: x[:4]):
-        expert, random = ref[(j["task"], "expert")], ref[(j["task"], "random")]
-
-        def norm(x: float) -> float:
-            return (x - random) / (expert - random)
-
+        norm = normalizer(ref, j["task"])
         t = r["outcome"].get("train") or {}
         mcc = t.get("mcc")
         precision = t.get("parent_precision")

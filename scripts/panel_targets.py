@@ -48,6 +48,26 @@ def references(records: list[dict]) -> dict:
     return out
 
 
+def returns(record: dict) -> tuple[list[float], list[float]]:
+    """A record's mean returns in its training environments and in its panel.
+    BC on the plain task (the ceiling) has one environment, the true state
+    alone: its return stands for both."""
+    scores = record["outcome"]["scores"]
+    if any(s["role"] == "plain" for s in scores):
+        plain = [s["mean"] for s in scores]
+        return plain, plain
+    training = [s["mean"] for s in scores if s["role"] == "training"]
+    unseen = [s["mean"] for s in scores if s["role"] == "unseen"]
+    return training, unseen
+
+
+def normalizer(ref: dict, task: str):
+    """The normalized score of a return of `task`: 0 at the random
+    reference job's return, 1 at the expert's."""
+    expert, random = ref[(task, "expert")], ref[(task, "random")]
+    return lambda x: (x - random) / (expert - random)
+
+
 def cells(records: list[dict], methods: list[str], tasks: list[str]) -> dict:
     """(task, N, method) -> one row per seed: training mean, panel mean, worst, env 3, true dims only."""
     out = collections.defaultdict(list)
@@ -57,16 +77,8 @@ def cells(records: list[dict], methods: list[str], tasks: list[str]) -> dict:
             continue
         if j["label"] not in methods or j["task"] not in tasks:
             continue
-        scores = r["outcome"]["scores"]
-        if any(s["role"] == "plain" for s in scores):
-            # BC on the plain task (the ceiling) has one environment, the
-            # true state alone: its return stands in every column.
-            unseen = training = [s["mean"] for s in scores]
-            env3 = unseen[0]
-        else:
-            unseen = [s["mean"] for s in scores if s["role"] == "unseen"]
-            training = [s["mean"] for s in scores if s["role"] == "training"]
-            env3 = next(s["mean"] for s in scores if s["env_index"] == 3)
+        training, unseen = returns(r)
+        env3 = next((s["mean"] for s in r["outcome"]["scores"] if s["env_index"] == 3), unseen[0])
         dims = r["outcome"].get("train", {}).get("dims")
         only_true = None if dims is None else set(dims) <= TRUE_DIMS[j["task"]]
         out[(j["task"], j["trajectories"], j["label"])].append(
@@ -91,11 +103,7 @@ def main() -> None:
     )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for task in tasks:
-        expert, random = ref[(task, "expert")], ref[(task, "random")]
-
-        def norm(x: float) -> float:
-            return (x - random) / (expert - random)
-
+        norm = normalizer(ref, task)
         for n in sorted({k[1] for k in table if k[0] == task}):
             for m in methods:
                 rows = table.get((task, n, m))

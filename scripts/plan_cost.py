@@ -24,9 +24,10 @@ from __future__ import annotations
 
 import collections
 import json
-import os
 import statistics as st
 import sys
+
+from panel_targets import load
 
 # A method without records of its own borrows the time of the one whose
 # training loop it runs (the same network, updates and selection grid).
@@ -44,16 +45,12 @@ def method(label: str) -> str:
     return label.split("/")[0]
 
 
-def seconds(folder: str) -> tuple[dict, dict]:
+def seconds(records: list[dict]) -> tuple[dict, dict]:
     """(task, method) -> train + evaluate seconds of each learner record,
     and the same seconds by job hash."""
     out = collections.defaultdict(list)
     by_hash = {}
-    for name in sorted(os.listdir(folder)):
-        if not name.endswith(".json"):
-            continue
-        with open(os.path.join(folder, name)) as f:
-            r = json.load(f)
+    for r in records:
         j = r["job"]
         if j["policy"]["kind"] != "learner":
             continue
@@ -65,19 +62,17 @@ def seconds(folder: str) -> tuple[dict, dict]:
 
 
 def estimate(times: dict, task: str, m: str) -> tuple[float | None, str]:
-    """The median seconds of (task, m), and where it came from."""
-    if times.get((task, m)):
-        return st.median(times[(task, m)]), ""
-    same = [s for (t, mm), v in times.items() if mm == m for s in v]
-    if same:
-        return st.median(same), f"borrowed: {m}, other tasks"
-    other = SIMILAR.get(m)
-    if other and times.get((task, other)):
-        return st.median(times[(task, other)]), f"borrowed: {other}"
-    if other:
-        alike = [s for (t, mm), v in times.items() if mm == other for s in v]
-        if alike:
-            return st.median(alike), f"borrowed: {other}, other tasks"
+    """The median seconds of (task, m), and where it came from: its own
+    records, the same method's on other tasks, or those of the method it
+    is like (`SIMILAR`), on this task or on others."""
+    for source in (m, SIMILAR.get(m)):
+        if source is None:
+            continue
+        if times.get((task, source)):
+            return st.median(times[(task, source)]), "" if source == m else f"borrowed: {source}"
+        pooled = [s for (_, mm), v in times.items() if mm == source for s in v]
+        if pooled:
+            return st.median(pooled), f"borrowed: {source}, other tasks"
     return None, "no estimate"
 
 
@@ -85,7 +80,7 @@ def main() -> None:
     if len(sys.argv) != 3:
         sys.exit("usage: plan_cost.py PLAN.jsonl JOBS_DIR")
     plan_path, folder = sys.argv[1], sys.argv[2]
-    done = {n[: -len(".json")] for n in os.listdir(folder) if n.endswith(".json")}
+    times, by_hash = seconds(load(folder))
     # Jobs that share a run (the same training and evaluation under two
     # labels) cost one run; the run is done when any of its jobs is.
     runs = collections.defaultdict(list)
@@ -104,13 +99,12 @@ def main() -> None:
     for run, hashes in runs.items():
         key = keys[run]
         jobs[key] += 1
-        finished = [h for h in hashes if h in done]
+        finished = [h for h in hashes if h in by_hash]
         if finished:
             done_hashes.append(finished[0])
         else:
             left[key] += 1
-    times, by_hash = seconds(folder)
-    spent = sum(by_hash.get(h, 0.0) for h in done_hashes) / 3600.0
+    spent = sum(by_hash[h] for h in done_hashes) / 3600.0
     print("| task | method | runs | done | left | median s per job | CPU-hours left | note |")
     print("|---|---|---:|---:|---:|---:|---:|---|")
     total, unknown = 0.0, 0
