@@ -748,6 +748,18 @@ fn jobs_that_compute_the_same_run_share_it() {
     let ran = run_sweep(std::slice::from_ref(&variant), &options(&alone, 2)).unwrap();
     assert_eq!(ran.executed, std::slice::from_ref(&hv));
     assert_eq!(ran.records[0].outcome.scores, m.outcome.scores);
+    // The main job planned alone into that folder (another plan's part,
+    // or `--job`) finds the variant's file there and takes its outcome.
+    let part = ibc_agent::experiments::cached_part(std::slice::from_ref(&main), &alone).unwrap();
+    assert_eq!((part.records.len(), part.shared, part.missing.len()), (1, 1, 0));
+    assert_eq!(part.records[0].outcome.same_run_as.as_deref(), Some(hv.as_str()));
+    let twin = run_sweep(std::slice::from_ref(&main), &options(&alone, 1)).unwrap();
+    assert!(twin.executed.is_empty(), "the twin in the folder ran again");
+    assert_eq!(twin.shared, std::slice::from_ref(&hm));
+    assert_eq!(twin.records[0].job, main);
+    assert_eq!(twin.records[0].outcome.same_run_as.as_deref(), Some(hv.as_str()));
+    assert_eq!(twin.records[0].outcome.scores, m.outcome.scores);
+    assert!(cache::load(&alone, &hm).unwrap().is_some_and(|r| r.is_ok()));
 
     // The main job's file lost: it is restored from the variant's copy, as
     // its own run (no same_run_as pointing at itself).

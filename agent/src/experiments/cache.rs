@@ -19,6 +19,7 @@
 //! looked up by; anything else is a [`CacheFault`] and the job runs again
 //! (the sweep reports why).
 
+use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -147,6 +148,57 @@ pub fn parse(text: &str, hash: &str) -> Result<JobRecord, CacheFault> {
         job: file.job,
         outcome: file.outcome,
     })
+}
+
+/// The usable records under `out` of jobs outside `planned` whose
+/// [`Job::run_hash`] is one of `wanted`, by run hash (the smallest job hash
+/// of each). A job run on its own (`ibc reproduce --job`) or a plan's part
+/// finds its twin from another part this way. Files that cannot be used are
+/// skipped: they belong to no job being looked up.
+pub fn twins(
+    out: &Path,
+    planned: &HashSet<&str>,
+    wanted: &HashSet<String>,
+) -> Result<BTreeMap<String, JobRecord>, ReproduceError> {
+    let mut found = BTreeMap::new();
+    if wanted.is_empty() {
+        return Ok(found);
+    }
+    let dir = out.join("jobs");
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(found),
+        Err(source) => return Err(ReproduceError::Io { path: dir, source }),
+    };
+    let mut hashes = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|source| ReproduceError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        let name = entry.file_name();
+        let Some(hash) = name.to_str().and_then(|n| n.strip_suffix(".json")) else {
+            continue;
+        };
+        if !planned.contains(hash) {
+            hashes.push(hash.to_string());
+        }
+    }
+    // Sorted, so that which twin stands for a run does not depend on the
+    // directory's order.
+    hashes.sort();
+    for hash in hashes {
+        let Some(Ok(record)) = load(out, &hash)? else {
+            continue;
+        };
+        let Ok(run) = record.job.run_hash() else {
+            continue;
+        };
+        if wanted.contains(&run) {
+            found.entry(run).or_insert(record);
+        }
+    }
+    Ok(found)
 }
 
 /// Writes `record`'s job file atomically.

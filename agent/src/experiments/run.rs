@@ -45,7 +45,8 @@ pub struct SweepReport {
     /// How many jobs came from the cache.
     pub cached: usize,
     /// Hashes of the jobs that took the outcome of another job with the
-    /// same [`Job::run_hash`] (cached or run now) instead of running.
+    /// same [`Job::run_hash`] (cached, in the plan or not, or run now)
+    /// instead of running.
     pub shared: Vec<String>,
     /// Jobs whose cache file could not be used, with the reason; they ran
     /// again.
@@ -354,6 +355,17 @@ pub fn cached_part(jobs: &[Job], out: &Path) -> Result<CachedPart, ReproduceErro
             None => {}
         }
     }
+    let missing: Vec<(String, &Job)> = planned
+        .iter()
+        .filter(|(hash, _)| !found.contains_key(hash))
+        .map(|(hash, job)| (hash.clone(), *job))
+        .collect();
+    for (run, record) in unplanned_twins(&planned, &missing, out)? {
+        if let std::collections::btree_map::Entry::Vacant(slot) = runs.entry(run) {
+            slot.insert(record.hash.clone());
+            found.insert(record.hash.clone(), Ok(record));
+        }
+    }
     let mut part = CachedPart {
         records: Vec::new(),
         shared: 0,
@@ -379,8 +391,9 @@ pub fn cached_part(jobs: &[Job], out: &Path) -> Result<CachedPart, ReproduceErro
 /// Runs every job of `jobs` that has no usable cache file under
 /// `options.out`, in parallel, writing each job file as soon as its job
 /// finishes (so an interrupted sweep resumes where it stopped). A job with
-/// the [`Job::run_hash`] of another takes that one's outcome (marked
-/// [`JobOutcome::same_run_as`]) instead of running. Returns
+/// the [`Job::run_hash`] of another (in the plan, or cached under
+/// `options.out` from another plan or `--job`) takes that one's outcome
+/// (marked [`JobOutcome::same_run_as`]) instead of running. Returns
 /// every job's record; when jobs fail, the others are still cached and the
 /// error lists the failures.
 pub fn run_sweep(jobs: &[Job], options: &SweepOptions) -> Result<SweepReport, ReproduceError> {
@@ -403,6 +416,11 @@ pub fn run_sweep_with_progress(
         reruns,
     } = look_up(&planned, &options.out)?;
     let cached = done.len();
+    // Twins outside the plan stand for runs too; `records` keeps only the
+    // plan's jobs.
+    for (_, record) in unplanned_twins(&planned, &pending, &options.out)? {
+        done.entry(record.hash.clone()).or_insert(record);
+    }
     let (pending, copies) = share_runs(&done, pending)?;
     let requests = demo_requests(&pending)?;
 
@@ -480,6 +498,21 @@ fn look_up<'a>(planned: &[(String, &'a Job)], out: &Path) -> Result<Lookup<'a>, 
         }
     }
     Ok(lookup)
+}
+
+/// The cached records outside the plan that compute what a job of
+/// `pending` computes (same run hash), by run hash.
+fn unplanned_twins(
+    planned: &[(String, &Job)],
+    pending: &[(String, &Job)],
+    out: &Path,
+) -> Result<BTreeMap<String, JobRecord>, ReproduceError> {
+    let hashes: HashSet<&str> = planned.iter().map(|(hash, _)| hash.as_str()).collect();
+    let wanted = pending
+        .iter()
+        .map(|(_, job)| job.run_hash())
+        .collect::<Result<HashSet<_>, _>>()?;
+    cache::twins(out, &hashes, &wanted)
 }
 
 /// A job with its hash.
