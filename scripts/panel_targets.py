@@ -2,7 +2,8 @@
 
 Reads the job records of a sweep's cache (``jobs/HASH.json``, e.g.
 ``docs/panel-full/jobs``) and prints, for the main series (no study) of the
-given methods and tasks, one markdown row per (task, N, method): the runs,
+given methods and tasks (or a study's series, by its label, such as
+``icp/train-envs-5``), one markdown row per (task, N, method): the runs,
 the mean over seeds of the training environments' mean, the panel mean, the
 worst panel environment and env 3 (each mean ± std over seeds, the numbers
 of ``ibc reproduce``'s summary.md), the normalized panel mean and worst
@@ -13,6 +14,7 @@ the runs whose chosen dims are all true-state dims.
 
     python3 scripts/panel_targets.py docs/panel-full/jobs bc,icp
     python3 scripts/panel_targets.py docs/panel-full/jobs bc,icp CartPole-v1
+    python3 scripts/panel_targets.py docs/panel-full/jobs icp,icp/train-envs-5
 
 Nothing here reads anything but the records; no evaluation environment is
 touched.
@@ -73,7 +75,9 @@ def cells(records: list[dict], methods: list[str], tasks: list[str]) -> dict:
     out = collections.defaultdict(list)
     for r in records:
         j = r["job"]
-        if j["study"] is not None or j["policy"]["kind"] != "learner":
+        # A study's runs carry their own labels (``bc/train-envs-5``), so
+        # naming the label is what selects them.
+        if j["policy"]["kind"] != "learner":
             continue
         if j["label"] not in methods or j["task"] not in tasks:
             continue
