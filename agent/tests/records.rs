@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use ibc_agent::experiments::{EnvRole, JobRecord, PlanOptions, Profile, Protocol, plan};
+use ibc_agent::experiments::{EnvRole, Job, JobRecord, PlanOptions, Profile, Protocol, plan};
 use ibc_agent::methods::bc::PenaltySchedule;
 use ibc_agent::policy::Method;
 
@@ -21,17 +21,21 @@ fn records_dir() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/panel-full/jobs")
 }
 
-#[test]
-fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
+/// The full panel plan with every method and penalty schedule, by hash.
+fn full_plan() -> BTreeMap<String, Job> {
     let mut options = PlanOptions::with_protocol(Profile::Full, Protocol::Panel);
     options.methods = Method::EVERY.to_vec();
     options.penalty_schedules = vec![PenaltySchedule::Reference, PenaltySchedule::DomainBed];
     let jobs = plan(&options).unwrap();
-    let planned: BTreeMap<String, _> = jobs.iter().map(|job| (job.hash().unwrap(), job)).collect();
+    let planned: BTreeMap<String, Job> = jobs.iter().map(|job| (job.hash().unwrap(), job.clone())).collect();
     assert_eq!(planned.len(), jobs.len(), "the plan's job hashes are distinct");
+    planned
+}
 
-    let mut checked = 0;
-    for entry in std::fs::read_dir(records_dir()).unwrap() {
+/// Every record in `dir`, with its file name, each named after its job's hash.
+fn records(dir: &Path) -> Vec<(String, JobRecord)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
         let hash = name
@@ -40,28 +44,84 @@ fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
         let text = std::fs::read_to_string(&path).unwrap();
         let record: JobRecord = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(record.hash, hash, "{name}: the file is named after its job's hash");
-        let job = planned.get(hash).unwrap_or_else(|| {
+        assert_eq!(record.job.hash().unwrap(), hash, "{name}: the job hashes to its name");
+        out.push((name, record));
+    }
+    out
+}
+
+/// Every environment the record's job scores, each with its episodes.
+fn check_scores(name: &str, record: &JobRecord) {
+    let job = &record.job;
+    let envs = &job.env;
+    let roles = |role: EnvRole| record.outcome.scores.iter().filter(move |s| s.role == role);
+    let training: Vec<u32> = roles(EnvRole::Training).filter_map(|s| s.env_index).collect();
+    let unseen: Vec<u32> = roles(EnvRole::Unseen).filter_map(|s| s.env_index).collect();
+    if job.on_plain_task() {
+        assert_eq!(roles(EnvRole::Plain).count(), 1, "{name}");
+    } else {
+        assert_eq!(training, envs.train_envs, "{name}");
+        assert_eq!(unseen, envs.unseen_envs, "{name}");
+    }
+    for score in &record.outcome.scores {
+        assert_eq!(score.returns.len(), job.eval_episodes, "{name}: {:?}", score.env_index);
+        let mean = score.returns.iter().sum::<f64>() / score.returns.len() as f64;
+        assert!((mean - score.mean).abs() <= 1e-9 * mean.abs().max(1.0), "{name}");
+    }
+}
+
+#[test]
+fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
+    let planned = full_plan();
+    let mut checked = 0;
+    for (name, record) in records(&records_dir()) {
+        let job = planned.get(&record.hash).unwrap_or_else(|| {
             panic!("{name}: not a job of this build's full panel plan (stale: re-measure or remove it)")
         });
-        assert_eq!(&record.job, *job, "{name}: the record's job is the plan's");
-        // Every environment the job scores, each with its episodes.
-        let envs = &job.env;
-        let roles = |role: EnvRole| record.outcome.scores.iter().filter(move |s| s.role == role);
-        let training: Vec<u32> = roles(EnvRole::Training).filter_map(|s| s.env_index).collect();
-        let unseen: Vec<u32> = roles(EnvRole::Unseen).filter_map(|s| s.env_index).collect();
-        if job.on_plain_task() {
-            assert_eq!(roles(EnvRole::Plain).count(), 1, "{name}");
-        } else {
-            assert_eq!(training, envs.train_envs, "{name}");
-            assert_eq!(unseen, envs.unseen_envs, "{name}");
-        }
-        for score in &record.outcome.scores {
-            assert_eq!(score.returns.len(), job.eval_episodes, "{name}: {:?}", score.env_index);
-            let mean = score.returns.iter().sum::<f64>() / score.returns.len() as f64;
-            assert!((mean - score.mean).abs() <= 1e-9 * mean.abs().max(1.0), "{name}");
-        }
+        assert_eq!(&record.job, job, "{name}: the record's job is the plan's");
+        check_scores(&name, &record);
         checked += 1;
     }
     // The folder is not empty: the test checks something.
+    assert!(checked > 0);
+}
+
+/// The diagnostics of `docs/panel-full/diagnostics/jobs/`: plan jobs run
+/// with phase 3's policy as plain BC. Each must be a job of the plan with
+/// exactly that changed (`"irm": null`, the label + `/bc-phase3`), so the
+/// RESULTS rows that pair them with the plan's runs compare like with like.
+#[test]
+fn the_diagnostic_records_are_plan_jobs_with_a_plain_bc_phase_3() {
+    let planned = full_plan();
+    let by_label: BTreeMap<(String, String, u64, usize), &Job> = planned
+        .values()
+        .map(|job| {
+            (
+                (format!("{:?}", job.task), job.label.clone(), job.seed, job.trajectories),
+                job,
+            )
+        })
+        .collect();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/panel-full/diagnostics/jobs");
+    let mut checked = 0;
+    for (name, record) in records(&dir) {
+        let job = &record.job;
+        let label = job
+            .label
+            .strip_suffix("/bc-phase3")
+            .unwrap_or_else(|| panic!("{name}: not a plain-BC phase-3 diagnostic"));
+        let key = (format!("{:?}", job.task), label.to_string(), job.seed, job.trajectories);
+        let source = by_label
+            .get(&key)
+            .unwrap_or_else(|| panic!("{name}: no plan job {key:?}"));
+        let mut expected = serde_json::to_value(source).unwrap();
+        expected["label"] = job.label.clone().into();
+        let irm = &mut expected["policy"]["config"]["config"]["policy"]["irm"];
+        assert!(!irm.is_null(), "{name}: the plan's job has a penalty to remove");
+        *irm = serde_json::Value::Null;
+        assert_eq!(serde_json::to_value(job).unwrap(), expected, "{name}");
+        check_scores(&name, &record);
+        checked += 1;
+    }
     assert!(checked > 0);
 }
