@@ -9,16 +9,17 @@
 //! an expert whose fingerprint moved) is stale and must be re-measured or
 //! removed, and this test names it.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use ibc_agent::experiments::{EnvRole, Job, JobRecord, PlanOptions, Profile, Protocol, plan};
+use ibc_agent::experiments::{EnvRole, Job, JobRecord, PlanOptions, Profile, Protocol, cache, plan};
 use ibc_agent::methods::bc::PenaltySchedule;
 use ibc_agent::policy::Method;
+use ibc_envs::Task;
 
-/// The folder of the shipped records.
+/// The results folder whose cache holds the shipped records.
 fn records_dir() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/panel-full/jobs")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/panel-full")
 }
 
 /// The full panel plan with every method and penalty schedule, by hash.
@@ -32,22 +33,23 @@ fn full_plan() -> BTreeMap<String, Job> {
     planned
 }
 
-/// Every record in `dir`, with its file name, each named after its job's hash.
-fn records(dir: &Path) -> Vec<(String, JobRecord)> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+/// Every record of the cache under `out` (`out/jobs/HASH.json`), with its
+/// file name, read as a sweep reads it: the format, the version and the
+/// hash its name and its job give must agree.
+fn records(out: &Path) -> Vec<(String, JobRecord)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(out.join("jobs")).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
         let hash = name
             .strip_suffix(".json")
             .unwrap_or_else(|| panic!("{name}: not a job record"));
-        let text = std::fs::read_to_string(&path).unwrap();
-        let record: JobRecord = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(record.hash, hash, "{name}: the file is named after its job's hash");
-        assert_eq!(record.job.hash().unwrap(), hash, "{name}: the job hashes to its name");
-        out.push((name, record));
+        let record = cache::load(out, hash)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{name}: vanished"))
+            .unwrap_or_else(|fault| panic!("{name}: {fault}"));
+        found.push((name, record));
     }
-    out
+    found
 }
 
 /// Every environment the record's job scores, each with its episodes.
@@ -93,16 +95,11 @@ fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
 #[test]
 fn the_diagnostic_records_are_plan_jobs_with_a_plain_bc_phase_3() {
     let planned = full_plan();
-    let by_label: BTreeMap<(String, String, u64, usize), &Job> = planned
+    let by_label: HashMap<(Task, &str, u64, usize), &Job> = planned
         .values()
-        .map(|job| {
-            (
-                (format!("{:?}", job.task), job.label.clone(), job.seed, job.trajectories),
-                job,
-            )
-        })
+        .map(|job| ((job.task, job.label.as_str(), job.seed, job.trajectories), job))
         .collect();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/panel-full/diagnostics/jobs");
+    let dir = records_dir().join("diagnostics");
     let mut checked = 0;
     for (name, record) in records(&dir) {
         let job = &record.job;
@@ -110,7 +107,7 @@ fn the_diagnostic_records_are_plan_jobs_with_a_plain_bc_phase_3() {
             .label
             .strip_suffix("/bc-phase3")
             .unwrap_or_else(|| panic!("{name}: not a plain-BC phase-3 diagnostic"));
-        let key = (format!("{:?}", job.task), label.to_string(), job.seed, job.trajectories);
+        let key = (job.task, label, job.seed, job.trajectories);
         let source = by_label
             .get(&key)
             .unwrap_or_else(|| panic!("{name}: no plan job {key:?}"));
