@@ -322,6 +322,50 @@ fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
     }
 }
 
+/// A policy trained on the encoder's outputs learns the input it deploys:
+/// its training accuracy is the accuracy of the whole policy file, `pi(g(x))`,
+/// on the training rows. The paper's policy, trained on the NF-iVAE's means
+/// (computed from `x` and `u = (a, e)`), reports an accuracy on inputs the
+/// policy file never computes.
+#[test]
+fn a_policy_trained_on_encoder_outputs_learns_what_it_deploys() {
+    use ibc_agent::methods::ibc::PolicyTrainedOn;
+    let demos = cartpole_demos(1);
+    let env = EnvSpec::new(Task::CartPole).with_env_index(0);
+    let mut config = small_config();
+    config.phase1.updates = 200;
+    config.policy.updates = 400;
+    config.policy.irm = None;
+    config.encoder.updates = 300;
+    // The paper's choice is left out of the JSON (job hashes unchanged).
+    let paper = serde_json::to_value(&config).unwrap();
+    assert!(paper.get("policy_trained_on").is_none(), "{paper}");
+    config.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
+    let json = serde_json::to_value(&config).unwrap();
+    assert_eq!(json["policy_trained_on"], "encoder_outputs");
+    assert_eq!(serde_json::from_value::<IbcConfig>(json).unwrap(), config);
+
+    let cp = train(&demos, &MethodConfig::Ibc(Box::new(config)), Some(&env), None, "test").unwrap();
+    assert_eq!(cp.config["config"]["policy_trained_on"], "encoder_outputs");
+    let mut policy = cp.policy();
+    let hits = (0..demos.len())
+        .filter(|&i| policy.act(demos.observation(i)) == ibc_agent::envs::Action::Discrete(demos.actions()[i]))
+        .count();
+    let deployed = hits as f64 / demos.len() as f64;
+    let reported = cp.report["policy"]["train_accuracy"].as_f64().unwrap();
+    // The same inputs through two forward passes (burn's tensors in
+    // training, the policy file's dense layers here): a row whose two
+    // logits tie to float rounding may go either way, so one row is
+    // allowed. Measured: equal (0.791 both); the paper's policy on these
+    // demonstrations reports 0.803 and deploys at 0.795, 8 rows apart.
+    let rows_apart = (deployed - reported).abs() * demos.len() as f64;
+    assert!(
+        rows_apart <= 1.0 + 1e-9,
+        "deployed {deployed} against the fit's {reported} on {} rows",
+        demos.len()
+    );
+}
+
 /// Oracle parents: phase 2 keeps exactly the latents the identifiability
 /// assignment pairs with the 4 true state dims, and tests nothing; on an
 /// entangled observation, where no dim is the true state, they are refused

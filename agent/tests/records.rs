@@ -89,11 +89,14 @@ fn the_shipped_records_are_jobs_of_the_full_panel_plan() {
 }
 
 /// The diagnostics of `docs/panel-full/diagnostics/jobs/`: plan jobs run
-/// with phase 3's policy as plain BC. Each must be a job of the plan with
-/// exactly that changed (`"irm": null`, the label + `/bc-phase3`), so the
-/// RESULTS rows that pair them with the plan's runs compare like with like.
+/// with phase 3 changed. Each must be a job of the plan with exactly the
+/// changes its label's last part names, joined by `+`: `bc-phase3` (the
+/// policy as plain BC, `"irm": null`) and `encoder-outputs` (the policy
+/// trained on the encoder's outputs, `"policy_trained_on":
+/// "encoder_outputs"`), so the RESULTS rows that pair them with the plan's
+/// runs compare like with like.
 #[test]
-fn the_diagnostic_records_are_plan_jobs_with_a_plain_bc_phase_3() {
+fn the_diagnostic_records_are_plan_jobs_with_phase_3_changed() {
     let planned = full_plan();
     let by_label: HashMap<(Task, &str, u64, usize), &Job> = planned
         .values()
@@ -103,19 +106,31 @@ fn the_diagnostic_records_are_plan_jobs_with_a_plain_bc_phase_3() {
     let mut checked = 0;
     for (name, record) in records(&dir) {
         let job = &record.job;
-        let label = job
+        let (label, changes) = job
             .label
-            .strip_suffix("/bc-phase3")
-            .unwrap_or_else(|| panic!("{name}: not a plain-BC phase-3 diagnostic"));
+            .rsplit_once('/')
+            .unwrap_or_else(|| panic!("{name}: no change named in {}", job.label));
         let key = (job.task, label, job.seed, job.trajectories);
         let source = by_label
             .get(&key)
             .unwrap_or_else(|| panic!("{name}: no plan job {key:?}"));
         let mut expected = serde_json::to_value(source).unwrap();
         expected["label"] = job.label.clone().into();
-        let irm = &mut expected["policy"]["config"]["config"]["policy"]["irm"];
-        assert!(!irm.is_null(), "{name}: the plan's job has a penalty to remove");
-        *irm = serde_json::Value::Null;
+        let config = &mut expected["policy"]["config"]["config"];
+        for change in changes.split('+') {
+            match change {
+                "bc-phase3" => {
+                    let irm = &mut config["policy"]["irm"];
+                    assert!(!irm.is_null(), "{name}: the plan's job has a penalty to remove");
+                    *irm = serde_json::Value::Null;
+                }
+                "encoder-outputs" => {
+                    assert!(config.get("policy_trained_on").is_none(), "{name}");
+                    config["policy_trained_on"] = "encoder_outputs".into();
+                }
+                other => panic!("{name}: unknown change {other:?}"),
+            }
+        }
         assert_eq!(serde_json::to_value(job).unwrap(), expected, "{name}");
         check_scores(&name, &record);
         checked += 1;

@@ -19,6 +19,8 @@
 //!    and a new encoder `x -> PA(A)` fitted by regression, so the policy
 //!    can act on an observation alone (the NF-iVAE encoder also reads the
 //!    action and the environment). At test time `a = pi(g(x))`.
+//!    [`PolicyTrainedOn::EncoderOutputs`] trains the policy on `g(x)`
+//!    instead of the NF-iVAE's means, the input it is deployed on.
 //!
 //! Only the demonstrations given are used, in every phase: the reference
 //! code fitted its phase-3 encoder on all 2000 expert trajectories whatever
@@ -137,6 +139,29 @@ impl EncoderInputs {
     }
 }
 
+/// What phase 3's policy is trained on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyTrainedOn {
+    /// The NF-iVAE encoder's means of PA(A) on the training rows (the
+    /// paper's). They are computed from `u = (a, e)` as well as `x`, so
+    /// they can carry the action itself, which the deployed encoder
+    /// `g(x)` cannot reproduce: the policy learns an input it never sees.
+    #[default]
+    Latents,
+    /// The phase-3 encoder's outputs `g(x)` on the training rows: the
+    /// input the policy gets at test time. The encoder is fitted first,
+    /// then the policy on its outputs (one after the other, not on two
+    /// threads).
+    EncoderOutputs,
+}
+
+impl PolicyTrainedOn {
+    fn is_latents(&self) -> bool {
+        *self == PolicyTrainedOn::Latents
+    }
+}
+
 /// Every setting of IBC, one per phase.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -167,6 +192,10 @@ pub struct IbcConfig {
     /// (left out of the JSON when every dim).
     #[serde(skip_serializing_if = "EncoderInputs::is_all")]
     pub encoder_inputs: EncoderInputs,
+    /// What the phase-3 policy is trained on (left out of the JSON when
+    /// the paper's latents).
+    #[serde(skip_serializing_if = "PolicyTrainedOn::is_latents")]
+    pub policy_trained_on: PolicyTrainedOn,
 }
 
 impl Default for IbcConfig {
@@ -180,6 +209,7 @@ impl Default for IbcConfig {
             encoder: RegressionConfig::default(),
             encoder_dims: None,
             encoder_inputs: EncoderInputs::All,
+            policy_trained_on: PolicyTrainedOn::Latents,
         }
     }
 }
@@ -576,13 +606,6 @@ pub fn train(
         .chunks_exact(d)
         .flat_map(|row| kept.iter().map(move |&j| row[j] as f32))
         .collect();
-    let latent_demos = Demonstrations::from_parts(
-        k,
-        demos.n_actions(),
-        targets.clone(),
-        demos.actions().to_vec(),
-        demos.env_labels().to_vec(),
-    )?;
     let x = standardize(demos.observations(), &model.x_mean, &model.x_scale);
     let candidates: Vec<usize> = (0..demos.dim() - usize::from(indicator && demos.dim() > 1)).collect();
     let encoder_search = match (&config.encoder_dims, &config.encoder_inputs) {
@@ -599,18 +622,44 @@ pub fn train(
         (None, None) => None,
     };
     let encoder_search = encoder_search.map(InvarianceReport::from);
-    // The policy and the encoder do not depend on each other: one thread each.
     progress.begin(
         "IBC phase 3 (policy, encoder)",
         (config.policy.total_updates() + config.encoder.updates) as u64,
     );
-    let (fitted, regression) = rayon::join(
-        || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
-        || match &encoder_dims {
-            None => fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
-            Some(dims) => fit_regression_on(&x, demos.dim(), dims, &targets, k, &config.encoder, progress),
-        },
-    );
+    let fit_encoder = || match &encoder_dims {
+        None => fit_regression(&x, demos.dim(), &targets, k, &config.encoder, progress),
+        Some(dims) => fit_regression_on(&x, demos.dim(), dims, &targets, k, &config.encoder, progress),
+    };
+    let (fitted, regression) = match config.policy_trained_on {
+        // The policy and the encoder do not depend on each other: one thread each.
+        PolicyTrainedOn::Latents => {
+            let latent_demos = Demonstrations::from_parts(
+                k,
+                demos.n_actions(),
+                targets.clone(),
+                demos.actions().to_vec(),
+                demos.env_labels().to_vec(),
+            )?;
+            rayon::join(
+                || bc::fit(&latent_demos, &config.policy, &mut bc::Identity, progress),
+                fit_encoder,
+            )
+        }
+        PolicyTrainedOn::EncoderOutputs => {
+            let (net, report) = fit_encoder()?;
+            let encoded = Demonstrations::from_parts(
+                k,
+                demos.n_actions(),
+                encode_rows(&net, &x, demos.dim()),
+                demos.actions().to_vec(),
+                demos.env_labels().to_vec(),
+            )?;
+            (
+                bc::fit(&encoded, &config.policy, &mut bc::Identity, progress),
+                Ok((net, report)),
+            )
+        }
+    };
     let (fitted, (regression, encoder_report)) = (fitted?, regression?);
     let encoder = LatentEncoder::new(model.x_mean.clone(), model.x_scale.clone(), regression, kept.clone())
         .map_err(|e| LearnError::Config(format!("phase 3 encoder: {e}")))?;
@@ -641,6 +690,16 @@ pub fn train(
         },
         model,
     })
+}
+
+/// `g(x)` for every row of `x` (row-major, `dx` wide), row-major.
+fn encode_rows(net: &DenseMlp, x: &[f32], dx: usize) -> Vec<f32> {
+    let mut scratch = net.scratch();
+    let mut out = Vec::with_capacity(x.len() / dx.max(1) * net.output_dim());
+    for row in x.chunks_exact(dx.max(1)) {
+        out.extend_from_slice(net.forward(row, &mut scratch));
+    }
+    out
 }
 
 fn no_true_state() -> LearnError {
