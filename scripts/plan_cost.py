@@ -38,6 +38,7 @@ SIMILAR = {
     "ccil": "bc",
     "ibc-inv+invariant-encoder": "ibc-inv",
     "ibc-inv+latent-encoder": "ibc-inv",
+    "ibc-inv+invariant-encoder+bc-on-encoder": "ibc-inv",
 }
 
 

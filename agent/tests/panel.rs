@@ -15,14 +15,14 @@ use ibc_agent::experiments::aggregate::{self, PanelStat};
 use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
-    DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
+    BC_ON_ENCODER_SERIES, DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
     INVARIANT_ENCODER_SERIES, Job, JobOutcome, JobPolicy, JobRecord, LATENT_ENCODER_SERIES,
     LUNAR_LANDER_PHASES_TRAJECTORIES, MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions,
     TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, job_demonstrations, method_config, plan,
     run_sweep,
 };
 use ibc_agent::methods::MethodConfig;
-use ibc_agent::methods::ibc::{Discovery, EncoderInputs};
+use ibc_agent::methods::ibc::{Discovery, EncoderInputs, PolicyTrainedOn};
 use ibc_agent::policy::{Method, SOLVED_SHARE_AT};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -500,15 +500,22 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         .collect();
     labels.sort_unstable();
     labels.dedup();
-    let mut expected: Vec<String> = ["bc", "ibc-inv", INVARIANT_ENCODER_SERIES, LATENT_ENCODER_SERIES, "icp"]
-        .iter()
-        .flat_map(|m| {
-            settings
-                .train_env_counts
-                .iter()
-                .map(move |k| format!("{m}/train-envs-{k}"))
-        })
-        .collect();
+    let mut expected: Vec<String> = [
+        "bc",
+        "ibc-inv",
+        INVARIANT_ENCODER_SERIES,
+        LATENT_ENCODER_SERIES,
+        BC_ON_ENCODER_SERIES,
+        "icp",
+    ]
+    .iter()
+    .flat_map(|m| {
+        settings
+            .train_env_counts
+            .iter()
+            .map(move |k| format!("{m}/train-envs-{k}"))
+    })
+    .collect();
     expected.sort_unstable();
     assert_eq!(labels, expected);
     // The invariant-encoder series is ibc-inv's configuration with the
@@ -527,7 +534,14 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         };
         c.0.clone()
     };
+    // The bc-on-encoder series is the invariant-encoder series with its
+    // phase-3 policy plain BC on the encoder's outputs, and nothing else.
+    let mut deployed = config_of(&format!("{BC_ON_ENCODER_SERIES}/train-envs-5"));
+    assert_eq!(deployed.policy.irm, None);
+    assert_eq!(deployed.policy_trained_on, PolicyTrainedOn::EncoderOutputs);
     let mut encoder = config_of(&format!("{INVARIANT_ENCODER_SERIES}/train-envs-5"));
+    (deployed.policy.irm, deployed.policy_trained_on) = (encoder.policy.irm.clone(), PolicyTrainedOn::Latents);
+    assert_eq!(deployed, encoder);
     assert!(matches!(encoder.encoder_inputs, EncoderInputs::Invariance(_)));
     encoder.encoder_inputs = EncoderInputs::All;
     assert_eq!(encoder, config_of("ibc-inv/train-envs-5"));

@@ -15,7 +15,7 @@ use super::job::{Job, JobPolicy, MAX_TRAIN_ENVS, Study};
 use crate::methods::bc::{IrmConfig, PenaltyKind, PenaltySchedule};
 use crate::methods::ibc::nfivae::PriorKind;
 use crate::methods::ibc::parents::ParentRule;
-use crate::methods::ibc::{EncoderInputs, IbcConfig};
+use crate::methods::ibc::{EncoderInputs, IbcConfig, PolicyTrainedOn};
 use crate::methods::icp::InvarianceSearch;
 use crate::methods::{Method, MethodConfig};
 
@@ -374,9 +374,9 @@ fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
 }
 
 /// The study over the number of training environments (panel protocol):
-/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv three
-/// times: as it is, as [`INVARIANT_ENCODER_SERIES`] and as
-/// [`LATENT_ENCODER_SERIES`]) on CartPole and Acrobot at
+/// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv four
+/// times: as it is, as [`INVARIANT_ENCODER_SERIES`], as
+/// [`LATENT_ENCODER_SERIES`] and as [`BC_ON_ENCODER_SERIES`]) on CartPole and Acrobot at
 /// `settings.ablation_trajectories` trajectories per environment, trained
 /// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
 /// and scored on `panel`, for every seed. Study `train-envs`, labels
@@ -397,8 +397,8 @@ pub fn train_envs_study(
 
 /// The study on the entangled observation (panel protocol): every learner
 /// series of the main series ([`main_series`] of `methods` and
-/// `schedules`: the penalized methods and CCIL too), ibc-inv with its two
-/// encoder series as in [`train_envs_study`], trained on each count K of
+/// `schedules`: the penalized methods and CCIL too), ibc-inv with its three
+/// phase-3 series as in [`train_envs_study`], trained on each count K of
 /// `settings.train_env_counts` and scored on `panel`, every job on the
 /// entangled mode ([`EntangleConfig`]), whose one orthogonal matrix mixes
 /// the true state and the spurious dims of every environment alike, so no
@@ -423,8 +423,9 @@ pub fn entangled_study(
     over_train_envs(task, with_encoder_series(series), panel, settings, ENTANGLED_STUDY)
 }
 
-/// `series` with ibc-inv's two encoder variants after ibc-inv:
-/// [`INVARIANT_ENCODER_SERIES`] and [`LATENT_ENCODER_SERIES`].
+/// `series` with ibc-inv's three phase-3 variants after ibc-inv:
+/// [`INVARIANT_ENCODER_SERIES`], [`LATENT_ENCODER_SERIES`] and
+/// [`BC_ON_ENCODER_SERIES`].
 fn with_encoder_series(series: impl Iterator<Item = (String, MethodConfig)>) -> Vec<(String, MethodConfig)> {
     let mut out = Vec::new();
     for (name, config) in series {
@@ -438,8 +439,12 @@ fn with_encoder_series(series: impl Iterator<Item = (String, MethodConfig)>) -> 
             encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
             let mut latent = inv;
             latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
+            let mut deployed = encoder.clone();
+            deployed.0.policy.irm = None;
+            deployed.0.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
             out.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
             out.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
+            out.push((BC_ON_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(deployed)));
         }
     }
     out
@@ -505,6 +510,14 @@ pub const INVARIANT_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder";
 /// environment (`"encoder_inputs": {"rule": "latent_invariance"}`, the
 /// search of `z_PA _||_ e | x_S`): labels `ibc-inv+latent-encoder/...`.
 pub const LATENT_ENCODER_SERIES: &str = "ibc-inv+latent-encoder";
+
+/// The studies' series of ibc-inv whose phase-3 encoder reads the dims of
+/// ICP's search (as [`INVARIANT_ENCODER_SERIES`]) and whose phase-3 policy
+/// is plain BC trained on the encoder's outputs `g(x)`, the input it is
+/// deployed on (`"irm": null`, `"policy_trained_on": "encoder_outputs"`),
+/// instead of BC+IRMv1 on the NF-iVAE's means: labels
+/// `ibc-inv+invariant-encoder+bc-on-encoder/...`.
+pub const BC_ON_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder+bc-on-encoder";
 
 /// The methods of the study over the number of training environments,
 /// those of a plan's methods among them: BC, IBC, and the two whose search
