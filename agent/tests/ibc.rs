@@ -486,8 +486,10 @@ fn the_true_state_of_an_entangled_observation_is_unmixed() {
 /// Score regression of ibc-inv against BC on the same demonstrations
 /// (Acrobot, N = 5, distinct demonstrations, CI-sized phases), scored in
 /// unseen environments 2..=9 (5 episodes each): ibc-inv as configured by
-/// default, and with the phase-3 encoder on the observation dims of ICP's
-/// invariance search (`encoder_inputs`). Thresholds from the run measured
+/// default, with the phase-3 encoder on the observation dims of ICP's
+/// invariance search (`encoder_inputs`), and with that encoder and phase
+/// 3's policy plain BC on its outputs (`policy_trained_on`, the plan's
+/// `ibc-inv+invariant-encoder+bc-on-encoder`). Thresholds from the run measured
 /// when the test landed (printed by it), with room below.
 #[test]
 fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
@@ -512,6 +514,9 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
     inv.0.encoder.updates = 1000;
     let mut inv_encoder = inv.clone();
     inv_encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+    let mut inv_deployed = inv_encoder.clone();
+    inv_deployed.0.policy.irm = None;
+    inv_deployed.0.policy_trained_on = ibc_agent::methods::ibc::PolicyTrainedOn::EncoderOutputs;
     let bc = BcConfig {
         updates: 2000,
         ..BcConfig::default()
@@ -528,6 +533,12 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
         "ibc-inv, invariant encoder: mean {enc_mean:.2}, worst {enc_worst:.2}, {enc_envs:?}, kept {}, encoder reads {}",
         enc_report["kept"], enc_report["encoder_dims"]
     );
+    let (dep_mean, dep_worst, dep_envs, dep_training, dep_report) = panel(MethodConfig::IbcInv(Box::new(inv_deployed)));
+    println!(
+        "ibc-inv, invariant encoder, plain BC on its outputs: mean {dep_mean:.2}, worst {dep_worst:.2}, {dep_envs:?}, \
+         training {dep_training:?}, encoder reads {}, accuracy {}",
+        dep_report["encoder_dims"], dep_report["policy"]["train_accuracy"]
+    );
     let dims: Vec<usize> = serde_json::from_value(enc_report["encoder_dims"].clone()).unwrap();
     assert!(
         dims.iter().all(|&d| d < 9),
@@ -541,13 +552,20 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
     // - ibc-inv with the invariant encoder: -85.6, -84.2; panel mean
     //   -206.02, worst -500.00; the search gave it dims 1, 5 and the
     //   spurious 7.
+    // - The same with phase 3's policy plain BC on the encoder's outputs:
+    //   -73.8, -80.0; panel mean -97.25, worst -188.80 (training accuracy
+    //   0.898), the same encoder dims 1, 5, 7: the policy learns the
+    //   input it is deployed on, and no penalty flattens it.
     // What is asserted: every learner solves its training environments;
     // default ibc-inv stays at the floor of the panel while BC does not;
-    // the invariant encoder lifts ibc-inv's panel mean off the floor.
+    // the invariant encoder lifts ibc-inv's panel mean off the floor, and
+    // training its policy on the encoder's outputs lifts it further, past
+    // BC's.
     for (name, training) in [
         ("bc", &bc_training),
         ("ibc-inv", &inv_training),
         ("encoder", &enc_training),
+        ("bc on the encoder", &dep_training),
     ] {
         assert!(
             training.iter().all(|&r| r >= -120.0),
@@ -559,5 +577,9 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
     assert!(
         enc_mean >= -300.0 && enc_mean > inv_mean + 150.0,
         "invariant encoder: {enc_envs:?}"
+    );
+    assert!(
+        dep_mean >= -150.0 && dep_mean > enc_mean + 50.0 && dep_mean > bc_mean,
+        "plain BC on the encoder's outputs: {dep_envs:?}"
     );
 }
