@@ -392,7 +392,7 @@ pub fn train_envs_study(
         .into_iter()
         .filter(|m| methods.contains(m))
         .map(|m| (m.name().to_string(), method_config(m, settings.updates)));
-    over_train_envs(task, with_encoder_series(series), panel, settings, TRAIN_ENVS_STUDY)
+    over_train_envs(task, with_phase3_series(series), panel, settings, TRAIN_ENVS_STUDY)
 }
 
 /// The study on the entangled observation (panel protocol): every learner
@@ -420,13 +420,13 @@ pub fn entangled_study(
         .into_iter()
         .filter(|(_, _, plain)| !plain)
         .map(|(label, config, _)| (label, config));
-    over_train_envs(task, with_encoder_series(series), panel, settings, ENTANGLED_STUDY)
+    over_train_envs(task, with_phase3_series(series), panel, settings, ENTANGLED_STUDY)
 }
 
 /// `series` with ibc-inv's three phase-3 variants after ibc-inv:
 /// [`INVARIANT_ENCODER_SERIES`], [`LATENT_ENCODER_SERIES`] and
 /// [`BC_ON_ENCODER_SERIES`].
-fn with_encoder_series(series: impl Iterator<Item = (String, MethodConfig)>) -> Vec<(String, MethodConfig)> {
+fn with_phase3_series(series: impl Iterator<Item = (String, MethodConfig)>) -> Vec<(String, MethodConfig)> {
     let mut out = Vec::new();
     for (name, config) in series {
         let inv = match &config {
