@@ -571,6 +571,58 @@ fn the_train_envs_study_covers_the_invariance_methods() {
     );
 }
 
+/// The panel protocol's main series runs ibc-inv twice at every N and seed:
+/// as it is and as the study over K's bc-on-encoder series (the same
+/// configuration, so its N of the study is one run). The paper's protocol
+/// keeps ibc-inv alone.
+#[test]
+fn the_panel_main_series_measures_the_bc_on_encoder_series_at_every_n() {
+    let settings = Profile::Quick.settings();
+    let main_of = |protocol: Protocol| {
+        let mut options = PlanOptions::with_protocol(Profile::Quick, protocol);
+        options.methods = vec![Method::Bc, Method::IbcInv];
+        plan(&options)
+            .unwrap()
+            .into_iter()
+            .filter(|j| j.study.is_none() && !j.on_plain_task() && j.label != "bc")
+            .filter(|j| matches!(j.policy, JobPolicy::Learner { .. }))
+            .collect::<Vec<Job>>()
+    };
+    let panel = main_of(Protocol::Panel);
+    for (task, ns) in &settings.trajectories {
+        for label in ["ibc-inv", BC_ON_ENCODER_SERIES] {
+            let runs = panel.iter().filter(|j| j.task == *task && j.label == label).count();
+            assert_eq!(runs, ns.len() * settings.seeds.len(), "{task:?} {label}");
+        }
+    }
+    let paper = main_of(Protocol::Paper);
+    let labels: BTreeSet<&str> = paper.iter().map(|j| j.label.as_str()).collect();
+    assert_eq!(labels, BTreeSet::from(["ibc-inv"]));
+    // The main series' run at the study's N is the study's K = 2 run.
+    let mut options = PlanOptions::with_protocol(Profile::Quick, Protocol::Panel);
+    options.methods = vec![Method::IbcInv];
+    let jobs = plan(&options).unwrap();
+    for task in [Task::CartPole, Task::Acrobot] {
+        let run_of = |label: &str| {
+            jobs.iter()
+                .find(|j| {
+                    j.task == task
+                        && j.label == label
+                        && j.seed == 0
+                        && j.trajectories == settings.ablation_trajectories
+                })
+                .unwrap_or_else(|| panic!("{task:?} {label}"))
+                .run_hash()
+                .unwrap()
+        };
+        assert_eq!(
+            run_of(BC_ON_ENCODER_SERIES),
+            run_of(&format!("{BC_ON_ENCODER_SERIES}/train-envs-2"))
+        );
+        assert_ne!(run_of(BC_ON_ENCODER_SERIES), run_of("ibc-inv"));
+    }
+}
+
 /// The entangled study runs every learner series of the main series, each
 /// schedule of the penalized methods included, with the main series'
 /// configuration: the penalized methods and CCIL face the entangled mode
