@@ -561,6 +561,49 @@ fn train_eval_and_rollout_a_learned_policy() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// ibc-inv with its encoder on ICP's dims and its policy trained on the
+/// encoder's outputs, as docs/ibc.md gives it: the summary line names the
+/// dims the encoder reads, and the file keeps both choices.
+#[test]
+fn train_ibc_inv_with_the_encoder_on_icp_dims() {
+    let dir = scratch("ibc-inv-deployed");
+    let config = dir.join("deployed.json");
+    std::fs::write(
+        &config,
+        r#"{"phase1": {"updates": 200, "eval_every": 50}, "phase2_rows": 1000,
+            "policy": {"updates": 300, "irm": null}, "encoder": {"updates": 200},
+            "encoder_inputs": {"rule": "invariance"}, "policy_trained_on": "encoder_outputs"}"#,
+    )
+    .unwrap();
+    let policy = dir.join("ibc-inv.json");
+    let out = ok(&[
+        "train",
+        "--method",
+        "ibc-inv",
+        "--task",
+        "cartpole",
+        "--trajectories",
+        "2",
+        "--demos",
+        "distinct",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        policy.to_str().unwrap(),
+    ]);
+    let cp = ibc_agent::policy::PolicyCheckpoint::load(&policy).unwrap();
+    assert_eq!(cp.method, ibc_agent::policy::Method::IbcInv);
+    let dims = cp.report["encoder_dims"].clone();
+    assert!(dims.is_array(), "{}", cp.report);
+    assert!(
+        out.contains(&format!("on observation dims {dims}")),
+        "{dims} missing from {out}"
+    );
+    assert_eq!(cp.config["config"]["policy_trained_on"], "encoder_outputs");
+    assert_eq!(cp.config["config"]["policy"]["irm"], serde_json::Value::Null);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn train_and_eval_ibc() {
     let dir = scratch("ibc");

@@ -286,7 +286,7 @@ fn print_report(report: &MethodReport) -> Result<(), CliError> {
             };
             out!(
                 "IBC: parents {} of {} latents{} ({tests} at level {:.3e}), identifiability MCC {}, \
-                 encoder R^2 {:.3}, phases {:.1} s / {:.1} s / {:.1} s",
+                 encoder R^2 {:.3}{}, phases {:.1} s / {:.1} s / {:.1} s",
                 json(&r.kept),
                 r.phase1.latent_dim,
                 if r.fallback { " (none found: all kept)" } else { "" },
@@ -297,6 +297,9 @@ fn print_report(report: &MethodReport) -> Result<(), CliError> {
                     .filter(|m| m.is_finite())
                     .map_or_else(|| "n/a".to_string(), |m| format!("{m:.3}")),
                 shown(r.encoder.r2),
+                r.encoder_dims
+                    .as_ref()
+                    .map_or_else(String::new, |dims| format!(" on observation dims {}", json(dims))),
                 shown(r.timings.phase1),
                 shown(r.timings.phase2),
                 shown(r.timings.phase3),
