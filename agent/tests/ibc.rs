@@ -493,7 +493,7 @@ fn the_true_state_of_an_entangled_observation_is_unmixed() {
 /// when the test landed (printed by it), with room below.
 #[test]
 fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
-    use ibc_agent::methods::ibc::{EncoderInputs, IbcInvConfig, PolicyTrainedOn};
+    use ibc_agent::methods::ibc::{EncoderInputs, IbcInvConfig};
     use ibc_agent::methods::icp::InvarianceSearch;
     let family = EnvSpec::new(Task::Acrobot);
     let demos = distinct_demos(Task::Acrobot, 5);
@@ -514,9 +514,7 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
     inv.0.encoder.updates = 1000;
     let mut inv_encoder = inv.clone();
     inv_encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-    let mut inv_deployed = inv_encoder.clone();
-    inv_deployed.0.policy.irm = None;
-    inv_deployed.0.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
+    let inv_deployed = inv.clone().with_bc_on_invariant_encoder();
     let bc = BcConfig {
         updates: 2000,
         ..BcConfig::default()

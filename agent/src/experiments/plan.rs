@@ -15,7 +15,7 @@ use super::job::{Job, JobPolicy, MAX_TRAIN_ENVS, Study};
 use crate::methods::bc::{IrmConfig, PenaltyKind, PenaltySchedule};
 use crate::methods::ibc::nfivae::PriorKind;
 use crate::methods::ibc::parents::ParentRule;
-use crate::methods::ibc::{EncoderInputs, IbcConfig, IbcInvConfig, PolicyTrainedOn};
+use crate::methods::ibc::{EncoderInputs, IbcConfig};
 use crate::methods::icp::InvarianceSearch;
 use crate::methods::{Method, MethodConfig};
 
@@ -439,7 +439,7 @@ fn with_phase3_series(series: impl Iterator<Item = (String, MethodConfig)>) -> V
             encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
             let mut latent = inv;
             latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
-            let bc_on_encoder = deployed(encoder.clone());
+            let bc_on_encoder = Box::new((*encoder).clone().with_bc_on_invariant_encoder());
             out.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
             out.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
             out.push((BC_ON_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(bc_on_encoder)));
@@ -449,35 +449,25 @@ fn with_phase3_series(series: impl Iterator<Item = (String, MethodConfig)>) -> V
 }
 
 /// The panel protocol's main series: `series` with
-/// [`BC_ON_ENCODER_SERIES`] after ibc-inv, so the configuration of ibc-inv
-/// that keeps the return in the study over K is measured at every N too.
-/// The paper's protocol keeps its series as they are.
+/// [`BC_ON_ENCODER_SERIES`] after ibc-inv
+/// ([`crate::methods::ibc::IbcInvConfig::with_bc_on_invariant_encoder`]), so the configuration of
+/// ibc-inv that keeps the return in the study over K is measured at every N
+/// too. The paper's protocol keeps its series as they are.
 fn with_deployed_series(series: Vec<(String, MethodConfig, bool)>) -> Vec<(String, MethodConfig, bool)> {
-    let mut out = Vec::new();
-    for (name, config, plain) in series {
-        let inv = match &config {
-            MethodConfig::IbcInv(inv) => Some(inv.clone()),
-            _ => None,
-        };
-        out.push((name, config, plain));
-        if let Some(inv) = inv {
-            out.push((
-                BC_ON_ENCODER_SERIES.to_string(),
-                MethodConfig::IbcInv(deployed(inv)),
-                plain,
-            ));
-        }
-    }
-    out
-}
-
-/// ibc-inv's configuration `inv` as [`BC_ON_ENCODER_SERIES`] runs it: the
-/// encoder reads ICP's dims, the policy is plain BC on the encoder's outputs.
-fn deployed(mut inv: Box<IbcInvConfig>) -> Box<IbcInvConfig> {
-    inv.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-    inv.0.policy.irm = None;
-    inv.0.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
-    inv
+    series
+        .into_iter()
+        .flat_map(|(name, config, plain)| {
+            let deployed = match &config {
+                MethodConfig::IbcInv(inv) => Some((
+                    BC_ON_ENCODER_SERIES.to_string(),
+                    MethodConfig::IbcInv(Box::new((**inv).clone().with_bc_on_invariant_encoder())),
+                    plain,
+                )),
+                _ => None,
+            };
+            std::iter::once((name, config, plain)).chain(deployed)
+        })
+        .collect()
 }
 
 /// The jobs of the studies over K, [`TRAIN_ENVS_STUDY`] or

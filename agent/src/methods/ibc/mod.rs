@@ -289,6 +289,20 @@ impl Default for IbcInvConfig {
     }
 }
 
+impl IbcInvConfig {
+    /// This configuration with phase 3 as the panel studies found it keeps
+    /// the return: the encoder reads the observation dims of ICP's search
+    /// (`encoder_inputs`), and the policy is plain BC (`policy.irm` off)
+    /// trained on the encoder's outputs (`policy_trained_on`). Everything
+    /// else is kept.
+    pub fn with_bc_on_invariant_encoder(mut self) -> Self {
+        self.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
+        self.0.policy.irm = None;
+        self.0.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
+        self
+    }
+}
+
 impl Serialize for IbcInvConfig {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         self.0.serialize(serializer)
