@@ -36,9 +36,9 @@ SIMILAR = {
     "vrex-domainbed": "bc-irm-domainbed",
     "bc-plain": "bc",
     "ccil": "bc",
-    "ibc-inv+invariant-encoder": "ibc-inv",
-    "ibc-inv+latent-encoder": "ibc-inv",
-    "ibc-inv+invariant-encoder+bc-on-encoder": "ibc-inv",
+    "ibc-inv+invariant-encoder": "ibc-inv+paper-phase-3",
+    "ibc-inv+latent-encoder": "ibc-inv+paper-phase-3",
+    "ibc-inv+paper-phase-3": "ibc-inv",
 }
 
 

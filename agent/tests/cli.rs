@@ -561,18 +561,18 @@ fn train_eval_and_rollout_a_learned_policy() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// ibc-inv with its encoder on ICP's dims and its policy trained on the
-/// encoder's outputs, as docs/ibc.md gives it: the summary line names the
-/// dims the encoder reads, and the file keeps both choices.
+/// ibc-inv's phase 3 as it ships, under a `--config` that sets only the
+/// budgets: the encoder on ICP's dims and plain BC trained on its outputs.
+/// The summary line names the dims the encoder reads, and the file keeps
+/// both choices.
 #[test]
 fn train_ibc_inv_with_the_encoder_on_icp_dims() {
     let dir = scratch("ibc-inv-deployed");
-    let config = dir.join("deployed.json");
+    let config = dir.join("small.json");
     std::fs::write(
         &config,
         r#"{"phase1": {"updates": 200, "eval_every": 50}, "phase2_rows": 1000,
-            "policy": {"updates": 300, "irm": null}, "encoder": {"updates": 200},
-            "encoder_inputs": {"rule": "invariance"}, "policy_trained_on": "encoder_outputs"}"#,
+            "policy": {"updates": 300}, "encoder": {"updates": 200}}"#,
     )
     .unwrap();
     let policy = dir.join("ibc-inv.json");
@@ -599,6 +599,7 @@ fn train_ibc_inv_with_the_encoder_on_icp_dims() {
         out.contains(&format!("on observation dims {dims}")),
         "{dims} missing from {out}"
     );
+    assert_eq!(cp.config["config"]["encoder_inputs"]["rule"], "invariance");
     assert_eq!(cp.config["config"]["policy_trained_on"], "encoder_outputs");
     assert_eq!(cp.config["config"]["policy"]["irm"], serde_json::Value::Null);
     std::fs::remove_dir_all(&dir).unwrap();

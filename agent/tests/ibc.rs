@@ -174,10 +174,10 @@ fn a_seed_fixes_the_whole_pipeline() {
 /// IBC's own configuration is unchanged (no `discovery` in its JSON).
 #[test]
 fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
-    use ibc_agent::methods::ibc::{Discovery, IbcInvConfig};
+    use ibc_agent::methods::ibc::{Discovery, EncoderInputs, IbcInvConfig, PolicyTrainedOn};
     let family = EnvSpec::new(Task::CartPole);
     let demos = distinct_demos(Task::CartPole, 3);
-    let mut config = IbcInvConfig::default();
+    let mut config = IbcInvConfig::default().with_paper_phase_3();
     let small = small_config();
     config.0.phase1 = small.phase1;
     config.0.policy.updates = 1000;
@@ -226,6 +226,34 @@ fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
         unreachable!()
     };
     assert!(matches!(filled.0.discovery, Discovery::Invariance(_)));
+    assert_eq!(*filled, IbcInvConfig::default());
+    // A field left out takes ibc-inv's default, not IBC's: its phase 3
+    // reads ICP's dims and trains plain BC on the encoder's outputs.
+    let partial =
+        MethodConfig::from_json_fields(Method::IbcInv, serde_json::json!({"encoder": {"updates": 7}})).unwrap();
+    let MethodConfig::IbcInv(partial) = partial else {
+        unreachable!()
+    };
+    assert_eq!(partial.0.encoder.updates, 7);
+    assert!(matches!(partial.0.encoder_inputs, EncoderInputs::Invariance(_)));
+    assert_eq!(partial.0.policy_trained_on, PolicyTrainedOn::EncoderOutputs);
+    assert_eq!(partial.0.policy.irm, None);
+    // So the paper's phase 3 writes its IBC defaults out, and reads back
+    // as itself.
+    let paper = IbcInvConfig::default().with_paper_phase_3();
+    let json = serde_json::to_value(&paper).unwrap();
+    assert_eq!(json["encoder_inputs"], serde_json::json!({"rule": "all"}));
+    assert_eq!(json["policy_trained_on"], "latents");
+    assert!(!json["policy"]["irm"].is_null());
+    assert_eq!(serde_json::from_value::<IbcInvConfig>(json).unwrap(), paper);
+    assert_eq!(paper.0.policy.irm, IbcConfig::default().policy.irm);
+    // docs/ibc.md's `--config` for it.
+    let given =
+        serde_json::json!({"encoder_inputs": {"rule": "all"}, "policy": {"irm": {}}, "policy_trained_on": "latents"});
+    let MethodConfig::IbcInv(given) = MethodConfig::from_json_fields(Method::IbcInv, given).unwrap() else {
+        unreachable!()
+    };
+    assert_eq!(*given, paper);
     let err = MethodConfig::from_json_fields(Method::IbcInv, serde_json::json!({"discovery": {"rule": "colliders"}}))
         .unwrap_err();
     assert!(err.to_string().contains("invariance search"), "{err}");
@@ -251,7 +279,7 @@ fn an_invariant_encoder_reads_only_the_dims_its_search_chose() {
             c.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
             (distinct_demos(Task::CartPole, 2), c)
         } else {
-            let mut c = IbcInvConfig::default().0;
+            let mut c = IbcInvConfig::default().with_paper_phase_3().0;
             c.phase1 = small_config().phase1;
             c.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
             (distinct_demos_in(Task::CartPole, &[0, 1, 22, 23, 24], 2), c)
@@ -485,12 +513,13 @@ fn the_true_state_of_an_entangled_observation_is_unmixed() {
 
 /// Score regression of ibc-inv against BC on the same demonstrations
 /// (Acrobot, N = 5, distinct demonstrations, CI-sized phases), scored in
-/// unseen environments 2..=9 (5 episodes each): ibc-inv as configured by
-/// default, with the phase-3 encoder on the observation dims of ICP's
-/// invariance search (`encoder_inputs`), and with that encoder and phase
-/// 3's policy plain BC on its outputs (`policy_trained_on`, the plan's
-/// `ibc-inv+invariant-encoder+bc-on-encoder`). Thresholds from the run measured
-/// when the test landed (printed by it), with room below.
+/// unseen environments 2..=9 (5 episodes each): ibc-inv with the paper's
+/// phase 3 (the plan's `ibc-inv+paper-phase-3`), the same with the phase-3
+/// encoder on the observation dims of ICP's invariance search
+/// (`encoder_inputs`, the plan's `ibc-inv+invariant-encoder`), and ibc-inv
+/// as it ships (that encoder, phase 3's policy plain BC on its outputs).
+/// Thresholds from the run measured when the test landed (printed by it),
+/// with room below.
 #[test]
 fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
     use ibc_agent::methods::ibc::{EncoderInputs, IbcInvConfig};
@@ -507,63 +536,74 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
         let worst = means.iter().copied().fold(f64::INFINITY, f64::min);
         (mean, worst, means.to_vec(), training.to_vec(), cp.report)
     };
-    let mut inv = IbcInvConfig::default();
-    let small = small_config();
-    inv.0.phase1 = small.phase1;
-    inv.0.policy.updates = 2000;
-    inv.0.encoder.updates = 1000;
-    let mut inv_encoder = inv.clone();
-    inv_encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-    let inv_deployed = inv.clone().with_bc_on_invariant_encoder();
+    // The CI-sized phases on each configuration (the anneal of the
+    // paper's BC+IRMv1 stays at IBC's 5,000 updates, past these 2,000).
+    let small = |mut c: IbcInvConfig| {
+        c.0.phase1 = small_config().phase1;
+        c.0.policy.updates = 2000;
+        c.0.encoder.updates = 1000;
+        c
+    };
+    let inv = small(IbcInvConfig::default());
+    let paper = small(IbcInvConfig::default().with_paper_phase_3());
+    let mut paper_encoder = paper.clone();
+    paper_encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
     let bc = BcConfig {
         updates: 2000,
         ..BcConfig::default()
     };
     let (bc_mean, bc_worst, bc_envs, bc_training, _) = panel(MethodConfig::Bc(bc));
-    let (inv_mean, inv_worst, inv_envs, inv_training, inv_report) = panel(MethodConfig::IbcInv(Box::new(inv)));
-    let (enc_mean, enc_worst, enc_envs, enc_training, enc_report) = panel(MethodConfig::IbcInv(Box::new(inv_encoder)));
+    let (paper_mean, paper_worst, paper_envs, paper_training, paper_report) =
+        panel(MethodConfig::IbcInv(Box::new(paper)));
+    let (enc_mean, enc_worst, enc_envs, enc_training, enc_report) =
+        panel(MethodConfig::IbcInv(Box::new(paper_encoder)));
     println!("bc: mean {bc_mean:.2}, worst {bc_worst:.2}, {bc_envs:?}");
     println!(
-        "ibc-inv: mean {inv_mean:.2}, worst {inv_worst:.2}, {inv_envs:?}, kept {}",
-        inv_report["kept"]
+        "ibc-inv, paper's phase 3: mean {paper_mean:.2}, worst {paper_worst:.2}, {paper_envs:?}, kept {}",
+        paper_report["kept"]
     );
     println!(
-        "ibc-inv, invariant encoder: mean {enc_mean:.2}, worst {enc_worst:.2}, {enc_envs:?}, kept {}, encoder reads {}",
+        "ibc-inv, paper's phase 3, invariant encoder: mean {enc_mean:.2}, worst {enc_worst:.2}, {enc_envs:?}, kept {}, encoder reads {}",
         enc_report["kept"], enc_report["encoder_dims"]
     );
-    let (dep_mean, dep_worst, dep_envs, dep_training, dep_report) = panel(MethodConfig::IbcInv(Box::new(inv_deployed)));
+    let (inv_mean, inv_worst, inv_envs, inv_training, inv_report) = panel(MethodConfig::IbcInv(Box::new(inv)));
     println!(
-        "ibc-inv, invariant encoder, plain BC on its outputs: mean {dep_mean:.2}, worst {dep_worst:.2}, {dep_envs:?}, \
-         training {dep_training:?}, encoder reads {}, accuracy {}",
-        dep_report["encoder_dims"], dep_report["policy"]["train_accuracy"]
+        "ibc-inv: mean {inv_mean:.2}, worst {inv_worst:.2}, {inv_envs:?}, \
+         training {inv_training:?}, encoder reads {}, accuracy {}",
+        inv_report["encoder_dims"], inv_report["policy"]["train_accuracy"]
     );
     let dims: Vec<usize> = serde_json::from_value(enc_report["encoder_dims"].clone()).unwrap();
     assert!(
         dims.iter().all(|&d| d < 9),
         "the indicator (dim 9) is never read: {dims:?}"
     );
+    assert_eq!(
+        inv_report["encoder_dims"], enc_report["encoder_dims"],
+        "one search, one answer"
+    );
     // Measured (training envs 0 and 1; panel 2..=9):
     // - BC: -76.8, -78.0; panel mean -161.22, worst -311.20.
-    // - ibc-inv: -76.8, -78.8; -500.00 in every panel env. It keeps latents
-    //   1, 2, 3, but its phase-3 encoder reads every observation dim, so
-    //   new mixings of the spurious dims move the latents it acts on.
-    // - ibc-inv with the invariant encoder: -85.6, -84.2; panel mean
+    // - ibc-inv with the paper's phase 3: -76.8, -78.8; -500.00 in every
+    //   panel env. It keeps latents 1, 2, 3, but its phase-3 encoder reads
+    //   every observation dim, so new mixings of the spurious dims move
+    //   the latents it acts on.
+    // - The same with the invariant encoder: -85.6, -84.2; panel mean
     //   -206.02, worst -500.00; the search gave it dims 1, 5 and the
     //   spurious 7.
-    // - The same with phase 3's policy plain BC on the encoder's outputs:
+    // - ibc-inv (that encoder, phase 3's policy plain BC on its outputs):
     //   -73.8, -80.0; panel mean -97.25, worst -188.80 (training accuracy
     //   0.898), the same encoder dims 1, 5, 7: the policy learns the
     //   input it is deployed on, and no penalty flattens it.
     // What is asserted: every learner solves its training environments;
-    // default ibc-inv stays at the floor of the panel while BC does not;
-    // the invariant encoder lifts ibc-inv's panel mean off the floor, and
-    // training its policy on the encoder's outputs lifts it further, past
+    // the paper's phase 3 stays at the floor of the panel while BC does
+    // not; the invariant encoder lifts it off the floor, and ibc-inv's own
+    // policy (plain BC on the encoder's outputs) lifts it further, past
     // BC's.
     for (name, training) in [
         ("bc", &bc_training),
+        ("paper's phase 3", &paper_training),
+        ("invariant encoder", &enc_training),
         ("ibc-inv", &inv_training),
-        ("encoder", &enc_training),
-        ("bc on the encoder", &dep_training),
     ] {
         assert!(
             training.iter().all(|&r| r >= -120.0),
@@ -571,13 +611,13 @@ fn ibc_inv_score_regression_on_a_small_acrobot_panel() {
         );
     }
     assert!(bc_mean >= -250.0, "bc: {bc_envs:?}");
-    assert!(inv_mean <= -450.0, "ibc-inv: {inv_envs:?}");
+    assert!(paper_mean <= -450.0, "paper's phase 3: {paper_envs:?}");
     assert!(
-        enc_mean >= -300.0 && enc_mean > inv_mean + 150.0,
+        enc_mean >= -300.0 && enc_mean > paper_mean + 150.0,
         "invariant encoder: {enc_envs:?}"
     );
     assert!(
-        dep_mean >= -150.0 && dep_mean > enc_mean + 50.0 && dep_mean > bc_mean,
-        "plain BC on the encoder's outputs: {dep_envs:?}"
+        inv_mean >= -150.0 && inv_mean > enc_mean + 50.0 && inv_mean > bc_mean,
+        "ibc-inv: {inv_envs:?}"
     );
 }

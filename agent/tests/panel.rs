@@ -15,14 +15,14 @@ use ibc_agent::experiments::aggregate::{self, PanelStat};
 use ibc_agent::experiments::hash::{canonical_json, fnv1a64};
 use ibc_agent::experiments::report::write_outputs;
 use ibc_agent::experiments::{
-    BC_ON_ENCODER_SERIES, DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
+    DEFAULT_PANEL, ENTANGLED_STUDY, EnvRole, EnvScore, EnvSettings, IBC_PHASES, IBC_PHASES_STUDY,
     INVARIANT_ENCODER_SERIES, Job, JobOutcome, JobPolicy, JobRecord, LATENT_ENCODER_SERIES,
-    LUNAR_LANDER_PHASES_TRAJECTORIES, MAX_TRAIN_ENVS, PlanError, PlanOptions, Profile, Protocol, SweepOptions,
-    TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, job_demonstrations, method_config, plan,
-    run_sweep,
+    LUNAR_LANDER_PHASES_TRAJECTORIES, MAX_TRAIN_ENVS, PAPER_PHASE_3_SERIES, PlanError, PlanOptions, Profile, Protocol,
+    SweepOptions, TRAIN_ENVS_STUDY, Timings, distinct_demo_seed, extra_train_envs, job_demonstrations, method_config,
+    plan, run_sweep,
 };
 use ibc_agent::methods::MethodConfig;
-use ibc_agent::methods::ibc::{Discovery, EncoderInputs, PolicyTrainedOn};
+use ibc_agent::methods::ibc::{Discovery, EncoderInputs, IbcConfig, PolicyTrainedOn};
 use ibc_agent::policy::{Method, SOLVED_SHARE_AT};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -503,9 +503,9 @@ fn the_train_envs_study_covers_the_invariance_methods() {
     let mut expected: Vec<String> = [
         "bc",
         "ibc-inv",
+        PAPER_PHASE_3_SERIES,
         INVARIANT_ENCODER_SERIES,
         LATENT_ENCODER_SERIES,
-        BC_ON_ENCODER_SERIES,
         "icp",
     ]
     .iter()
@@ -518,8 +518,11 @@ fn the_train_envs_study_covers_the_invariance_methods() {
     .collect();
     expected.sort_unstable();
     assert_eq!(labels, expected);
-    // The invariant-encoder series is ibc-inv's configuration with the
-    // encoder's inputs chosen by ICP's search, and nothing else.
+    // ibc-inv's phase 3 reads what is invariant: the encoder on ICP's
+    // dims, plain BC on its outputs. The paper-phase-3 series is ibc-inv
+    // with IBC's phase 3 (every dim, BC+IRMv1 on the latents) and nothing
+    // else; the invariant-encoder series is that with the encoder's inputs
+    // chosen by ICP's search.
     let config_of = |label: &str| {
         let job = jobs
             .iter()
@@ -534,23 +537,32 @@ fn the_train_envs_study_covers_the_invariance_methods() {
         };
         c.0.clone()
     };
-    // The bc-on-encoder series is the invariant-encoder series with its
-    // phase-3 policy plain BC on the encoder's outputs, and nothing else.
-    let mut deployed = config_of(&format!("{BC_ON_ENCODER_SERIES}/train-envs-5"));
-    assert_eq!(deployed.policy.irm, None);
-    assert_eq!(deployed.policy_trained_on, PolicyTrainedOn::EncoderOutputs);
+    let mut inv = config_of("ibc-inv/train-envs-5");
+    assert_eq!(inv.policy.irm, None);
+    assert_eq!(inv.policy_trained_on, PolicyTrainedOn::EncoderOutputs);
+    assert!(matches!(inv.encoder_inputs, EncoderInputs::Invariance(_)));
+    let paper = config_of(&format!("{PAPER_PHASE_3_SERIES}/train-envs-5"));
+    // IBC's BC+IRMv1, its anneal at the same fraction of the (quick
+    // profile's) updates.
+    let ibc = IbcConfig::default().policy;
+    let mut irm = ibc.irm.clone().unwrap();
+    irm.anneal_updates = irm.anneal_updates * paper.policy.updates / ibc.updates;
+    assert_eq!(paper.policy.irm, Some(irm));
     let mut encoder = config_of(&format!("{INVARIANT_ENCODER_SERIES}/train-envs-5"));
-    (deployed.policy.irm, deployed.policy_trained_on) = (encoder.policy.irm.clone(), PolicyTrainedOn::Latents);
-    assert_eq!(deployed, encoder);
+    (inv.policy.irm, inv.policy_trained_on) = (paper.policy.irm.clone(), PolicyTrainedOn::Latents);
+    assert_eq!(
+        inv, encoder,
+        "ibc-inv is the invariant-encoder series with its own phase-3 policy"
+    );
     assert!(matches!(encoder.encoder_inputs, EncoderInputs::Invariance(_)));
     encoder.encoder_inputs = EncoderInputs::All;
-    assert_eq!(encoder, config_of("ibc-inv/train-envs-5"));
+    assert_eq!(encoder, paper);
     // The latent-encoder series: the search against the kept latents, its
     // FCIT seed the job's.
     let mut latent = config_of(&format!("{LATENT_ENCODER_SERIES}/entangled-5"));
     assert!(matches!(latent.encoder_inputs, EncoderInputs::LatentInvariance(_)));
     latent.encoder_inputs = EncoderInputs::All;
-    assert_eq!(latent, config_of("ibc-inv/train-envs-5"));
+    assert_eq!(latent, config_of(&format!("{PAPER_PHASE_3_SERIES}/entangled-5")));
     let seed_of_search = |job: &Job| match &job.policy {
         JobPolicy::Learner {
             config: MethodConfig::IbcInv(c),
@@ -572,11 +584,11 @@ fn the_train_envs_study_covers_the_invariance_methods() {
 }
 
 /// The panel protocol's main series runs ibc-inv twice at every N and seed:
-/// as it is and as the study over K's bc-on-encoder series (the same
-/// configuration, so its N of the study is one run). The paper's protocol
-/// keeps ibc-inv alone.
+/// as it is and with the paper's phase 3 (the series of the studies of the
+/// same name, so the main series' N of the study over K is one run with
+/// its K = 2). The paper's protocol keeps ibc-inv alone.
 #[test]
-fn the_panel_main_series_measures_the_bc_on_encoder_series_at_every_n() {
+fn the_panel_main_series_measures_ibc_inv_with_the_papers_phase_3_at_every_n() {
     let settings = Profile::Quick.settings();
     let main_of = |protocol: Protocol| {
         let mut options = PlanOptions::with_protocol(Profile::Quick, protocol);
@@ -590,7 +602,7 @@ fn the_panel_main_series_measures_the_bc_on_encoder_series_at_every_n() {
     };
     let panel = main_of(Protocol::Panel);
     for (task, ns) in &settings.trajectories {
-        for label in ["ibc-inv", BC_ON_ENCODER_SERIES] {
+        for label in ["ibc-inv", PAPER_PHASE_3_SERIES] {
             let runs = panel.iter().filter(|j| j.task == *task && j.label == label).count();
             assert_eq!(runs, ns.len() * settings.seeds.len(), "{task:?} {label}");
         }
@@ -615,11 +627,14 @@ fn the_panel_main_series_measures_the_bc_on_encoder_series_at_every_n() {
                 .run_hash()
                 .unwrap()
         };
-        assert_eq!(
-            run_of(BC_ON_ENCODER_SERIES),
-            run_of(&format!("{BC_ON_ENCODER_SERIES}/train-envs-2"))
-        );
-        assert_ne!(run_of(BC_ON_ENCODER_SERIES), run_of("ibc-inv"));
+        for label in ["ibc-inv", PAPER_PHASE_3_SERIES] {
+            assert_eq!(
+                run_of(label),
+                run_of(&format!("{label}/train-envs-2")),
+                "{task:?} {label}"
+            );
+        }
+        assert_ne!(run_of(PAPER_PHASE_3_SERIES), run_of("ibc-inv"));
     }
 }
 

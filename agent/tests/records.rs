@@ -125,7 +125,10 @@ fn the_diagnostic_records_are_plan_jobs_with_phase_3_changed() {
                     *irm = serde_json::Value::Null;
                 }
                 "encoder-outputs" => {
-                    assert!(config.get("policy_trained_on").is_none(), "{name}");
+                    // The plan's job trains on the latents: IBC leaves that
+                    // out of its JSON, ibc-inv writes it.
+                    let on = config.get("policy_trained_on");
+                    assert!(on.is_none_or(|v| v == "latents"), "{name}: {on:?}");
                     config["policy_trained_on"] = "encoder_outputs".into();
                 }
                 other => panic!("{name}: unknown change {other:?}"),

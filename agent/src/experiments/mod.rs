@@ -67,10 +67,10 @@ pub use job::{
 };
 pub use outcome::{EnvRole, EnvScore, JobOutcome, JobRecord, Timings};
 pub use plan::{
-    BC_ON_ENCODER_SERIES, DEFAULT_PANEL, ENTANGLED_STUDY, IBC_PHASES, IBC_PHASES_STUDY, INVARIANT_ENCODER_SERIES,
-    LATENT_ENCODER_SERIES, LUNAR_LANDER_PHASES_TRAJECTORIES, PlanError, PlanOptions, Profile, ProfileSettings,
-    Protocol, TASKS, TRAIN_ENVS_METHODS, TRAIN_ENVS_STUDY, ablation_jobs, entangled_study, extra_train_envs,
-    ibc_phases_study, main_series, method_config, plan, train_envs_study,
+    DEFAULT_PANEL, ENTANGLED_STUDY, IBC_PHASES, IBC_PHASES_STUDY, INVARIANT_ENCODER_SERIES, LATENT_ENCODER_SERIES,
+    LUNAR_LANDER_PHASES_TRAJECTORIES, PAPER_PHASE_3_SERIES, PlanError, PlanOptions, Profile, ProfileSettings, Protocol,
+    TASKS, TRAIN_ENVS_METHODS, TRAIN_ENVS_STUDY, ablation_jobs, entangled_study, extra_train_envs, ibc_phases_study,
+    main_series, method_config, plan, train_envs_study,
 };
 pub use run::{
     CachedPart, SweepOptions, SweepReport, cached_part, job_demonstrations, reference_evaluation, run_sweep,

@@ -192,12 +192,7 @@ fn scaled(mut config: MethodConfig, updates: Option<usize>) -> MethodConfig {
         let default_updates = config.updates().max(1);
         config.set_updates(updates);
         if let Some(irm) = config.irm_mut() {
-            irm.anneal_updates = irm.anneal_updates * updates / default_updates;
-            if let Some(grid) = &mut irm.selection {
-                for a in &mut grid.anneal_updates {
-                    *a = *a * updates / default_updates;
-                }
-            }
+            irm.rescale_anneal(default_updates, updates);
         }
         let ibc = match &mut config {
             MethodConfig::Ibc(c) => Some(&mut **c),
@@ -375,8 +370,8 @@ fn check_panel(panel: &[u32]) -> Result<(), PlanError> {
 
 /// The study over the number of training environments (panel protocol):
 /// the methods of [`TRAIN_ENVS_METHODS`] among `methods` (ibc-inv four
-/// times: as it is, as [`INVARIANT_ENCODER_SERIES`], as
-/// [`LATENT_ENCODER_SERIES`] and as [`BC_ON_ENCODER_SERIES`]) on CartPole and Acrobot at
+/// times: as it is, as [`PAPER_PHASE_3_SERIES`], as
+/// [`INVARIANT_ENCODER_SERIES`] and as [`LATENT_ENCODER_SERIES`]) on CartPole and Acrobot at
 /// `settings.ablation_trajectories` trajectories per environment, trained
 /// on each count K of `settings.train_env_counts` ([`extra_train_envs`])
 /// and scored on `panel`, for every seed. Study `train-envs`, labels
@@ -423,49 +418,52 @@ pub fn entangled_study(
     over_train_envs(task, with_phase3_series(series), panel, settings, ENTANGLED_STUDY)
 }
 
-/// `series` with ibc-inv's three phase-3 variants after ibc-inv:
-/// [`INVARIANT_ENCODER_SERIES`], [`LATENT_ENCODER_SERIES`] and
-/// [`BC_ON_ENCODER_SERIES`].
+/// `series` with ibc-inv's three variants with the paper's phase 3 after
+/// ibc-inv: [`PAPER_PHASE_3_SERIES`], [`INVARIANT_ENCODER_SERIES`] and
+/// [`LATENT_ENCODER_SERIES`].
 fn with_phase3_series(series: impl Iterator<Item = (String, MethodConfig)>) -> Vec<(String, MethodConfig)> {
     let mut out = Vec::new();
     for (name, config) in series {
-        let inv = match &config {
-            MethodConfig::IbcInv(inv) => Some(inv.clone()),
+        let paper = match &config {
+            MethodConfig::IbcInv(inv) => Some((**inv).clone().with_paper_phase_3()),
             _ => None,
         };
         out.push((name, config));
-        if let Some(inv) = inv {
-            let mut encoder = inv.clone();
+        if let Some(paper) = paper {
+            let mut encoder = paper.clone();
             encoder.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-            let mut latent = inv;
+            let mut latent = paper.clone();
             latent.0.encoder_inputs = EncoderInputs::LatentInvariance(InvarianceSearch::default());
-            let bc_on_encoder = Box::new((*encoder).clone().with_bc_on_invariant_encoder());
-            out.push((INVARIANT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(encoder)));
-            out.push((LATENT_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(latent)));
-            out.push((BC_ON_ENCODER_SERIES.to_string(), MethodConfig::IbcInv(bc_on_encoder)));
+            for (label, variant) in [
+                (PAPER_PHASE_3_SERIES, paper),
+                (INVARIANT_ENCODER_SERIES, encoder),
+                (LATENT_ENCODER_SERIES, latent),
+            ] {
+                out.push((label.to_string(), MethodConfig::IbcInv(Box::new(variant))));
+            }
         }
     }
     out
 }
 
 /// The panel protocol's main series: `series` with
-/// [`BC_ON_ENCODER_SERIES`] after ibc-inv
-/// ([`crate::methods::ibc::IbcInvConfig::with_bc_on_invariant_encoder`]), so the configuration of
-/// ibc-inv that keeps the return in the study over K is measured at every N
-/// too. The paper's protocol keeps its series as they are.
-fn with_deployed_series(series: Vec<(String, MethodConfig, bool)>) -> Vec<(String, MethodConfig, bool)> {
+/// [`PAPER_PHASE_3_SERIES`] after ibc-inv
+/// ([`crate::methods::ibc::IbcInvConfig::with_paper_phase_3`]), so what
+/// ibc-inv's own phase 3 adds to its environment-aware phase 2 is measured
+/// at every N. The paper's protocol keeps its series as they are.
+fn with_paper_phase_3_series(series: Vec<(String, MethodConfig, bool)>) -> Vec<(String, MethodConfig, bool)> {
     series
         .into_iter()
         .flat_map(|(name, config, plain)| {
-            let deployed = match &config {
+            let paper = match &config {
                 MethodConfig::IbcInv(inv) => Some((
-                    BC_ON_ENCODER_SERIES.to_string(),
-                    MethodConfig::IbcInv(Box::new((**inv).clone().with_bc_on_invariant_encoder())),
+                    PAPER_PHASE_3_SERIES.to_string(),
+                    MethodConfig::IbcInv(Box::new((**inv).clone().with_paper_phase_3())),
                     plain,
                 )),
                 _ => None,
             };
-            std::iter::once((name, config, plain)).chain(deployed)
+            std::iter::once((name, config, plain)).chain(paper)
         })
         .collect()
 }
@@ -520,24 +518,24 @@ pub const ENTANGLED_STUDY: &str = "entangled";
 /// The name of the study over the number of training environments.
 pub const TRAIN_ENVS_STUDY: &str = "train-envs";
 
-/// The study's series of ibc-inv whose phase-3 encoder reads only the
-/// observation dims of ICP's invariance search (`encoder_inputs`), beside
-/// ibc-inv's own: labels `ibc-inv+invariant-encoder/train-envs-K`.
+/// The series of ibc-inv with the paper's phase 3
+/// ([`crate::methods::ibc::IbcInvConfig::with_paper_phase_3`]: the encoder
+/// on every observation dim, BC+IRMv1 on the NF-iVAE's means of the kept
+/// latents), beside ibc-inv in the panel protocol's main series and in its
+/// studies: labels `ibc-inv+paper-phase-3`, `ibc-inv+paper-phase-3/...`.
+pub const PAPER_PHASE_3_SERIES: &str = "ibc-inv+paper-phase-3";
+
+/// The studies' series of ibc-inv with the paper's phase 3 but the encoder
+/// on the observation dims of ICP's invariance search (`encoder_inputs`;
+/// BC+IRMv1 on the NF-iVAE's means, where ibc-inv trains plain BC on the
+/// encoder's outputs): labels `ibc-inv+invariant-encoder/train-envs-K`.
 pub const INVARIANT_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder";
 
-/// The studies' series of ibc-inv whose phase-3 encoder reads only the
-/// observation dims that relate to the kept latents alike in every training
-/// environment (`"encoder_inputs": {"rule": "latent_invariance"}`, the
-/// search of `z_PA _||_ e | x_S`): labels `ibc-inv+latent-encoder/...`.
+/// The studies' series of ibc-inv with the paper's phase 3 but the encoder
+/// on the observation dims that relate to the kept latents alike in every
+/// training environment (`"encoder_inputs": {"rule": "latent_invariance"}`,
+/// the search of `z_PA _||_ e | x_S`): labels `ibc-inv+latent-encoder/...`.
 pub const LATENT_ENCODER_SERIES: &str = "ibc-inv+latent-encoder";
-
-/// The studies' series of ibc-inv whose phase-3 encoder reads the dims of
-/// ICP's search (as [`INVARIANT_ENCODER_SERIES`]) and whose phase-3 policy
-/// is plain BC trained on the encoder's outputs `g(x)`, the input it is
-/// deployed on (`"irm": null`, `"policy_trained_on": "encoder_outputs"`),
-/// instead of BC+IRMv1 on the NF-iVAE's means: labels
-/// `ibc-inv+invariant-encoder+bc-on-encoder/...`.
-pub const BC_ON_ENCODER_SERIES: &str = "ibc-inv+invariant-encoder+bc-on-encoder";
 
 /// The methods of the study over the number of training environments,
 /// those of a plan's methods among them: BC, IBC, and the two whose search
@@ -758,7 +756,7 @@ pub fn plan(options: &PlanOptions) -> Result<Vec<Job>, PlanError> {
         }
         let mut series = main_series(&options.methods, &options.penalty_schedules, settings.updates);
         if panel.is_some() {
-            series = with_deployed_series(series);
+            series = with_paper_phase_3_series(series);
         }
         for (label, config, plain) in series {
             if plain && !options.oracle {

@@ -189,6 +189,19 @@ impl Default for IrmConfig {
 }
 
 impl IrmConfig {
+    /// Moves the anneal step, and the selection grid's, to the same
+    /// fraction of a training loop of `to` updates as it is of one of
+    /// `from` (integer arithmetic, rounding down).
+    pub fn rescale_anneal(&mut self, from: usize, to: usize) {
+        let from = from.max(1);
+        self.anneal_updates = self.anneal_updates * to / from;
+        if let Some(grid) = &mut self.selection {
+            for a in &mut grid.anneal_updates {
+                *a = *a * to / from;
+            }
+        }
+    }
+
     /// DomainBed's defaults for `kind` (its `irm_lambda` 1e2 and
     /// `vrex_lambda` 1e1, anneal at 500, no weight decay), with the
     /// default grid selection.

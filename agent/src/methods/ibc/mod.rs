@@ -21,6 +21,10 @@
 //!    action and the environment). At test time `a = pi(g(x))`.
 //!    [`PolicyTrainedOn::EncoderOutputs`] trains the policy on `g(x)`
 //!    instead of the NF-iVAE's means, the input it is deployed on.
+//!    ibc-inv's phase 3 ([`IbcInvConfig`]) is that, with plain BC and the
+//!    encoder on the observation dims of ICP's search
+//!    ([`EncoderInputs::Invariance`]): what it reads has the same relation
+//!    to the action in every training environment.
 //!
 //! Only the demonstrations given are used, in every phase: the reference
 //! code fitted its phase-3 encoder on all 2000 expert trajectories whatever
@@ -275,53 +279,93 @@ impl IbcConfig {
 }
 
 /// The configuration of ibc-inv: an [`IbcConfig`] whose phase 2 is the
-/// invariance search. Its JSON is an `IbcConfig`'s, `discovery` optional
-/// (the default search when left out; it must be the invariance search).
+/// invariance search over the latents and whose phase 3 reads only what is
+/// invariant: its encoder `x -> PA(A)` reads the observation dims of ICP's
+/// search ([`EncoderInputs::Invariance`]) and its policy is plain BC
+/// trained on the encoder's outputs ([`PolicyTrainedOn::EncoderOutputs`]),
+/// the input it is deployed on. [`IbcInvConfig::with_paper_phase_3`] puts
+/// the paper's phase 3 back (encoder on every dim, BC+IRMv1 on the latents).
+///
+/// Its JSON is an `IbcConfig`'s with `encoder_inputs` and
+/// `policy_trained_on` always written (their ibc-inv defaults are not
+/// IBC's); a field left out takes ibc-inv's default, `discovery` included
+/// (it must be the invariance search).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IbcInvConfig(pub IbcConfig);
 
 impl Default for IbcInvConfig {
     fn default() -> Self {
+        let ibc = IbcConfig::default();
         Self(IbcConfig {
             discovery: Discovery::Invariance(InvarianceSearch::default()),
-            ..IbcConfig::default()
+            policy: BcConfig {
+                irm: None,
+                ..ibc.policy
+            },
+            encoder_inputs: EncoderInputs::Invariance(InvarianceSearch::default()),
+            policy_trained_on: PolicyTrainedOn::EncoderOutputs,
+            ..ibc
         })
     }
 }
 
 impl IbcInvConfig {
-    /// This configuration with phase 3 as the panel studies found it keeps
-    /// the return: the encoder reads the observation dims of ICP's search
-    /// (`encoder_inputs`), and the policy is plain BC (`policy.irm` off)
-    /// trained on the encoder's outputs (`policy_trained_on`). Everything
+    /// This configuration with the paper's phase 3: the encoder reads every
+    /// observation dim, and the policy is BC+IRMv1 trained on the NF-iVAE's
+    /// means of the kept latents (IBC's defaults, the penalty's anneal at
+    /// the same fraction of this policy's updates as of IBC's). Everything
     /// else is kept.
-    pub fn with_bc_on_invariant_encoder(mut self) -> Self {
-        self.0.encoder_inputs = EncoderInputs::Invariance(InvarianceSearch::default());
-        self.0.policy.irm = None;
-        self.0.policy_trained_on = PolicyTrainedOn::EncoderOutputs;
+    pub fn with_paper_phase_3(mut self) -> Self {
+        let paper = IbcConfig::default();
+        let mut irm = paper.policy.irm;
+        if let Some(irm) = &mut irm {
+            irm.rescale_anneal(paper.policy.updates, self.0.policy.updates);
+        }
+        self.0.encoder_inputs = paper.encoder_inputs;
+        self.0.policy.irm = irm;
+        self.0.policy_trained_on = paper.policy_trained_on;
         self
     }
 }
 
 impl Serialize for IbcInvConfig {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        self.0.serialize(serializer)
+        use serde::ser::Error;
+        let mut value = serde_json::to_value(&self.0).map_err(S::Error::custom)?;
+        if let serde_json::Value::Object(fields) = &mut value {
+            for (key, field) in [
+                ("encoder_inputs", serde_json::to_value(&self.0.encoder_inputs)),
+                ("policy_trained_on", serde_json::to_value(self.0.policy_trained_on)),
+            ] {
+                fields.insert(key.into(), field.map_err(S::Error::custom)?);
+            }
+        }
+        value.serialize(serializer)
     }
 }
 
 impl<'de> Deserialize<'de> for IbcInvConfig {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         use serde::de::Error;
-        let default =
-            serde_json::to_value(Discovery::Invariance(InvarianceSearch::default())).map_err(D::Error::custom)?;
-        crate::methods::with_fixed_field(
-            deserializer,
-            "discovery",
-            default,
-            |d| d.get("rule").is_some_and(|r| r == "invariance"),
-            "ibc-inv's phase 2 is the invariance search: discovery.rule must be \"invariance\"",
-        )
-        .map(IbcInvConfig)
+        let mut fields = serde_json::Map::<String, serde_json::Value>::deserialize(deserializer)?;
+        if let Some(given) = fields.get("discovery")
+            && !given.get("rule").is_some_and(|r| r == "invariance")
+        {
+            return Err(D::Error::custom(format!(
+                "ibc-inv's phase 2 is the invariance search: discovery.rule must be \"invariance\", got {given}"
+            )));
+        }
+        let serde_json::Value::Object(defaults) =
+            serde_json::to_value(IbcInvConfig::default()).map_err(D::Error::custom)?
+        else {
+            return Err(D::Error::custom("ibc-inv's defaults are not a JSON object"));
+        };
+        for (key, default) in defaults {
+            fields.entry(key).or_insert(default);
+        }
+        serde_json::from_value(serde_json::Value::Object(fields))
+            .map(IbcInvConfig)
+            .map_err(D::Error::custom)
     }
 }
 
