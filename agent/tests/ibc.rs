@@ -259,6 +259,17 @@ fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
     assert!(err.to_string().contains("invariance search"), "{err}");
     let ibc = serde_json::to_value(IbcConfig::default()).unwrap();
     assert!(ibc.get("discovery").is_none());
+    // Phase 3's targets: the paper's means are left out of the JSON; the
+    // means over the conditioning are written and read back.
+    assert!(ibc.get("encoder_target").is_none());
+    let over = MethodConfig::from_json_fields(
+        Method::Ibc,
+        serde_json::json!({"encoder_target": "means_over_conditioning"}),
+    )
+    .unwrap();
+    let json = serde_json::to_value(&over).unwrap();
+    assert_eq!(json["config"]["encoder_target"], "means_over_conditioning");
+    assert_eq!(serde_json::from_value::<MethodConfig>(json).unwrap(), over);
 }
 
 /// An encoder whose inputs an invariance search chose, against the action

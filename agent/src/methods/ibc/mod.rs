@@ -166,6 +166,31 @@ impl PolicyTrainedOn {
     }
 }
 
+/// What phase 3 takes for PA(A) on the training rows: the encoder's
+/// regression target (and the policy's input with
+/// [`PolicyTrainedOn::Latents`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderTarget {
+    /// The NF-iVAE encoder's means given each row's own `u = (a, e)` (the
+    /// paper's). They can depend on the environment beyond the
+    /// observation, and an encoder `g(x)` fitted to them then learns to
+    /// tell the training environments apart from the observation.
+    #[default]
+    Means,
+    /// The same means averaged over every value of `u`, each action with
+    /// each training environment
+    /// ([`nfivae::NfIvae::means_over_conditioning`]): a function of the
+    /// observation alone, as `g(x)` is.
+    MeansOverConditioning,
+}
+
+impl EncoderTarget {
+    fn is_means(&self) -> bool {
+        *self == EncoderTarget::Means
+    }
+}
+
 /// Every setting of IBC, one per phase.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -200,6 +225,10 @@ pub struct IbcConfig {
     /// the paper's latents).
     #[serde(skip_serializing_if = "PolicyTrainedOn::is_latents")]
     pub policy_trained_on: PolicyTrainedOn,
+    /// What phase 3 regresses for PA(A) (left out of the JSON when the
+    /// paper's means).
+    #[serde(skip_serializing_if = "EncoderTarget::is_means")]
+    pub encoder_target: EncoderTarget,
 }
 
 impl Default for IbcConfig {
@@ -214,6 +243,7 @@ impl Default for IbcConfig {
             encoder_dims: None,
             encoder_inputs: EncoderInputs::All,
             policy_trained_on: PolicyTrainedOn::Latents,
+            encoder_target: EncoderTarget::Means,
         }
     }
 }
@@ -660,7 +690,13 @@ pub fn train(
     // Phase 3: the invariant policy on PA(A), and the encoder x -> PA(A).
     let t3 = Instant::now();
     let k = kept.len();
-    let targets: Vec<f32> = means
+    let over_conditioning = match config.encoder_target {
+        EncoderTarget::Means => None,
+        EncoderTarget::MeansOverConditioning => Some(model.means_over_conditioning(demos)?),
+    };
+    let targets: Vec<f32> = over_conditioning
+        .as_ref()
+        .unwrap_or(&means)
         .chunks_exact(d)
         .flat_map(|row| kept.iter().map(move |&j| row[j] as f32))
         .collect();

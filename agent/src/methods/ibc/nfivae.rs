@@ -519,6 +519,37 @@ impl NfIvae {
     /// Encoder means of every row of `demos` (row-major `n x d`), in
     /// batches. The rows' environments must be among the training ones.
     pub fn means(&self, demos: &Demonstrations) -> Result<Vec<f64>, LearnError> {
+        self.check_rows(demos)?;
+        self.means_given(demos, &conditioning(demos, &self.envs))
+    }
+
+    /// Encoder means of every row of `demos` averaged over every value of
+    /// the conditioning `u = (a, e)`: each action with each training
+    /// environment, whatever the row's own. A function of the observation
+    /// alone, as the phase-3 encoder `g(x)` is.
+    pub fn means_over_conditioning(&self, demos: &Demonstrations) -> Result<Vec<f64>, LearnError> {
+        self.check_rows(demos)?;
+        let (na, ne) = (self.n_actions, self.envs.len());
+        let width = na + ne;
+        let mut sum = vec![0.0; demos.len() * self.latent_dim()];
+        let mut u = vec![0.0f32; demos.len() * width];
+        for a in 0..na {
+            for p in 0..ne {
+                u.fill(0.0);
+                for row in u.chunks_exact_mut(width) {
+                    row[a] = 1.0;
+                    row[na + p] = 1.0;
+                }
+                for (total, m) in sum.iter_mut().zip(self.means_given(demos, &u)?) {
+                    *total += m;
+                }
+            }
+        }
+        let combos = (na * ne) as f64;
+        Ok(sum.into_iter().map(|v| v / combos).collect())
+    }
+
+    fn check_rows(&self, demos: &Demonstrations) -> Result<(), LearnError> {
         if demos.dim() != self.x_mean.len() || demos.n_actions() != self.n_actions {
             return Err(LearnError::Data(format!(
                 "the model reads {} dims and {} actions, the rows have {} and {}",
@@ -533,9 +564,14 @@ impl NfIvae {
                 "environment {e} was not a training environment"
             )));
         }
+        Ok(())
+    }
+
+    /// Encoder means of every row of `demos` given the conditioning `u`
+    /// (row-major, `n_actions + envs` wide).
+    fn means_given(&self, demos: &Demonstrations, u: &[f32]) -> Result<Vec<f64>, LearnError> {
         let device = nn::cpu();
         let x = standardize(demos.observations(), &self.x_mean, &self.x_scale);
-        let u = conditioning(demos, &self.envs);
         let (dx, du, d) = (demos.dim(), self.n_actions + self.envs.len(), self.latent_dim());
         let mut out = Vec::with_capacity(demos.len() * d);
         const CHUNK: usize = 4096;
@@ -1044,6 +1080,51 @@ mod tests {
         let mut grads = t.ssm.backward();
         assert!(GradientsParams::from_module(&mut grads, &vae).is_empty());
         assert!(!GradientsParams::from_module(&mut grads, &prior).is_empty());
+    }
+
+    /// The means over the conditioning read the observation alone: the
+    /// same observations under other actions and environments give the
+    /// same values, which are the average of `means` under each fixed
+    /// `(a, e)`; the means given each row's own `u` move with it.
+    #[test]
+    fn means_over_the_conditioning_do_not_read_the_rows_labels() {
+        let mut rng = Pcg64::from_seed(3);
+        let n = 64;
+        let obs: Vec<f32> = (0..n * 3).map(|_| rng.standard_normal() as f32).collect();
+        let actions: Vec<i64> = (0..n).map(|i| (i % 2) as i64).collect();
+        let envs: Vec<u32> = (0..n).map(|i| if i < n / 2 { 0 } else { 1 }).collect();
+        let demos = Demonstrations::from_parts(3, 2, obs.clone(), actions.clone(), envs.clone()).unwrap();
+        let config = Phase1Config {
+            latent_dim: Some(2),
+            updates: 20,
+            eval_every: 10,
+            batch_size: 16,
+            ..Phase1Config::default()
+        };
+        let (model, _) = train(&demos, &config, &crate::progress::Silent).unwrap();
+        let swapped = Demonstrations::from_parts(
+            3,
+            2,
+            obs.clone(),
+            actions.iter().map(|a| 1 - a).collect(),
+            envs.iter().map(|e| 1 - e).collect(),
+        )
+        .unwrap();
+        let over = model.means_over_conditioning(&demos).unwrap();
+        assert_eq!(over, model.means_over_conditioning(&swapped).unwrap());
+        assert_ne!(model.means(&demos).unwrap(), model.means(&swapped).unwrap());
+        let mut average = vec![0.0; over.len()];
+        for a in 0..2 {
+            for e in 0..2u32 {
+                let fixed = Demonstrations::from_parts(3, 2, obs.clone(), vec![a; n], vec![e; n]).unwrap();
+                for (sum, m) in average.iter_mut().zip(model.means(&fixed).unwrap()) {
+                    *sum += m / 4.0;
+                }
+            }
+        }
+        for (a, b) in over.iter().zip(&average) {
+            assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0), "{a} {b}");
+        }
     }
 
     #[test]
