@@ -270,6 +270,10 @@ fn ibc_inv_searches_the_latents_for_an_invariant_set_and_round_trips() {
     let json = serde_json::to_value(&over).unwrap();
     assert_eq!(json["config"]["encoder_target"], "means_over_conditioning");
     assert_eq!(serde_json::from_value::<MethodConfig>(json).unwrap(), over);
+    let err = MethodConfig::from_json_fields(Method::IbcInv, serde_json::json!({"encoder_target": "latents"}))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("means_over_conditioning"), "{err}");
 }
 
 /// An encoder whose inputs an invariance search chose, against the action
