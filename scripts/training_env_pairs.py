@@ -19,7 +19,7 @@ import collections
 import statistics as st
 import sys
 
-from panel_targets import load, references
+from panel_targets import load, normalizer, references, returns
 
 
 def main(folder: str, a: str, b: str) -> None:
@@ -29,11 +29,11 @@ def main(folder: str, a: str, b: str) -> None:
     for r in records:
         job = r["job"]
         study = job["study"] or {}
-        training = [s["mean"] for s in r["outcome"]["scores"] if s["role"] == "training"]
+        training, _ = returns(r)
         if not training:
             continue
         task = job["task"]
-        normalized = (st.mean(training) - ref[(task, "random")]) / (ref[(task, "expert")] - ref[(task, "random")])
+        normalized = normalizer(ref, task)(st.mean(training))
         accuracy = (r["outcome"].get("train") or {}).get("train_accuracy")
         key = (task, job["trajectories"], job["seed"], study.get("name"), study.get("value"))
         cells[key][job["label"].split("/")[0]] = (normalized, accuracy)

@@ -520,7 +520,8 @@ impl NfIvae {
     /// batches. The rows' environments must be among the training ones.
     pub fn means(&self, demos: &Demonstrations) -> Result<Vec<f64>, LearnError> {
         self.check_rows(demos)?;
-        self.means_given(demos, &conditioning(demos, &self.envs))
+        let x = standardize(demos.observations(), &self.x_mean, &self.x_scale);
+        self.means_given(&x, &conditioning(demos, &self.envs))
     }
 
     /// Encoder means of every row of `demos` averaged over every value of
@@ -531,6 +532,7 @@ impl NfIvae {
         self.check_rows(demos)?;
         let (na, ne) = (self.n_actions, self.envs.len());
         let width = na + ne;
+        let x = standardize(demos.observations(), &self.x_mean, &self.x_scale);
         let mut sum = vec![0.0; demos.len() * self.latent_dim()];
         let mut u = vec![0.0f32; demos.len() * width];
         for a in 0..na {
@@ -540,7 +542,7 @@ impl NfIvae {
                     row[a] = 1.0;
                     row[na + p] = 1.0;
                 }
-                for (total, m) in sum.iter_mut().zip(self.means_given(demos, &u)?) {
+                for (total, m) in sum.iter_mut().zip(self.means_given(&x, &u)?) {
                     *total += m;
                 }
             }
@@ -567,16 +569,16 @@ impl NfIvae {
         Ok(())
     }
 
-    /// Encoder means of every row of `demos` given the conditioning `u`
-    /// (row-major, `n_actions + envs` wide).
-    fn means_given(&self, demos: &Demonstrations, u: &[f32]) -> Result<Vec<f64>, LearnError> {
+    /// Encoder means of the standardized rows `x` given the conditioning
+    /// `u` (both row-major; `u` is `n_actions + envs` wide).
+    fn means_given(&self, x: &[f32], u: &[f32]) -> Result<Vec<f64>, LearnError> {
         let device = nn::cpu();
-        let x = standardize(demos.observations(), &self.x_mean, &self.x_scale);
-        let (dx, du, d) = (demos.dim(), self.n_actions + self.envs.len(), self.latent_dim());
-        let mut out = Vec::with_capacity(demos.len() * d);
+        let (dx, du, d) = (self.x_mean.len(), self.n_actions + self.envs.len(), self.latent_dim());
+        let n = x.len() / dx;
+        let mut out = Vec::with_capacity(n * d);
         const CHUNK: usize = 4096;
-        for start in (0..demos.len()).step_by(CHUNK) {
-            let rows = CHUNK.min(demos.len() - start);
+        for start in (0..n).step_by(CHUNK) {
+            let rows = CHUNK.min(n - start);
             let xt = Tensor::<2>::from_data(
                 TensorData::new(x[start * dx..(start + rows) * dx].to_vec(), [rows, dx]),
                 &device,
