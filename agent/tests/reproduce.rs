@@ -498,14 +498,16 @@ fn score_regressions() {
     let (plain, training, unseen) = (EnvRole::Plain, EnvRole::Training, EnvRole::Unseen);
     // Thresholds: the numbers this test measures (seed 0, 1,000 updates, 10
     // evaluation episodes; printed above; LunarLander with the shipped
-    // gamma-0.995 expert on the lander with soft leg joint limits), each
+    // gamma-0.995 expert on the lander with soft leg joint limits and
+    // flown steps), each
     // with a margin for floating-point differences between machines. The
     // runs are deterministic, so on one machine they reproduce exactly.
     //
-    // The shipped experts near the paper's (measured 500.00, -82.10, 274.53;
+    // The shipped experts near the paper's (measured 500.00, -82.10, 272.14;
     // paper 500, -87.32, 271.71) and random far below (26.30, -499.50,
-    // -109.74; on the lander before the soft limits, whose hard limits threw
-    // it up spinning, random measured -210.55).
+    // -129.97; before flown steps 274.53 and -109.74; on the lander before
+    // the soft limits, whose hard limits threw it up spinning, random
+    // measured -210.55).
     assert!(get(cp, "expert", plain) >= 495.0);
     assert!(get(ac, "expert", plain) >= -100.0);
     assert!(get(ll, "expert", plain) >= 230.0);
@@ -515,9 +517,9 @@ fn score_regressions() {
     // The oracle (BC on the plain task) near the expert on CartPole
     // (measured 500.00) and Acrobot (-84.80 against the expert's -82.10).
     // On LunarLander 1,000 updates on 8 trajectories are not enough: it
-    // measured -26.21, normalized (R - R_random) / (R_expert - R_random) =
-    // 0.217 (0.399 on the previous lander), so only "above random" is
-    // asserted there.
+    // measured -60.90, normalized (R - R_random) / (R_expert - R_random) =
+    // 0.172 (before flown steps -26.21 and 0.217; 0.399 before the soft
+    // limits), so only "above random" is asserted there.
     assert!(get(cp, "bc-plain", plain) >= 475.0);
     assert!(get(ac, "bc-plain", plain) >= -100.0);
     let norm = |task, r| report::normalized(r, get(task, "expert", plain), get(task, "random", plain));
@@ -532,8 +534,9 @@ fn score_regressions() {
     // asserted: Acrobot BC+IRMv1 -92.20, CCIL -97.40, too close at 10
     // episodes; CartPole BC+IRMv1 32.80, which also collapses in its
     // training envs, 48.10 and 33.10, as README's CartPole table shows at
-    // 10k updates; LunarLander BC -23.86, BC+IRMv1 -62.46, CCIL -82.27. On
-    // the previous lander BC was 117.03 and CCIL -314.87, and with earlier
+    // 10k updates; LunarLander BC -24.84, BC+IRMv1 -236.98, CCIL -19.42
+    // (before flown steps -23.86, -62.46, -82.27). Before the soft limits
+    // BC was 117.03 and CCIL -314.87, and with earlier
     // experts' demonstrations BC+IRMv1 and CCIL were once ahead of BC and
     // once behind: at this budget the LunarLander orderings between BC,
     // BC+IRMv1 and CCIL move with the demonstrations and the physics, so
@@ -543,8 +546,9 @@ fn score_regressions() {
     // IBC (phase 1 at 500 updates here): CartPole 500.00 in both training
     // envs and 17.20 in env 3 (as confused as BC); Acrobot -82.20 / -76.70
     // in training and -500.00 in env 3, far below BC's -102.60; LunarLander
-    // -64.57 / 64.52 in training and -255.17 in env 3, far below BC's
-    // -23.86 (-56.85 / 56.22 / -260.99 before phase 1's score became a
+    // -82.13 / -86.95 in training and -241.93 in env 3, far below BC's
+    // -24.84 (before flown steps -64.57 / 64.52 / -255.17 against -23.86;
+    // -56.85 / 56.22 / -260.99 before phase 1's score became a
     // pullback, which rounds differently and left the CartPole and Acrobot
     // returns as they were; on the previous lander -161.27 against 117.03;
     // with an earlier

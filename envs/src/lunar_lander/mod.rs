@@ -60,6 +60,16 @@
 //! with a ground edge begins, cleared when one ends). See
 //! [`solver_parameters`] for the solver settings.
 //!
+//! Far from the ground, with both legs held at their inner limits, a step
+//! is flown as one rigid body instead (`World::fly`): the three bodies'
+//! combined mass and inertia under gravity and the step's force and torque,
+//! in the same eight semi-implicit Euler substeps rapier takes. Box2D's
+//! motors press the legs into their limits there with up to 40 N m, so the
+//! legs and the lander move as one; the multibody solver, 60% of a step's
+//! time, takes over while any vertex is within four steps' travel at its
+//! speed plus 0.5 m (rapier's soft-CCD prediction distance) of the terrain
+//! line. [`LunarLander::last_step_flown`] says which steps were flown.
+//!
 //! Rapier's CCD stops a fast leg at its time of impact by moving the leg's
 //! pose alone, not the joint angle the multibody keeps, so the next step
 //! would re-pose the leg from that angle deep in the ground (without the
@@ -71,11 +81,11 @@
 //! changed. The copy of the world kept for a re-run is made only before a
 //! step that may reach the ground, and it allocates.
 //!
-//! Known deviation: a few steps stay deep after the finest re-run (11 of
-//! 10^6 random-action steps have a leg vertex more than 2 cm below the
-//! terrain line: six 2.0-4.8 cm, and five of one leg that came round the
-//! terrain's open left end, up to 0.52 m; Box2D keeps every vertex above
-//! the surface). [`LunarLander::ground_penetrations`] and
+//! Known deviation: a few steps stay deep after the finest re-run (3 to 17
+//! of 10^6 random-action steps, by action stream, have a leg vertex more
+//! than 2 cm below the terrain line, most 2-5 cm, a few of a leg come
+//! round one of the terrain's open ends, up to 0.49 m; Box2D keeps every
+//! vertex above the surface). [`LunarLander::ground_penetrations`] and
 //! [`LunarLander::joint_gaps`] measure it.
 //!
 //! The legs' joint limits are soft and heavily damped (rapier's default,
@@ -84,12 +94,13 @@
 //! 3 of 200 random-action episodes left the observation space), the legs
 //! start at the joint angles Box2D's reset step leaves them at, and the
 //! bodies report the multibody's end-of-step velocities (rapier's lag a
-//! substep). Known deviation: in 3 of 29,760 random-action steps the
-//! mechanical energy still grows by up to 2.3 J more than the engines and
-//! leg motors can give; [`LunarLander::mechanical_energy`] measures it. And
-//! in 10^6 random-action steps 165 (in 9 of about 10,000 episodes) still
-//! have the angle past -2 pi, outside the observation space (none in 300
-//! episodes of the fidelity survey).
+//! substep). Known deviation: in 2 of 29,979 random-action steps (none of
+//! them flown) the mechanical energy still grows by more than the engines
+//! and leg motors can give, once by 40 J: a leg touching down under a
+//! lander spinning at 5-12 rad/s; [`LunarLander::mechanical_energy`]
+//! measures it. And in 10^6 random-action steps 271 (in about 6 of 10,000
+//! episodes) have the angle past -2 pi, outside the observation space
+//! (none in 300 episodes of the fidelity survey).
 //!
 //! Version history (gymnasium): v3 resets the wind offsets at every reset,
 //! fixes world destruction and widens the observation bounds; v2 counts fuel
@@ -327,6 +338,13 @@ impl LunarLander {
     pub fn joint_gaps(&self) -> Option<[f64; 2]> {
         let w = &self.episode.as_ref()?.world;
         Some([w.joint_gap(0)?, w.joint_gap(1)?])
+    }
+
+    /// Whether the last step was flown as one rigid body (the lander far
+    /// from the ground with both legs held at their inner limits; see the
+    /// module docs), if reset. A diagnostic.
+    pub fn last_step_flown(&self) -> Option<bool> {
+        Some(self.episode.as_ref()?.world.in_flight)
     }
 
     /// Box2D joint angles of the two legs (leg angle minus lander angle minus

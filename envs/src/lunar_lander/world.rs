@@ -43,6 +43,20 @@ const REDO_PASSES: [usize; 3] = [4, 16, 64];
 /// ground whatever its speed (`World::may_reach_ground`): a resting leg sits
 /// at its skins, 0.02 m.
 const NEAR_GROUND: f64 = 0.05;
+/// How many steps' travel at its current speed (twice
+/// [`World::may_reach_ground`]'s) a vertex must be from the terrain line,
+/// beyond [`FLIGHT_MARGIN`], for a step to be flown as one rigid body
+/// ([`World::fly`]).
+const FLIGHT_SPEED_FACTOR: f64 = 4.0;
+/// Clearance (m) a vertex keeps above the terrain line, besides
+/// [`FLIGHT_SPEED_FACTOR`]'s travel, for a step to be flown: rapier's
+/// soft-CCD prediction distance, so the multibody has taken over before
+/// rapier could predict any contact. Measured over 10^6 random-action
+/// steps (the stability test's stream) and gymnasium's heuristic over
+/// seeds 0-999 (Box2D 243.4, 90.6% >= 200, length 257.8; the multibody
+/// alone 243.0, 90.7%, 255.4): 0.1 m 238.5, 89.6%, 252.6, one leg 0.23 m
+/// deep; 0.5 m 238.3, 89.8%, 250.4, no leg deeper than 2.8 cm.
+const FLIGHT_MARGIN: f64 = SOFT_CCD_PREDICTION as f64;
 /// Depth (m) below the terrain line of a vertex that makes a step be re-run.
 pub(super) const REDO_DEPTH: f64 = 0.02;
 /// Gap (m) between a hinge's two anchors that makes a step be re-run (the
@@ -159,6 +173,11 @@ pub(super) struct World {
     ground: Vec<ColliderHandle>,
     /// The legs' joints.
     joints: [MultibodyJointHandle; 2],
+    /// Whether the last step was flown as one rigid body ([`World::fly`]):
+    /// rapier's contacts then date from an earlier step, and none was
+    /// near.
+    #[serde(default)]
+    pub(super) in_flight: bool,
     /// Tests only: one rapier step per env step, never re-run, to compare
     /// with what [`World::simulate_step`] does.
     #[cfg(test)]
@@ -202,6 +221,7 @@ impl World {
             leg_colliders,
             ground,
             joints,
+            in_flight: false,
             #[cfg(test)]
             single_pass: false,
         })
@@ -221,6 +241,13 @@ impl World {
     /// physical the first time are not touched, so the backup is the only
     /// cost on them.
     pub(super) fn simulate_step(&mut self, terrain: &Terrain) {
+        self.in_flight = false;
+        if self.legs_held() && !self.may_reach_ground_within(terrain, FLIGHT_SPEED_FACTOR, FLIGHT_MARGIN) {
+            self.in_flight = self.fly();
+            if self.in_flight {
+                return;
+            }
+        }
         #[cfg(test)]
         if self.single_pass {
             self.run(1);
@@ -250,6 +277,13 @@ impl World {
     /// distance to it with the terrain's steepest slope, since a leg can hit
     /// a steep chunk from the side.
     fn may_reach_ground(&self, terrain: &Terrain) -> bool {
+        self.may_reach_ground_within(terrain, 2.0, NEAR_GROUND)
+    }
+
+    /// Whether a vertex moving on at `factor` times its current speed, in
+    /// any direction, would come within `margin` of the terrain line in
+    /// this step.
+    fn may_reach_ground_within(&self, terrain: &Terrain, factor: f64, margin: f64) -> bool {
         let dt = f64::from(self.params.dt);
         let slope = terrain.steepest_slope();
         let to_distance = 1.0 / (1.0 + slope * slope).sqrt();
@@ -270,9 +304,117 @@ impl World {
                 let (x, y) = (f64::from(q.x), f64::from(q.y));
                 let r = q - com;
                 let speed = f64::from((linvel + v(-angvel * f64::from(r.y), angvel * f64::from(r.x))).length());
-                (y - terrain.height_at(x)) * to_distance < 2.0 * speed * dt + NEAR_GROUND
+                (y - terrain.height_at(x)) * to_distance < factor * speed * dt + margin
             })
         })
+    }
+
+    /// Whether both legs are held at their inner limits (within
+    /// [`LIMIT_TOLERANCE`]), where the motors keep them in flight.
+    fn legs_held(&self) -> bool {
+        (0..2).all(|k| {
+            let inner = if k == 0 { 0.4 } else { -0.4 };
+            self.joint_angle(k)
+                .is_some_and(|q| (q - inner).abs() <= LIMIT_TOLERANCE)
+        })
+    }
+
+    /// One step of free flight, the lander and its held legs moving as one
+    /// rigid body under gravity and the step's force and torque on the
+    /// lander, in [`SOLVER_ITERATIONS`] semi-implicit Euler substeps as
+    /// rapier integrates a body; the legs keep their joint angles and lose
+    /// their joint speeds. Returns false, having done nothing, if the
+    /// multibody is missing.
+    ///
+    /// Why: with the legs at their limits the three bodies are one rigid
+    /// body (Box2D's motors press the legs into the limits with up to
+    /// 40 N m, and in flight nothing loads them near that), so rapier's
+    /// multibody solver, 60% of a step, is work without effect there; it
+    /// also turned the lander 6% slower under a side engine than the rigid
+    /// body does (its legs hang on the soft limits and the motors' hold).
+    /// Only steps far from the ground are flown (see
+    /// [`FLIGHT_SPEED_FACTOR`]), so no contact can arise in one, and the
+    /// next rapier step starts from these poses and velocities.
+    fn fly(&mut self) -> bool {
+        let Some(link) = self.multibody_joints.rigid_body_link(self.lander).copied() else {
+            return false;
+        };
+        let Some(mb) = self.multibody_joints.get_multibody(link.multibody) else {
+            return false;
+        };
+        let gv = mb.generalized_velocity();
+        if gv.len() != 5 {
+            return false;
+        }
+        let (v_lander, w_start) = (Vector::new(gv[0], gv[1]), gv[2]);
+        let mut mass = [0.0f32; 3];
+        let mut com = [Vector::ZERO; 3];
+        let mut inertia = [0.0f32; 3];
+        for (i, h) in [self.lander, self.legs[0], self.legs[1]].into_iter().enumerate() {
+            let Some(b) = self.bodies.get(h) else { return false };
+            mass[i] = b.mass();
+            com[i] = b.center_of_mass();
+            inertia[i] = b.mass_properties().local_mprops.principal_inertia();
+        }
+        let total: f32 = mass.iter().sum();
+        let centre = (com[0] * mass[0] + com[1] * mass[1] + com[2] * mass[2]) / total;
+        let inertia: f32 = (0..3)
+            .map(|i| inertia[i] + mass[i] * (com[i] - centre).length_squared())
+            .sum();
+        let Some(lander) = self.bodies.get(self.lander) else {
+            return false;
+        };
+        let (force, torque) = (lander.user_force(), lander.user_torque());
+        let pose = *lander.position();
+        // The lander's centre of mass and origin relative to the whole
+        // body's centre, which turn with it.
+        let (arm, origin) = (com[0] - centre, pose.translation - centre);
+        let cross = |w: f32, r: Vector| Vector::new(-w * r.y, w * r.x);
+        let (mut v, mut w) = (v_lander + cross(w_start, centre - com[0]), w_start);
+        let (mut p, mut turned) = (centre, 0.0f32);
+        let n = self.params.num_solver_iterations.max(1);
+        let h = self.params.dt / n as f32;
+        let g = Vector::new(0.0, self.gravity);
+        for _ in 0..n {
+            let lever = Rotation::new(turned) * arm;
+            v += (force / total + g) * h;
+            w += (torque + lever.perp_dot(force)) / inertia * h;
+            p += v * h;
+            turned += w * h;
+        }
+        let rot = Rotation::new(turned);
+        let v_lander = v + cross(w, rot * arm);
+        let moved = p + rot * origin - pose.translation;
+        if let Some(mb) = self.multibody_joints.get_multibody_mut(link.multibody) {
+            // The root's free joint keeps the lander's origin and its
+            // unwrapped angle as coordinates, and rapier 0.36 re-derives
+            // the rotation from that angle at every substep, so the pose is
+            // moved through the coordinates (setting the body's pose would
+            // leave the angle behind, and the next rapier step would turn
+            // the lander back).
+            mb.apply_displacements(&[moved.x, moved.y, turned, 0.0, 0.0]);
+            mb.forward_kinematics(&self.bodies, false);
+            mb.update_rigid_bodies(&mut self.bodies, true);
+            let mut gv = mb.generalized_velocity_mut();
+            (gv[0], gv[1], gv[2], gv[3], gv[4]) = (v_lander.x, v_lander.y, w, 0.0, 0.0);
+        }
+        // Rapier moves colliders with their bodies in its own step; the
+        // depth and contact reads between steps use the colliders' poses.
+        let pairs = [
+            (self.lander, self.lander_collider),
+            (self.legs[0], self.leg_colliders[0]),
+            (self.legs[1], self.leg_colliders[1]),
+        ];
+        for (body, collider) in pairs {
+            let Some(b) = self.bodies.get(body) else { continue };
+            let pose = *b.position();
+            if let Some(co) = self.colliders.get_mut(collider) {
+                let local = co.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY);
+                co.set_position(pose * local);
+            }
+        }
+        self.sync_velocities();
+        true
     }
 
     /// `passes` rapier steps of `1 / (FPS passes)` s, the leg motors set
@@ -432,6 +574,11 @@ impl World {
     /// [`World::ground`].
     pub(super) fn touching(&self, collider: ColliderHandle) -> u16 {
         let mut mask = 0;
+        // A flown step started with every vertex far from the ground, and
+        // rapier's contacts, like Box2D's, are those at a step's start.
+        if self.in_flight {
+            return mask;
+        }
         for pair in self.narrow_phase.contact_pairs_with(collider) {
             let Some(r) = pair.rigid() else { continue };
             let (other, first) = if pair.collider1 == collider {
