@@ -65,7 +65,7 @@ fn stats(continuous: bool, seeds: std::ops::Range<u64>) -> (f64, f64, f64, f64, 
 /// continuous 280.3 ± 47.1, 99%, length 203.1, 99% at rest (before flown
 /// steps: 241.6 ± 101.4, 91%, 238.1; 280.7 ± 44.5, 99%, 203.4; before the
 /// soft joint limits: 231.6 ± 110.1, 89%, 242.2; 279.9 ± 16.5, 100%,
-/// 198.5). Over seeds 0-999, discrete: 238.3, 89.8%, 250.4 (Box2D 243.4,
+/// 198.5). Over seeds 0-999, discrete: 237.8, 89.4%, 252.7 (Box2D 243.4,
 /// 90.6%, 257.8). Thresholds: the acceptance bar (Box2D over seeds 0-99:
 /// 252.8 ± 78.5, 91%, 253; continuous 280 ± 48).
 #[test]
@@ -552,8 +552,8 @@ fn random_survey(seeds: std::ops::Range<u64>) -> Survey {
 /// Measured here: 29,979 steps, 18,165 of them flown; 2 steps over the
 /// bound, the larger by 40.2 J; the largest gain 45.8 J. The tail is the
 /// multibody's, flown steps or not: over seeds 3000-8999 the build without
-/// flown steps had 62 steps over it, by up to 54.6 J, this one 70, by up
-/// to 12.6 J (one a multibody step right after a flown one, by 0.15 J); on
+/// flown steps had 62 steps over it, by up to 54.6 J, this one 72, by up
+/// to 23.8 J (one a multibody step right after a flown one, by 0.15 J); on
 /// seeds 0-299 that build had 3, by at most 2.25 J. So the guard on the
 /// multibody's steps is this sample's measurement (at most 2 steps, less
 /// than 41 J), which shows a regression of this sample and nothing more.

@@ -54,8 +54,10 @@ const FLIGHT_SPEED_FACTOR: f64 = 4.0;
 /// rapier could predict any contact. Measured over 10^6 random-action
 /// steps (the stability test's stream) and gymnasium's heuristic over
 /// seeds 0-999 (Box2D 243.4, 90.6% >= 200, length 257.8; the multibody
-/// alone 243.0, 90.7%, 255.4): 0.1 m 238.5, 89.6%, 252.6, one leg 0.23 m
-/// deep; 0.5 m 238.3, 89.8%, 250.4, no leg deeper than 2.8 cm.
+/// alone 243.0, 90.7%, 255.4), in an experimental build of this design
+/// that rounds differently: 0.1 m 238.5, 89.6%, 252.6, one leg 0.23 m
+/// deep; 0.5 m 238.3, 89.8%, 250.4, no leg deeper than 2.8 cm. This
+/// build, 0.5 m: 237.8, 89.4%, 252.7.
 const FLIGHT_MARGIN: f64 = SOFT_CCD_PREDICTION as f64;
 /// Depth (m) below the terrain line of a vertex that makes a step be re-run.
 pub(super) const REDO_DEPTH: f64 = 0.02;
