@@ -593,6 +593,55 @@ fn free_flight_does_not_gain_energy() {
     }
 }
 
+/// A lander falling with its engines off is flown as one rigid body once
+/// its legs reach their inner limits (about step 23) until it nears the
+/// ground, and those steps, like the multibody's, only lose energy to the
+/// integrator (about `m g^2 dt^2 / 2` per substep), the step that hands it
+/// back to the multibody included. Measured over seeds 0-9: 23-63 flown
+/// steps each, each losing 0.012-0.013 J, the hand-back step 0.012-0.018 J;
+/// the first flown step loses 0.03-0.31 J (it starts the rigid body from
+/// the multibody's state and drops the legs' joint speeds; more than their
+/// joint motion at the motor's 0.3 rad/s holds, not traced further), and
+/// it is held to a loss of at most 0.5 J, never a gain.
+#[test]
+fn flown_steps_fall_without_gaining_energy() {
+    let mut env = make(false);
+    for seed in 0..10 {
+        env.reset(Some(seed), &ResetOptions::default()).unwrap();
+        let mut before = env.inner().dynamics().mechanical_energy().unwrap();
+        let (mut flown, mut handed_back) = (0, false);
+        loop {
+            let st = env.step(Action::Discrete(0)).unwrap();
+            let done = st.terminated || st.truncated;
+            let d = env.inner().dynamics();
+            let after = d.mechanical_energy().unwrap();
+            if d.last_step_flown().unwrap() {
+                flown += 1;
+            } else if flown > 0 && !handed_back {
+                handed_back = true;
+            } else {
+                before = after;
+                if done {
+                    break;
+                }
+                continue;
+            }
+            // The first flown step starts the rigid body from the
+            // multibody's state (see the doc comment).
+            let floor = if flown == 1 && !handed_back { -0.5 } else { -0.05 };
+            assert!(
+                (floor..=1e-3).contains(&(after - before)),
+                "seed {seed}, flown step {flown}: {before} -> {after}"
+            );
+            before = after;
+            if done {
+                break;
+            }
+        }
+        assert!(flown >= 10 && handed_back, "seed {seed}: {flown} flown steps");
+    }
+}
+
 /// gymnasium's reset step leaves the legs at joint angles 0.539-0.545 rad
 /// (`legs[0]`; minus that for `legs[1]`, seeds 0-49) and the lander moving
 /// at the initial push's velocity; ours start the legs there.
