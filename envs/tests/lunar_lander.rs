@@ -615,24 +615,22 @@ fn flown_steps_fall_without_gaining_energy() {
             let done = st.terminated || st.truncated;
             let d = env.inner().dynamics();
             let after = d.mechanical_energy().unwrap();
-            if d.last_step_flown().unwrap() {
-                flown += 1;
-            } else if flown > 0 && !handed_back {
-                handed_back = true;
-            } else {
-                before = after;
-                if done {
-                    break;
+            let flown_now = d.last_step_flown().unwrap();
+            let hand_back = !flown_now && flown > 0 && !handed_back;
+            if flown_now || hand_back {
+                if flown_now {
+                    flown += 1;
+                } else {
+                    handed_back = true;
                 }
-                continue;
+                // The first flown step starts the rigid body from the
+                // multibody's state (see the doc comment).
+                let floor = if flown == 1 && !handed_back { -0.5 } else { -0.05 };
+                assert!(
+                    (floor..=1e-3).contains(&(after - before)),
+                    "seed {seed}, flown step {flown}: {before} -> {after}"
+                );
             }
-            // The first flown step starts the rigid body from the
-            // multibody's state (see the doc comment).
-            let floor = if flown == 1 && !handed_back { -0.5 } else { -0.05 };
-            assert!(
-                (floor..=1e-3).contains(&(after - before)),
-                "seed {seed}, flown step {flown}: {before} -> {after}"
-            );
             before = after;
             if done {
                 break;

@@ -289,13 +289,7 @@ impl World {
         let dt = f64::from(self.params.dt);
         let slope = terrain.steepest_slope();
         let to_distance = 1.0 / (1.0 + slope * slope).sqrt();
-        [
-            (self.lander, self.lander_collider),
-            (self.legs[0], self.leg_colliders[0]),
-            (self.legs[1], self.leg_colliders[1]),
-        ]
-        .into_iter()
-        .any(|(body, collider)| {
+        self.parts().into_iter().any(|(body, collider)| {
             let (Some(rb), Some(co)) = (self.bodies.get(body), self.colliders.get(collider)) else {
                 return false;
             };
@@ -311,13 +305,21 @@ impl World {
         })
     }
 
+    /// The lander, `legs[0]` and `legs[1]`, each with its collider.
+    fn parts(&self) -> [(RigidBodyHandle, ColliderHandle); 3] {
+        [
+            (self.lander, self.lander_collider),
+            (self.legs[0], self.leg_colliders[0]),
+            (self.legs[1], self.leg_colliders[1]),
+        ]
+    }
+
     /// Whether both legs are held at their inner limits (within
     /// [`LIMIT_TOLERANCE`]), where the motors keep them in flight.
     fn legs_held(&self) -> bool {
         (0..2).all(|k| {
-            let inner = if k == 0 { 0.4 } else { -0.4 };
             self.joint_angle(k)
-                .is_some_and(|q| (q - inner).abs() <= LIMIT_TOLERANCE)
+                .is_some_and(|q| (q - inner_limit(k)).abs() <= LIMIT_TOLERANCE)
         })
     }
 
@@ -352,7 +354,7 @@ impl World {
         let mut mass = [0.0f32; 3];
         let mut com = [Vector::ZERO; 3];
         let mut inertia = [0.0f32; 3];
-        for (i, h) in [self.lander, self.legs[0], self.legs[1]].into_iter().enumerate() {
+        for (i, (h, _)) in self.parts().into_iter().enumerate() {
             let Some(b) = self.bodies.get(h) else { return false };
             mass[i] = b.mass();
             com[i] = b.center_of_mass();
@@ -402,12 +404,7 @@ impl World {
         }
         // Rapier moves colliders with their bodies in its own step; the
         // depth and contact reads between steps use the colliders' poses.
-        let pairs = [
-            (self.lander, self.lander_collider),
-            (self.legs[0], self.leg_colliders[0]),
-            (self.legs[1], self.leg_colliders[1]),
-        ];
-        for (body, collider) in pairs {
+        for (body, collider) in self.parts() {
             let Some(b) = self.bodies.get(body) else { continue };
             let pose = *b.position();
             if let Some(co) = self.colliders.get_mut(collider) {
@@ -557,7 +554,8 @@ impl World {
     fn set_leg_motors(&mut self) {
         for k in 0..2 {
             let Some(q) = self.joint_angle(k) else { continue };
-            let (inner, speed) = if k == 0 { (0.4, -0.3) } else { (-0.4, 0.3) };
+            let inner = inner_limit(k);
+            let speed = if k == 0 { -0.3 } else { 0.3 };
             let near = (q - inner).abs() <= LIMIT_TOLERANCE || (q - inner) * speed > 0.0;
             if let Some((mb, link)) = self.multibody_joints.get_mut(self.joints[k])
                 && let Some(link) = mb.link_mut(link)
@@ -752,6 +750,12 @@ pub(super) fn shape_vertices(shape: &dyn Shape, mut f: impl FnMut(Vector) -> boo
     } else {
         false
     }
+}
+
+/// Box2D's joint angle (rad) of leg `k`'s inner limit, where its motor
+/// drives and holds it.
+fn inner_limit(k: usize) -> f64 {
+    if k == 0 { 0.4 } else { -0.4 }
 }
 
 /// The reference angle of leg `k`'s joint: its initial angle relative to the
